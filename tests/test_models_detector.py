@@ -190,6 +190,31 @@ def test_pretrained_missing_path_and_bad_keys(tmp_path):
     assert not enc.trunk.bn1.training and enc.trunk.layer2.training
 
 
+def test_truncated_trunk_keeps_first_stages_and_loads_full_weights(tmp_path):
+    full = ImageEncoder(18, 8, 8)
+    enc = ImageEncoder(18, 8, 8, num_stages=2)
+    assert not hasattr(enc.trunk, "layer3") and not hasattr(enc.trunk, "layer4")
+    # ResNet-18 stem + layer1 + layer2: 9,536 + 147,968 + 525,568 parameters
+    assert sum(p.numel() for p in enc.trunk.parameters()) == 683_072
+    out = enc(torch.zeros(2, 3, 32, 64))
+    assert out.shape == (2, 2 * 8, 4, 8)  # two levels of 8 channels at stride 8
+    path = tmp_path / "r18.pth"
+    torch.save(full.trunk.state_dict(), path)  # a whole ResNet-18 file: layer3/layer4 are dropped
+    loaded = ImageEncoder(18, 8, 8, pretrained=str(path), num_stages=2)
+    torch.testing.assert_close(loaded.trunk.layer2[1].conv2.weight, full.trunk.layer2[1].conv2.weight)
+    with pytest.raises(ValueError, match="frozen_stages must be in \\[-1, num_stages=2\\], got 3"):
+        ImageEncoder(18, 8, 8, frozen_stages=3, num_stages=2)
+    with pytest.raises(ValueError, match="num_stages must be in \\[1, 4\\], got 5"):
+        ImageEncoder(18, 8, 8, num_stages=5)
+
+
+def test_input_size_checked_against_deepest_kept_stage():
+    two = tiny_config(input_size=(40, 80), backbone=BackboneConfig(depth=18, out_stride=8, neck_channels=8, num_stages=2))
+    build_detector(two)  # 40x80 is divisible by 8 (layer2's stride): fine with two stages
+    with pytest.raises(ValueError, match=r"40x80 must be divisible by 32.*num_stages=4"):
+        build_detector(tiny_config(input_size=(40, 80)))
+
+
 def test_autocast_head_and_depth_loss_in_fp32(tiny):
     cfg, model = tiny
     batch = tiny_batch(cfg)

@@ -1,13 +1,14 @@
-# The fastest CPU detector: ResNet-18 at stride 8 on 64x160 inputs (8x20 depth cells), a thin
-# DepthNet and BEV trunk, 64x64 BEV at 1.6 m. The ResNet-18 trunk (11.2M parameters) is the floor
-# of udga.models (no truncated trunks), so this is ~11.9M parameters; the compute is what is small.
+# The fastest CPU detector: a truncated ResNet-18 (stem + layer1 + layer2, strides 4 and 8) at stride 8
+# on 64x160 inputs (8x20 depth cells), a thin DepthNet and BEV trunk, 64x64 BEV at 1.6 m: 1.39M
+# parameters (the full ResNet-18 trunk alone would be 11.2M), so checkpoints are ~5.6 MB (fp32).
 base: cpu_small.yaml
 model:
   input_size: [64, 160]
   depth_bins: [2.0, 58.0, 1.0]
   context_channels: 24
   backbone:
-    neck_channels: 24       # 4 levels x 24 = 96 channels at stride 8
+    num_stages: 2           # stem + layer1 + layer2 (0.68M parameters); layer3/layer4 add 10.5M for 4x10 / 2x5 maps
+    neck_channels: 24       # 2 levels x 24 = 48 channels at stride 8
   depthnet:
     mid_channels: 48
     num_res_blocks: 1

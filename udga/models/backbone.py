@@ -1,4 +1,4 @@
-"""Image encoder: torchvision ResNet-18/34/50 trunk + SECOND-FPN neck at one stride."""
+"""Image encoder: torchvision ResNet-18/34/50 trunk (all four stages, or the first 1-3) + SECOND-FPN neck."""
 
 from __future__ import annotations
 
@@ -25,6 +25,9 @@ _IGNORED_PREFIXES = ("fc.",)
 def load_backbone_weights(trunk: nn.Module, path: str) -> None:
     """Load a torchvision-style ResNet state dict from a local file into ``trunk``.
 
+    A truncated trunk (``num_stages`` < 4) takes the stages it has; the file's deeper stages are
+    dropped (and logged), never the other way round.
+
     Raises:
         FileNotFoundError: ``path`` does not exist.
         ValueError: the file holds no state dict, or keys are missing / unexpected / mis-shaped
@@ -38,6 +41,11 @@ def load_backbone_weights(trunk: nn.Module, path: str) -> None:
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise ValueError(f"model.backbone.pretrained: {path} does not hold a state dict of tensors")
     state = {k: v for k, v in state.items() if not k.startswith(_IGNORED_PREFIXES)}
+    absent = tuple(f"layer{i}." for i in range(getattr(trunk, "num_stages", 4) + 1, 5))
+    if absent:
+        dropped = [k for k in state if k.startswith(absent)]
+        state = {k: v for k, v in state.items() if not k.startswith(absent)}
+        logger.info("truncated trunk: ignoring %d tensors of %s in %s", len(dropped), "/".join(a[:-1] for a in absent), path)
     own = trunk.state_dict()
     missing = sorted(set(own) - set(state))
     unexpected = sorted(set(state) - set(own))
@@ -54,45 +62,51 @@ def load_backbone_weights(trunk: nn.Module, path: str) -> None:
 
 
 class _Trunk(nn.Module):
-    """ResNet stem and four stages; returns the C2..C5 maps (strides 4, 8, 16, 32)."""
+    """ResNet stem and the first ``num_stages`` stages; returns C2..C(1+num_stages) (strides 4, 8, 16, 32)."""
 
-    def __init__(self, depth: int) -> None:
+    def __init__(self, depth: int, num_stages: int = 4) -> None:
         super().__init__()
         net = _RESNETS[depth][0](weights=None)
+        self.num_stages = num_stages
         self.conv1, self.bn1, self.relu, self.maxpool = net.conv1, net.bn1, net.relu, net.maxpool
-        self.layer1, self.layer2, self.layer3, self.layer4 = net.layer1, net.layer2, net.layer3, net.layer4
+        for i in range(1, num_stages + 1):
+            setattr(self, f"layer{i}", getattr(net, f"layer{i}"))
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))
+        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))  # [B*N, 64, H/4, W/4]
         outs = []
-        for layer in (self.layer1, self.layer2, self.layer3, self.layer4):
-            x = layer(x)
+        for i in range(1, self.num_stages + 1):
+            x = getattr(self, f"layer{i}")(x)  # [B*N, C_i, H/2^(i+1), W/2^(i+1)]
             outs.append(x)
         return outs
 
 
 class ImageEncoder(nn.Module):
-    """ResNet + SECOND-FPN: images ``[B*N, 3, H, W]`` -> features ``[B*N, 4*neck_channels, H/s, W/s]``.
+    """ResNet + SECOND-FPN: images ``[B*N, 3, H, W]`` -> features ``[B*N, L*neck_channels, H/s, W/s]``.
 
     Args:
         depth: 18, 34 or 50.
-        out_stride: the one stride the neck brings the four levels to (4, 8, 16 or 32).
-        neck_channels: channels per level; the output has 4x this.
+        out_stride: the one stride the neck brings the levels to (4, 8, 16 or 32).
+        neck_channels: channels per level; the output has ``L = num_stages`` times this.
         frozen_stages: -1 none, 0 the stem, k the stem and stages 1..k (no grads, BN in eval mode).
         pretrained: local torchvision ResNet ``.pth`` (None: random init).
+        num_stages: ResNet stages kept (4: the whole trunk; 2: stem + layer1 + layer2, strides 4 and 8,
+            0.68M parameters for ResNet-18, the CPU presets' choice).
     """
 
     def __init__(self, depth: int, out_stride: int, neck_channels: int, frozen_stages: int = -1,
-                 pretrained: Optional[str] = None) -> None:
+                 pretrained: Optional[str] = None, num_stages: int = 4) -> None:
         super().__init__()
         if depth not in _RESNETS:
             raise ValueError(f"model.backbone.depth must be one of {sorted(_RESNETS)}, got {depth}")
-        if not -1 <= frozen_stages <= 4:
-            raise ValueError(f"model.backbone.frozen_stages must be in [-1, 4], got {frozen_stages}")
-        self.trunk = _Trunk(depth)
+        if not 1 <= num_stages <= 4:
+            raise ValueError(f"model.backbone.num_stages must be in [1, 4], got {num_stages}")
+        if not -1 <= frozen_stages <= num_stages:
+            raise ValueError(f"model.backbone.frozen_stages must be in [-1, num_stages={num_stages}], got {frozen_stages}")
+        self.trunk = _Trunk(depth, num_stages)
         if pretrained is not None:
             load_backbone_weights(self.trunk, pretrained)
-        self.neck = SecondFPN(_RESNETS[depth][1], _LEVEL_STRIDES, neck_channels, out_stride)
+        self.neck = SecondFPN(_RESNETS[depth][1][:num_stages], _LEVEL_STRIDES[:num_stages], neck_channels, out_stride)
         self.out_channels = self.neck.out_channels
         self.out_stride = out_stride
         self.frozen_stages = frozen_stages

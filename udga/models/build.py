@@ -27,9 +27,11 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
     H, W = cfg.input_size
     if H % bb.out_stride or W % bb.out_stride:
         raise ValueError(f"model.input_size {H}x{W} is not divisible by model.backbone.out_stride {bb.out_stride}")
-    if H % 32 or W % 32:
-        raise ValueError(f"model.input_size {H}x{W} must be divisible by 32 (the ResNet's deepest stride)")
-    encoder = ImageEncoder(bb.depth, bb.out_stride, bb.neck_channels, bb.frozen_stages, bb.pretrained)
+    deepest = 2 ** (bb.num_stages + 1)
+    if H % deepest or W % deepest:
+        raise ValueError(f"model.input_size {H}x{W} must be divisible by {deepest} (the stride of the ResNet's "
+                         f"deepest kept stage, model.backbone.num_stages={bb.num_stages})")
+    encoder = ImageEncoder(bb.depth, bb.out_stride, bb.neck_channels, bb.frozen_stages, bb.pretrained, bb.num_stages)
     D = num_depth_bins(cfg.depth_bins)
     dn = cfg.depthnet
     depthnet = DepthNet(encoder.out_channels, dn.mid_channels, cfg.context_channels, D, dn.num_res_blocks,
@@ -51,6 +53,6 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
                              cfg.depth_bins, cfg.depth_loss.weight, cfg.prev_depth)
     total = count_parameters(model)
     trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
-    logger.info("built BEVDepth detector: ResNet-%d, %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",
-                bb.depth, D, lift.grid[0], lift.grid[1], total / 1e6, trainable / 1e6)
+    logger.info("built BEVDepth detector: ResNet-%d (%d stages), %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",
+                bb.depth, bb.num_stages, D, lift.grid[0], lift.grid[1], total / 1e6, trainable / 1e6)
     return model

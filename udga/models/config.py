@@ -14,7 +14,8 @@ class BackboneConfig:
     pretrained: Optional[str] = None  # local path to ImageNet weights (.pth); nothing is downloaded
     frozen_stages: int = -1  # freeze the stem and the first N stages (-1: none; 0: stem only)
     out_stride: int = 16  # stride the neck brings every level to (16, or 8 for small inputs)
-    neck_channels: int = 128  # SECOND-FPN channels per level; the neck outputs 4x this
+    neck_channels: int = 128  # SECOND-FPN channels per level; the neck outputs num_stages x this
+    num_stages: int = 4  # ResNet stages kept (4: the whole trunk; 2: stem + layer1-2, strides 4 and 8, for CPU-sized models)
 
 
 @dataclass

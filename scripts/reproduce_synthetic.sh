@@ -2,17 +2,19 @@
 # The paper's tables on the synthetic world, CPU scale (about 3 h on 2 cores for everything):
 #   bash scripts/reproduce_synthetic.sh
 # - main tables (Tab. "UDGA2" / Fig. 1) on synthetic lyft -> nusc and nusc -> nusc_height: Direct
-#   Transfer, Oracle, DG, UDGA 1/5/10 %, Full FT 5 %, Adapter 5 %, SSF 5 % (DT, Oracle, DG and
+#   Transfer, Oracle, DG, UDGA 1/5/10 %, Full FT 5 %, Adapter 1/5 %, SSF 1/5 % (DT, Oracle, DG and
 #   UDGA 5 % for every seed of SEEDS, the other rows for the first seed);
 # - the CARLA-study table (Tab. "carla_exp"): one model trained on `nusc` (the lyft2nusc Oracle run,
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc: L_d; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
+# - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB
+#   each, SHA-256 in results/synthetic/checkpoints/manifest.json) for scripts/quickstart.sh;
 # - results/synthetic/<table>.json (raw metrics, config, seed, commit, wall time of every row),
 #   docs/results.md and docs/img/*.png generated from them (tools/make_results.py render), and one
 #   qualitative multi-view PNG (tools/visualize.py).
 # Every finished run is reused. Rows not yet run stay listed as pending with this command.
 # Environment: PYTHON, DATA (data/synthetic), SEEDS ("0 1"), TASKS ("lyft2nusc nusc2nusc_height"),
-# STAGES ("main carla ablation render"), EXTRA (overrides for every run), PRESET (demo), and the
+# STAGES ("main carla ablation ship render"), EXTRA (overrides for every run), PRESET (demo), and the
 # output places OUT (results/synthetic), MD (docs/results.md), IMG (docs/img), WORKS (work_dirs/synthetic), QS_WORK.
 # The runs of lyft2nusc seed 0 live in work_dirs/quickstart (the quickstart makes the same four).
 set -euo pipefail
@@ -21,7 +23,7 @@ PY=${PYTHON:-python3}
 DATA=${DATA:-data/synthetic}
 SEEDS=${SEEDS:-0 1}
 TASKS=${TASKS:-lyft2nusc nusc2nusc_height}
-STAGES=${STAGES:-main carla ablation render}
+STAGES=${STAGES:-main carla ablation ship render}
 PRESET=${PRESET:-demo}
 OUT=${OUT:-results/synthetic}
 MD=${MD:-docs/results.md}
@@ -70,13 +72,14 @@ main_task() {  # main_task <task>
   local task=$1 src tgt
   read -r src tgt <<< "$(rigs_of "$task")"
   local file=$OUT/main_$task.json title="Main table: synthetic $src -> $tgt (cpu_tiny, CPU)"
-  for row in "Direct Transfer" "Oracle" "DG" "UDGA 1%" "UDGA 5%" "UDGA 10%" "Full FT 5%" "Adapter 5%" "SSF 5%"; do
+  for row in "Direct Transfer" "Oracle" "DG" "UDGA 1%" "UDGA 5%" "UDGA 10%" "Full FT 5%" "Adapter 1%" "Adapter 5%" \
+             "SSF 1%" "SSF 5%"; do
     "$PY" tools/make_results.py pending "$file" --row "$row" --command "TASKS=$task STAGES=main $CMD"
   done
   for seed in "${SEED_LIST[@]}"; do
     local W; W=$(work_of "$task" "$seed")
     say "$task seed $seed: DT, Oracle, DG, UDGA 5 % through scripts/quickstart.sh in $W"
-    WORK=$W DATA=$DATA TASK=$task PRESET=$PRESET EXTRA="train.seed=$seed ${EXTRA[*]}" bash scripts/quickstart.sh --no-install
+    WORK=$W DATA=$DATA TASK=$task PRESET=$PRESET EXTRA="train.seed=$seed ${EXTRA[*]}" bash scripts/quickstart.sh --no-install --from-scratch
     local meta=(--kind main --task "$task" --title "$title")
     "$PY" tools/make_results.py add "$file" --row "Direct Transfer" --run "$W/dt" --wall "$(wall "$W/dt")" "${meta[@]}"
     "$PY" tools/make_results.py add "$file" --row "Oracle" --run "$W/oracle" --wall "$(wall "$W/oracle")"
@@ -89,6 +92,8 @@ main_task() {  # main_task <task>
     adapt_row "$task" "$W" ssf 5pct "SSF 5%"
     adapt_row "$task" "$W" adapter 5pct "Adapter 5%"
     adapt_row "$task" "$W" udga 10pct "UDGA 10%"
+    adapt_row "$task" "$W" adapter 1pct "Adapter 1%" data.batch_size=1
+    adapt_row "$task" "$W" ssf 1pct "SSF 1%" data.batch_size=1
   done
 }
 
@@ -129,6 +134,15 @@ ablation() {  # Tab. "ab_depth" on lyft2nusc seed FIRST
   done
 }
 
+ship() {  # release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart
+  local W; W=$(work_of lyft2nusc "$FIRST")
+  for name in dt oracle dg; do
+    if ! finished "$W/$name"; then say "ship: $W/$name is not a finished run (stage main makes it); not shipped"; continue; fi
+    "$PY" tools/make_results.py ship --run "$W/$name" --name "lyft2nusc_$name" --out "$OUT/checkpoints" \
+      --command "python tools/train.py configs/synthetic/lyft2nusc_$name.yaml train.seed=$FIRST (via SEEDS=$FIRST TASKS=lyft2nusc STAGES=main $CMD)"
+  done
+}
+
 render() {
   local W; W=$(work_of lyft2nusc "$FIRST")
   if [ -f "$W/udga_5pct/adapter.pt" ]; then
@@ -146,5 +160,6 @@ mkdir -p "$OUT"
 if has main; then for task in $TASKS; do main_task "$task"; done; fi
 if has carla; then carla; fi
 if has ablation; then ablation; fi
+if has ship; then ship; fi
 if has render; then render; fi
 say "done"

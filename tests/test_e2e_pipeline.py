@@ -1,5 +1,7 @@
 """End to end: scripts/quickstart.sh at the `tiny` preset (2 iterations per run) prints the full
-table (DT, Oracle, DG, UDGA 5 %) with finite numbers, and a rerun reuses every stage."""
+table (DT, Oracle, DG, UDGA 5 %) with finite numbers, a rerun reuses every stage, and the runs
+released with `make_results.py ship` give the same DT / Oracle / DG numbers in the default
+(shipped-checkpoint) mode, which refuses a corrupted file."""
 
 from __future__ import annotations
 
@@ -16,17 +18,25 @@ ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("Direct Transfer", "Oracle", "DG", "UDGA 5%")
 
 
-def _run(tmp_path: Path) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHON=sys.executable, PRESET="tiny", DATA=str(tmp_path / "data"), WORK=str(tmp_path / "work"),
-               EXTRA="train.max_iters=2 data.batch_size=1 data.num_workers=0", OMP_NUM_THREADS="2")
-    return subprocess.run(["bash", "scripts/quickstart.sh", "--no-install"], cwd=ROOT, env=env, capture_output=True,
-                          text=True, timeout=600)
+def _run(tmp_path: Path, *args: str, work: str = "work", releases: str = "releases") -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHON=sys.executable, PRESET="tiny", DATA=str(tmp_path / "data"), WORK=str(tmp_path / work),
+               RELEASES=str(tmp_path / releases), EXTRA="train.max_iters=2 data.batch_size=1 data.num_workers=0",
+               OMP_NUM_THREADS="2")
+    return subprocess.run(["bash", "scripts/quickstart.sh", "--no-install", *args], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=600)
+
+
+def _ship(tmp_path: Path, name: str) -> None:
+    subprocess.run([sys.executable, "tools/make_results.py", "ship", "--run", str(tmp_path / "work" / name),
+                    "--name", f"lyft2nusc_{name}", "--command", "test", "--out", str(tmp_path / "releases")],
+                   cwd=ROOT, check=True, capture_output=True, text=True, timeout=120)
 
 
 @pytest.mark.slow
 def test_quickstart_tiny_prints_every_row(tmp_path: Path) -> None:
-    proc = _run(tmp_path)
+    proc = _run(tmp_path)  # no shipped checkpoints in RELEASES: it says so and trains from scratch
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout
     table = json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())
     by_row = {r["row"]: r for r in table["rows"]}
     assert set(by_row) == set(ROWS)
@@ -47,3 +57,22 @@ def test_quickstart_tiny_prints_every_row(tmp_path: Path) -> None:
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert rerun.stdout.count("reusing") >= 6  # 2 worlds, 3 trainings, the adaptation (and its evaluation)
     assert "training dt" not in rerun.stdout
+
+    for name in ("dt", "oracle", "dg"):
+        _ship(tmp_path, name)
+    shipped = _run(tmp_path, work="work_shipped")
+    assert shipped.returncode == 0, shipped.stdout[-3000:] + shipped.stderr[-3000:]
+    assert "evaluating the shipped dg checkpoint" in shipped.stdout and "training dt" not in shipped.stdout
+    assert "shipped DT / Oracle / DG checkpoints" in shipped.stdout
+    again = json.loads((tmp_path / "work_shipped" / "table_lyft2nusc.json").read_text())
+    again_rows = {r["row"]: r for r in again["rows"]}
+    for name in ("Direct Transfer", "Oracle", "DG"):  # the same weights on the same frames: the same numbers
+        assert again_rows[name]["target"] == by_row[name]["target"], name
+        assert again_rows[name]["commit"] == by_row[name]["commit"]
+    assert math.isfinite(again_rows["UDGA 5%"]["target"]["nds_star"])
+    dt = tmp_path / "releases" / "lyft2nusc_dt.pt"
+    data = bytearray(dt.read_bytes())
+    data[-100] ^= 0xFF
+    dt.write_bytes(bytes(data))
+    bad = _run(tmp_path, work="work_bad")
+    assert bad.returncode != 0 and "SHA-256" in bad.stderr and "lyft2nusc_dt.pt" in bad.stderr

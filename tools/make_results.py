@@ -6,11 +6,17 @@
     python tools/make_results.py pending results/synthetic/main_lyft2nusc.json --row "SSF 5%" --command "..."
     python tools/make_results.py print results/synthetic/quickstart_lyft2nusc.json
     python tools/make_results.py render [--results results/synthetic] [--md docs/results.md] [--img docs/img] [--check]
+    python tools/make_results.py ship --run work_dirs/quickstart/dg --name lyft2nusc_dg --command "..." \
+        [--out results/synthetic/checkpoints]
+    python tools/make_results.py unpack results/synthetic/checkpoints/lyft2nusc_dg.pt --run work_dirs/quickstart/dg
 
 `add` reads <run>/env.json (commit, command, parameters), <run>/config.yaml (seed) and the
 metrics_<domain>.json of --metrics (default: the run's own final evaluation). `render` writes
 docs/results.md from every results file (results/synthetic/notes.md on top) and the PNG plots;
---check instead exits 1 when docs/results.md differs from what the files give.
+--check instead exits 1 when docs/results.md differs from what the files give. `ship` writes a
+finished run's weights as a small released checkpoint (udga.engine.release) and lists it with its
+SHA-256 in the folder's manifest.json; `unpack` verifies a released file and writes a run directory
+(env.json, config.yaml) describing it, for `add`.
 """
 
 from __future__ import annotations
@@ -24,8 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from udga.engine.cli import run_cli  # noqa: E402
 from udga.engine.report import (  # noqa: E402
-    add_record, format_text_table, load_tables, render_markdown, run_record, write_plots,
+    add_record, format_text_table, load_tables, releases_markdown, render_markdown, run_record, write_plots,
 )
+from udga.engine.release import export_release, read_manifest, unpack_release  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
@@ -55,7 +62,27 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--md", default="docs/results.md", help="markdown output")
     m.add_argument("--img", default="docs/img", help="folder for the PNG plots")
     m.add_argument("--check", action="store_true", help="compare with --md instead of writing (exit 1 when stale)")
+    s = sub.add_parser("ship", help="release a finished run's weights (small, with SHA-256) for the quickstart")
+    s.add_argument("--run", required=True, help="the finished training run's work dir")
+    s.add_argument("--name", required=True, help="release name, e.g. lyft2nusc_dg")
+    s.add_argument("--command", required=True, help="the command that made the run")
+    s.add_argument("--out", default="results/synthetic/checkpoints", help="release folder (with manifest.json)")
+    u = sub.add_parser("unpack", help="verify a released checkpoint and write a run dir (env.json, config.yaml)")
+    u.add_argument("checkpoint")
+    u.add_argument("--run", required=True, help="run directory to write")
     return p
+
+
+def cmd_ship(args: argparse.Namespace) -> int:
+    entry = export_release(args.run, args.out, args.name, args.command)
+    print(f"[results] released {args.out}/{entry['file']} ({entry['bytes'] / 1e6:.1f} MB, sha256 {entry['sha256']})")
+    return 0
+
+
+def cmd_unpack(args: argparse.Namespace) -> int:
+    unpack_release(args.checkpoint, args.run)
+    print(f"[results] {args.checkpoint}: SHA-256 verified; run description written to {args.run}")
+    return 0
 
 
 def cmd_add(args: argparse.Namespace) -> int:
@@ -86,7 +113,8 @@ def cmd_render(args: argparse.Namespace) -> int:
     links = [str(Path(p).resolve().relative_to(md_dir)) if Path(p).resolve().is_relative_to(md_dir) else str(p) for p in pngs]
     qual = sorted(img_dir.glob("qualitative*.png"))
     links += [str(p.resolve().relative_to(md_dir)) for p in qual if p.resolve().is_relative_to(md_dir)]
-    text = render_markdown(tables, header, links)
+    rel_dir = Path(args.results) / "checkpoints"
+    text = render_markdown(tables, header, links, releases_markdown(read_manifest(rel_dir), rel_dir.as_posix()))
     if args.check:
         old = Path(args.md).read_text(encoding="utf-8") if Path(args.md).is_file() else ""
         if old != text:
@@ -105,7 +133,8 @@ def main(argv=None) -> int:
     if args.cmd == "print":
         print(format_text_table(json.loads(Path(args.file).read_text(encoding="utf-8"))))
         return 0
-    return {"add": cmd_add, "pending": cmd_pending, "render": cmd_render}[args.cmd](args)
+    return {"add": cmd_add, "pending": cmd_pending, "render": cmd_render, "ship": cmd_ship,
+            "unpack": cmd_unpack}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -24,11 +24,11 @@ from udga.utils import get_logger
 logger = get_logger(__name__)
 
 __all__ = ["METRIC_KEYS", "read_metrics", "run_record", "add_record", "load_tables", "aggregate",
-           "closed_gaps", "format_text_table", "render_markdown", "draw_scatter", "write_plots"]
+           "closed_gaps", "format_text_table", "releases_markdown", "render_markdown", "draw_scatter", "write_plots"]
 
 METRIC_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames")
 DT, ORACLE = "Direct Transfer", "Oracle"
-ROW_ORDER = (DT, ORACLE, "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 5%", "SSF 5%",
+ROW_ORDER = (DT, ORACLE, "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
 KIND_ORDER = ("main", "carla", "ablation")
 
@@ -216,8 +216,29 @@ def _provenance(table: Mapping[str, Any]) -> str:
             f"configs: {', '.join(f'`{c}`' for c in configs) or '-'}.")
 
 
-def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_links: Sequence[str] = ()) -> str:
-    """``docs/results.md`` from the results files: each table with its provenance and pending rows."""
+def releases_markdown(manifest: Mapping[str, Any], folder: str) -> str:
+    """The shipped checkpoints of a release manifest (``udga.engine.release``) as a markdown section."""
+    files = manifest.get("files") or {}
+    if not files:
+        return ""
+    total = sum(e["bytes"] for e in files.values())
+    lines = [f"## Shipped checkpoints ({total / 1e6:.1f} MB in all, in `{folder}`)\n",
+             "Made by `scripts/reproduce_synthetic.sh` (stage `ship`) from the runs of the tables above; "
+             "`scripts/quickstart.sh` adapts and evaluates from them unless given `--from-scratch`, and "
+             "checks every file against this SHA-256 first.\n",
+             "| Name | File | MB | SHA-256 | Step | Seed | Commit | Command |", "|---|---|---|---|---|---|---|---|"]
+    for name in sorted(files):
+        e = files[name]
+        commit = (e.get("commit") or "?")[:10] + (" (dirty)" if e.get("git_dirty") else "")
+        lines.append(f"| {name} | `{e['file']}` | {e['bytes'] / 1e6:.1f} | `{e['sha256']}` | {e.get('step')} | "
+                     f"{e.get('seed')} | {commit} | `{e.get('command')}` |")
+    return "\n".join(lines) + "\n"
+
+
+def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_links: Sequence[str] = (),
+                    releases: str = "") -> str:
+    """``docs/results.md`` from the results files: each table with its provenance and pending rows,
+    then ``releases`` (:func:`releases_markdown`) and the images."""
     parts = [header.rstrip() + "\n"] if header else []
     for t in tables:
         parts.append(f"## {t.get('title', t['table'])}\n")
@@ -225,6 +246,8 @@ def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_l
         if t.get("note"):
             parts.append(t["note"].rstrip() + "\n")
         parts.append(markdown_table(t) + "\n")
+    if releases:
+        parts.append(releases)
     for link in img_links:
         parts.append(f"![{Path(link).stem}]({link})\n")
     return "\n".join(parts)

@@ -7,6 +7,7 @@
 # - the CARLA-study table (Tab. "carla_exp"): one model trained on `nusc` (the lyft2nusc Oracle run,
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc: L_d; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
+# - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
 # - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB
 #   each, SHA-256 in results/synthetic/checkpoints/manifest.json) for scripts/quickstart.sh;
 # - results/synthetic/<table>.json (raw metrics, config, seed, commit, wall time of every row),
@@ -14,7 +15,7 @@
 #   qualitative multi-view PNG (tools/visualize.py).
 # Every finished run is reused. Rows not yet run stay listed as pending with this command.
 # Environment: PYTHON, DATA (data/synthetic), SEEDS ("0 1"), TASKS ("lyft2nusc nusc2nusc_height"),
-# STAGES ("main carla ablation ship render"), EXTRA (overrides for every run), PRESET (demo), and the
+# STAGES ("main carla ablation camnorm ship render"), EXTRA (overrides for every run), PRESET (demo), and the
 # output places OUT (results/synthetic), MD (docs/results.md), IMG (docs/img), WORKS (work_dirs/synthetic), QS_WORK.
 # The runs of lyft2nusc seed 0 live in work_dirs/quickstart (the quickstart makes the same four).
 set -euo pipefail
@@ -23,7 +24,7 @@ PY=${PYTHON:-python3}
 DATA=${DATA:-data/synthetic}
 SEEDS=${SEEDS:-0 1}
 TASKS=${TASKS:-lyft2nusc nusc2nusc_height}
-STAGES=${STAGES:-main carla ablation ship render}
+STAGES=${STAGES:-main carla ablation camnorm ship render}
 PRESET=${PRESET:-demo}
 OUT=${OUT:-results/synthetic}
 MD=${MD:-docs/results.md}
@@ -143,6 +144,34 @@ ship() {  # release the lyft2nusc DT / Oracle / DG runs of the first seed for th
   done
 }
 
+camnorm() {  # DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc, first seed)
+  local W cam=model.depthnet.camera_norm=scaled; W=$(work_of lyft2nusc "$FIRST")
+  local file=$OUT/main_lyft2nusc_camscaled.json roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc")
+  local meta=(--kind main --task lyft2nusc --title "Main table with the scaled camera vector ($cam): synthetic lyft -> nusc (cpu_tiny, CPU)"
+              --note "DT, DG and UDGA 5 % retrained with $cam (unit-free input intrinsics, no BatchNorm statistics on the camera vector); the Oracle row is the main table's run (trained and evaluated on the target rig only).")
+  for name in dt dg; do
+    local dir=$W/${name}_scaled
+    if ! finished "$dir"; then
+      say "camnorm: $name with $cam"
+      timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "${roots[@]}" \
+        "train.seed=$FIRST" "$cam" "${EXTRA[@]}" --auto-resume
+    fi
+  done
+  local ud=$W/udga_scaled_5pct cfg=configs/synthetic/lyft2nusc_udga.yaml
+  if ! finished "$ud"; then
+    say "camnorm: UDGA 5 % on the scaled DG"
+    timed "$ud" "$PY" tools/adapt.py --config "$cfg" --split 5pct --base "$W/dg_scaled/latest.pt" "train.work_dir=$W/udga_scaled" \
+      "${roots[@]}" "train.seed=$FIRST" "$cam" "${EXTRA[@]}" --auto-resume
+  fi
+  [ -f "$ud/eval_val_no_adapters/metrics_source.json" ] || "$PY" tools/eval.py --config "$cfg" --checkpoint "$ud/adapter.pt" \
+    --base "$W/dg_scaled/latest.pt" --no-adapters --domains source --out-dir "$ud/eval_val_no_adapters" "${roots[@]}" "$cam" \
+    "${EXTRA[@]}" > /dev/null
+  "$PY" tools/make_results.py add "$file" --row "Direct Transfer" --run "$W/dt_scaled" --wall "$(wall "$W/dt_scaled")" "${meta[@]}"
+  "$PY" tools/make_results.py add "$file" --row "Oracle" --run "$W/oracle" --wall "$(wall "$W/oracle")"
+  "$PY" tools/make_results.py add "$file" --row "DG" --run "$W/dg_scaled" --wall "$(wall "$W/dg_scaled")"
+  "$PY" tools/make_results.py add "$file" --row "UDGA 5%" --run "$ud" --wall "$(wall "$ud")" --no-adapters "$ud/eval_val_no_adapters"
+}
+
 render() {
   local W; W=$(work_of lyft2nusc "$FIRST")
   if [ -f "$W/udga_5pct/adapter.pt" ]; then
@@ -160,6 +189,7 @@ mkdir -p "$OUT"
 if has main; then for task in $TASKS; do main_task "$task"; done; fi
 if has carla; then carla; fi
 if has ablation; then ablation; fi
+if has camnorm; then camnorm; fi
 if has ship; then ship; fi
 if has render; then render; fi
 say "done"

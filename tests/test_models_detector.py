@@ -244,3 +244,34 @@ def test_prev_depth_on_previous_frame():
     torch.testing.assert_close(preds["prev_depth"], preds["depth"].detach(), rtol=1e-4, atol=1e-4)
     model.eval()
     assert "prev_depth" not in model(batch)
+
+
+def test_scaled_camera_vector_is_resolution_free_and_has_no_batch_statistics():
+    from udga.models.depthnet import DepthNet, camera_vector
+
+    K = torch.tensor([[1266.4, 0.0, 816.3], [0.0, 1266.4, 491.5], [0.0, 0.0, 1.0]])
+    half = torch.diag(torch.tensor([0.5, 0.5, 1.0]))
+    cam2ego = torch.eye(4)
+    cam2ego[:3, 3] = torch.tensor([1.7, 0.0, 1.5])
+    bev = torch.eye(4)[None]
+
+    def vec(K_stored, resize, size):  # one camera stored with K_stored, resized by `resize` to the input
+        ida = torch.diag(torch.tensor([resize, resize, 1.0]))
+        return camera_vector(K_stored[None, None], ida[None, None], bev, cam2ego[None, None], size)[0, 0]
+
+    # the same camera stored at 1600x900 or 800x450, both resized to a 64x160 input: same scaled intrinsics
+    a, b = vec(K, 0.1, (64, 160)), vec(half @ K, 0.2, (64, 160))
+    torch.testing.assert_close(a[:4], b[:4])
+    torch.testing.assert_close(a[:4], torch.tensor([1266.4 * 0.1 / 160, 1266.4 * 0.1 / 64, 816.3 * 0.1 / 160, 491.5 * 0.1 / 64]))
+    assert vec(K, 0.1, None)[2] == pytest.approx(816.3)  # BEVDepth's vector: stored pixels
+    net = DepthNet(16, 8, 4, 6, 1, 4, (1, 2, 3), 0.0, camera_norm="scaled")
+    assert not any("cam_bn" in name for name, _ in net.named_buffers())
+    with pytest.raises(ValueError, match="camera_norm must be one of"):
+        DepthNet(16, 8, 4, 6, camera_norm="layernorm")
+    cfg = tiny_config(depthnet=DepthNetConfig(mid_channels=16, num_res_blocks=1, aspp_channels=8,
+                                              aspp_dilations=(1, 2, 3), aspp_dropout=0.0, camera_norm="scaled"))
+    model = build_detector(cfg)
+    assert model.depthnet.camera_norm == "scaled"
+    batch = tiny_batch(cfg)
+    losses = model.loss(model(batch), batch)
+    assert all(torch.isfinite(v) for v in losses.values())

@@ -35,7 +35,7 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
     D = num_depth_bins(cfg.depth_bins)
     dn = cfg.depthnet
     depthnet = DepthNet(encoder.out_channels, dn.mid_channels, cfg.context_channels, D, dn.num_res_blocks,
-                        dn.aspp_channels, dn.aspp_dilations, dn.aspp_dropout)
+                        dn.aspp_channels, dn.aspp_dilations, dn.aspp_dropout, dn.camera_norm)
     lift = LiftSplat((H // bb.out_stride, W // bb.out_stride), bb.out_stride, cfg.depth_bins, cfg.bev_range,
                      cfg.bev_resolution, cfg.z_range)
     be = cfg.bev_encoder

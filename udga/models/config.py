@@ -27,6 +27,7 @@ class DepthNetConfig:
     aspp_channels: int = 256  # channels of each ASPP branch
     aspp_dilations: tuple[int, int, int] = (6, 12, 18)  # dilations of the three 3x3 ASPP branches
     aspp_dropout: float = 0.5  # dropout after the ASPP projection
+    camera_norm: Literal["batchnorm", "scaled"] = "batchnorm"  # camera vector: batchnorm (BEVDepth; its statistics pin the source rig) or scaled (unit-free input intrinsics, no statistics; docs/results.md)
 
 
 @dataclass

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Sequence
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -10,12 +10,15 @@ from torch import nn
 
 from udga.models.blocks import conv_bn_relu, residual_stage
 
-__all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM"]
+__all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM", "CAMERA_NORMS"]
+
+CAMERA_NORMS = ("batchnorm", "scaled")
 
 CAMERA_VECTOR_DIM = 27  # fx, fy, cx, cy (4) + img_aug rows 0-1 (6) + bev_aug (5) + cam2ego[:3] (12)
 
 
-def camera_vector(intrinsics: torch.Tensor, img_aug: torch.Tensor, bev_aug: torch.Tensor, cam2ego: torch.Tensor) -> torch.Tensor:
+def camera_vector(intrinsics: torch.Tensor, img_aug: torch.Tensor, bev_aug: torch.Tensor, cam2ego: torch.Tensor,
+                  input_size: Optional[tuple[int, int]] = None) -> torch.Tensor:
     """The per-camera vector the DepthNet conditions on.
 
     Args:
@@ -23,11 +26,19 @@ def camera_vector(intrinsics: torch.Tensor, img_aug: torch.Tensor, bev_aug: torc
         img_aug: [B, N, 3, 3] stored pixel -> input pixel.
         bev_aug: [B, 4, 4] ego -> augmented ego.
         cam2ego: [B, N, 4, 4] camera -> ego (before BEV augmentation).
+        input_size: None: BEVDepth's vector (fx, fy, cx, cy of the stored image, in pixels).
+            (H, W): the intrinsics of the network input, ``img_aug @ K``, divided by its size
+            (fx / W, fy / H, cx / W, cy / H): unit-free, the same for a rig stored at any resolution.
     Returns:
         [B, N, 27].
     """
     B, N = intrinsics.shape[:2]
-    k = torch.stack([intrinsics[..., 0, 0], intrinsics[..., 1, 1], intrinsics[..., 0, 2], intrinsics[..., 1, 2]], -1)  # [B, N, 4]
+    if input_size is not None:
+        K = img_aug @ intrinsics  # [B, N, 3, 3] input-pixel intrinsics
+        H, W = input_size
+        k = torch.stack([K[..., 0, 0] / W, K[..., 1, 1] / H, K[..., 0, 2] / W, K[..., 1, 2] / H], -1)  # [B, N, 4]
+    else:
+        k = torch.stack([intrinsics[..., 0, 0], intrinsics[..., 1, 1], intrinsics[..., 0, 2], intrinsics[..., 1, 2]], -1)  # [B, N, 4]
     ida = img_aug[..., :2, :].reshape(B, N, 6)  # [B, N, 6] rotation/scale and translation rows
     bda = torch.stack([bev_aug[:, 0, 0], bev_aug[:, 0, 1], bev_aug[:, 1, 0], bev_aug[:, 1, 1], bev_aug[:, 2, 2]], -1)
     bda = bda[:, None].expand(B, N, 5)  # [B, N, 5]
@@ -85,14 +96,22 @@ class DepthNet(nn.Module):
         context_channels: C.
         depth_channels: D.
         num_res_blocks, aspp_channels, aspp_dilations, aspp_dropout: the depth branch.
+        camera_norm: ``batchnorm`` (BEVDepth: BatchNorm1d over the pixel/metre camera vector) or
+            ``scaled`` (the vector of :func:`camera_vector` with ``input_size``, unnormalised).
     """
 
     def __init__(self, in_channels: int, mid_channels: int, context_channels: int, depth_channels: int,
                  num_res_blocks: int = 3, aspp_channels: int = 256, aspp_dilations: Sequence[int] = (6, 12, 18),
-                 aspp_dropout: float = 0.5) -> None:
+                 aspp_dropout: float = 0.5, camera_norm: str = "batchnorm") -> None:
         super().__init__()
+        if camera_norm not in CAMERA_NORMS:
+            raise ValueError(f"model.depthnet.camera_norm must be one of {CAMERA_NORMS}, got {camera_norm!r}")
+        self.camera_norm = camera_norm
         self.reduce = conv_bn_relu(in_channels, mid_channels)
-        self.cam_bn = nn.BatchNorm1d(CAMERA_VECTOR_DIM)
+        # batchnorm (BEVDepth): running statistics of the source rig(s); a camera parameter that is
+        # constant there (every cx of one rig) gets a near-zero variance, so another rig's value is
+        # thousands of standard deviations out. scaled: unit-free input intrinsics, no statistics.
+        self.cam_bn = nn.BatchNorm1d(CAMERA_VECTOR_DIM) if camera_norm == "batchnorm" else nn.Identity()
         self.context_mlp = _Mlp(CAMERA_VECTOR_DIM, mid_channels, mid_channels)
         self.context_se = _SEGate(mid_channels)
         self.context_out = nn.Conv2d(mid_channels, context_channels, 1)

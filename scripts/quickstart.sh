@@ -90,8 +90,7 @@ shipped_run() {  # shipped_run <name> <config>: verify the released checkpoint, 
   say "3/5 evaluating the shipped $name checkpoint $ckpt (sha256 ${sha:0:12}...; --from-scratch trains it instead)"
   rm -f "$dir/released.sha256"
   "$PY" tools/make_results.py unpack "$ckpt" --run "$dir" > /dev/null
-  timed "$dir" "$PY" tools/eval.py --config "$cfg" --checkpoint "$ckpt" --out-dir "$dir" "${ROOTS[@]}" "${EXTRA[@]}" \
-    > "$dir/eval.log" 2>&1 || { cat "$dir/eval.log" >&2; exit 1; }
+  timed "$dir" "$PY" tools/eval.py --config "$cfg" --checkpoint "$ckpt" --out-dir "$dir" "${ROOTS[@]}" "${EXTRA[@]}"
   echo "$sha" > "$dir/released.sha256"
 }
 for name in dt oracle dg; do
@@ -116,8 +115,7 @@ if [ -f "$NOAD/metrics_source.json" ]; then
 else
   say "5/5 evaluating the UDGA model with its adapters removed (the frozen DG base) on the source"
   "$PY" tools/eval.py --config "${CFG}_udga.yaml" --checkpoint "$UDGA/adapter.pt" --base "$BASE" \
-    --no-adapters --domains source --out-dir "$NOAD" "${ROOTS[@]}" "${EXTRA[@]}" > "$NOAD.log" 2>&1 \
-    || { cat "$NOAD.log" >&2; exit 1; }
+    --no-adapters --domains source --out-dir "$NOAD" "${ROOTS[@]}" "${EXTRA[@]}"
 fi
 
 TABLE=$WORK/table_$TASK.json

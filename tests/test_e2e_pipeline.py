@@ -32,9 +32,16 @@ def _ship(tmp_path: Path, name: str) -> None:
                    cwd=ROOT, check=True, capture_output=True, text=True, timeout=120)
 
 
+@pytest.fixture(scope="module")
+def scratch(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """One from-scratch quickstart at the tiny preset (no shipped checkpoints in RELEASES)."""
+    tmp_path = tmp_path_factory.mktemp("quickstart")
+    return tmp_path, _run(tmp_path)
+
+
 @pytest.mark.slow
-def test_quickstart_tiny_prints_every_row(tmp_path: Path) -> None:
-    proc = _run(tmp_path)  # no shipped checkpoints in RELEASES: it says so and trains from scratch
+def test_quickstart_tiny_prints_every_row(scratch) -> None:
+    tmp_path, proc = scratch  # no shipped checkpoints in RELEASES: it says so and trains from scratch
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout
     table = json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())
@@ -58,6 +65,12 @@ def test_quickstart_tiny_prints_every_row(tmp_path: Path) -> None:
     assert rerun.stdout.count("reusing") >= 6  # 2 worlds, 3 trainings, the adaptation (and its evaluation)
     assert "training dt" not in rerun.stdout
 
+
+@pytest.mark.slow
+def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> None:
+    tmp_path, proc = scratch
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    by_row = {r["row"]: r for r in json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())["rows"]}
     for name in ("dt", "oracle", "dg"):
         _ship(tmp_path, name)
     shipped = _run(tmp_path, work="work_shipped")

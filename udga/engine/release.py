@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from udga.engine.workdir import sha256_file
+from udga.engine.workdir import read_status, sha256_file
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -63,8 +63,7 @@ def export_release(run_dir: str | os.PathLike, out_dir: str | os.PathLike, name:
         CheckpointError: the run is not finished or holds adapters only.
     """
     run_dir, out_dir = Path(run_dir), Path(out_dir)
-    status_path = run_dir / "status.json"
-    status = json.loads(status_path.read_text(encoding="utf-8")) if status_path.is_file() else {}
+    status = read_status(run_dir) or {}
     if not status.get("finished"):
         raise CheckpointError(f"{run_dir} holds no finished run (status.json); only finished runs are released")
     ckpt = load_checkpoint(run_dir / "latest.pt")

@@ -49,24 +49,27 @@ for rig in lyft nusc nusc_height nusc_pitch nusc_all; do
   [ -f "$DATA/$rig/v1.0-trainval/sample.json" ] || "$PY" tools/make_synthetic.py --out "$DATA" --preset "$PRESET" --rigs "$rig" --workers 2
 done
 
-# adapt_row <task> <work> <method config> <split> <row name>: one few-label adaptation of the DG base, as a table row
+# adapt_row <task> <work> <method config> <split> <row name> [overrides]: one few-label adaptation of
+# the DG base, as a table row. ROW_BASE (dg), ROW_TAG ("") and ROW_FILE ($OUT/main_<task>.json) pick
+# another base run, a suffix for the run's folder and another results file.
 adapt_row() {
   local task=$1 W=$2 m=$3 split=$4 row=$5 src tgt
   shift 5  # the rest: overrides of this row
   read -r src tgt <<< "$(rigs_of "$task")"
-  local roots=("data.source.root=$DATA/$src" "data.target.root=$DATA/$tgt") dir="$W/${m}_$split" cfg="configs/synthetic/${task}_$m.yaml"
+  local roots=("data.source.root=$DATA/$src" "data.target.root=$DATA/$tgt") cfg="configs/synthetic/${task}_$m.yaml"
+  local base="$W/${ROW_BASE:-dg}/latest.pt" name="$m${ROW_TAG:-}" dir="$W/$m${ROW_TAG:-}_$split"
   if finished "$dir"; then say "reusing $dir"; else
-    say "$task: $row (python tools/adapt.py --config $cfg --split $split)"
-    timed "$dir" "$PY" tools/adapt.py --config "$cfg" --split "$split" --base "$W/dg/latest.pt" "train.work_dir=$W/$m" \
+    say "$task: $row (python tools/adapt.py --config $cfg --split $split --base $base)"
+    timed "$dir" "$PY" tools/adapt.py --config "$cfg" --split "$split" --base "$base" "train.work_dir=$W/$name" \
       "${roots[@]}" "${EXTRA[@]}" "$@" --auto-resume
   fi
   local noad=()
   if [ -f "$dir/adapter.pt" ]; then
     [ -f "$dir/eval_val_no_adapters/metrics_source.json" ] || "$PY" tools/eval.py --config "$cfg" --checkpoint "$dir/adapter.pt" \
-      --base "$W/dg/latest.pt" --no-adapters --domains source --out-dir "$dir/eval_val_no_adapters" "${roots[@]}" "${EXTRA[@]}" > /dev/null
+      --base "$base" --no-adapters --domains source --out-dir "$dir/eval_val_no_adapters" "${roots[@]}" "${EXTRA[@]}" "$@" > /dev/null
     noad=(--no-adapters "$dir/eval_val_no_adapters")
   fi
-  "$PY" tools/make_results.py add "$OUT/main_$task.json" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${noad[@]}"
+  "$PY" tools/make_results.py add "${ROW_FILE:-$OUT/main_$task.json}" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${noad[@]}"
 }
 
 main_task() {  # main_task <task>
@@ -157,19 +160,10 @@ camnorm() {  # DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled 
         "train.seed=$FIRST" "$cam" "${EXTRA[@]}" --auto-resume
     fi
   done
-  local ud=$W/udga_scaled_5pct cfg=configs/synthetic/lyft2nusc_udga.yaml
-  if ! finished "$ud"; then
-    say "camnorm: UDGA 5 % on the scaled DG"
-    timed "$ud" "$PY" tools/adapt.py --config "$cfg" --split 5pct --base "$W/dg_scaled/latest.pt" "train.work_dir=$W/udga_scaled" \
-      "${roots[@]}" "train.seed=$FIRST" "$cam" "${EXTRA[@]}" --auto-resume
-  fi
-  [ -f "$ud/eval_val_no_adapters/metrics_source.json" ] || "$PY" tools/eval.py --config "$cfg" --checkpoint "$ud/adapter.pt" \
-    --base "$W/dg_scaled/latest.pt" --no-adapters --domains source --out-dir "$ud/eval_val_no_adapters" "${roots[@]}" "$cam" \
-    "${EXTRA[@]}" > /dev/null
   "$PY" tools/make_results.py add "$file" --row "Direct Transfer" --run "$W/dt_scaled" --wall "$(wall "$W/dt_scaled")" "${meta[@]}"
   "$PY" tools/make_results.py add "$file" --row "Oracle" --run "$W/oracle" --wall "$(wall "$W/oracle")"
   "$PY" tools/make_results.py add "$file" --row "DG" --run "$W/dg_scaled" --wall "$(wall "$W/dg_scaled")"
-  "$PY" tools/make_results.py add "$file" --row "UDGA 5%" --run "$ud" --wall "$(wall "$ud")" --no-adapters "$ud/eval_val_no_adapters"
+  ROW_BASE=dg_scaled ROW_TAG=_scaled ROW_FILE=$file adapt_row lyft2nusc "$W" udga 5pct "UDGA 5%" "train.seed=$FIRST" "$cam"
 }
 
 render() {

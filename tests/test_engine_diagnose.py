@@ -8,8 +8,8 @@ import torch
 
 from udga.config import load_config
 from udga.data.synthetic import generate
-from udga.engine.diagnose import CAMERA_VECTOR_NAMES, bn_zscores, camera_zscores
-from udga.models.depthnet import CAMERA_VECTOR_DIM
+from udga.engine.diagnose import bn_zscores, camera_zscores
+from udga.models.depthnet import CAMERA_VECTOR_DIM, CAMERA_VECTOR_NAMES
 
 
 def test_bn_zscores_by_hand() -> None:

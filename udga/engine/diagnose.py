@@ -13,10 +13,7 @@ from typing import Any, Mapping, Sequence
 
 import torch
 
-__all__ = ["CAMERA_VECTOR_NAMES", "bn_zscores", "camera_zscores"]
-
-CAMERA_VECTOR_NAMES = (["fx", "fy", "cx", "cy"] + [f"ida{i}" for i in range(6)] + [f"bda{i}" for i in range(5)]
-                       + [f"ext{r}{c}" for r in range(3) for c in range(4)])
+__all__ = ["bn_zscores", "camera_zscores"]
 
 
 def bn_zscores(vectors: torch.Tensor, running_mean: torch.Tensor, running_var: torch.Tensor,
@@ -39,7 +36,7 @@ def camera_zscores(cfg: Any, state: Mapping[str, torch.Tensor], domains: Sequenc
         ValueError: the state has no camera BatchNorm (``model.depthnet.camera_norm: scaled``).
     """
     from udga.data import build_dataset, collate
-    from udga.models.depthnet import camera_vector
+    from udga.models.depthnet import CAMERA_VECTOR_NAMES, camera_vector
 
     key = next((k[: -len("running_mean")] for k in state if k.endswith("cam_bn.running_mean")), None)
     if key is None:

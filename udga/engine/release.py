@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from udga.engine.runlog import write_json
 from udga.engine.workdir import read_status, sha256_file
 from udga.utils import get_logger
 
@@ -41,12 +42,6 @@ def read_manifest(folder: str | os.PathLike) -> dict[str, Any]:
     if not isinstance(data, dict) or not isinstance(data.get("files"), dict):
         raise ValueError(f"{path} is not a release manifest (expected {{'files': {{...}}}})")
     return data
-
-
-def _write_json_atomic(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
 
 
 def export_release(run_dir: str | os.PathLike, out_dir: str | os.PathLike, name: str, command: str) -> dict[str, Any]:
@@ -81,7 +76,7 @@ def export_release(run_dir: str | os.PathLike, out_dir: str | os.PathLike, name:
              "seed": ((ckpt.get("config") or {}).get("train") or {}).get("seed")}
     manifest = read_manifest(out_dir)
     manifest["files"][name] = entry
-    _write_json_atomic(out_dir / MANIFEST, manifest)
+    write_json(manifest, out_dir / MANIFEST)
     logger.info("released %s (%.1f MB, sha256 %s) from %s", path, entry["bytes"] / 1e6, entry["sha256"][:12], run_dir)
     return entry
 
@@ -120,7 +115,7 @@ def unpack_release(path: str | os.PathLike, run_dir: str | os.PathLike) -> Path:
     run_dir.mkdir(parents=True, exist_ok=True)
     env = dict(ckpt.get("env") or {})
     env["released_from"] = {"file": str(path), "sha256": entry["sha256"], "run": entry.get("run")}
-    _write_json_atomic(run_dir / "env.json", env)
+    write_json(env, run_dir / "env.json")
     if ckpt.get("config"):
         write_resolved_config(config_from_dict(ckpt["config"], origin=str(path)), run_dir)
     return run_dir

@@ -10,11 +10,14 @@ from torch import nn
 
 from udga.models.blocks import conv_bn_relu, residual_stage
 
-__all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM", "CAMERA_NORMS"]
+__all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM", "CAMERA_VECTOR_NAMES", "CAMERA_NORMS"]
 
 CAMERA_NORMS = ("batchnorm", "scaled")
 
 CAMERA_VECTOR_DIM = 27  # fx, fy, cx, cy (4) + img_aug rows 0-1 (6) + bev_aug (5) + cam2ego[:3] (12)
+# the entries of camera_vector, in order: intrinsics, image augmentation rows, BEV augmentation, extrinsic rows
+CAMERA_VECTOR_NAMES = (["fx", "fy", "cx", "cy"] + [f"ida{i}" for i in range(6)] + [f"bda{i}" for i in range(5)]
+                       + [f"ext{r}{c}" for r in range(3) for c in range(4)])
 
 
 def camera_vector(intrinsics: torch.Tensor, img_aug: torch.Tensor, bev_aug: torch.Tensor, cam2ego: torch.Tensor,

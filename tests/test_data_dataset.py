@@ -239,3 +239,26 @@ def test_build_dataset_from_config(root):
     with pytest.raises(ValueError, match="data.target is not set"):
         build_dataset(cfg, "target", "train", train=True)
     assert collate([ev[0], ev[1]])["imgs"].shape == (2, 2, 3, 32, 48)
+
+
+def _handedness(sample) -> np.ndarray:
+    """Per camera: sign of det(bev_aug) x det(img_aug): +1 when the network-input image is a real
+    (proper) view of the augmented world, -1 when it shows it mirrored."""
+    bev = np.linalg.det(sample["bev_aug"][:3, :3].numpy())
+    return np.sign(bev * np.linalg.det(sample["img_aug"][:, :2, :2].numpy()))
+
+
+def test_mirror_consistent_flips_keep_every_view_proper(root):
+    """With flip_mode mirror_consistent every camera flips exactly when bev_aug mirrors, so no
+    training image shows a car mirrored against its (augmented) heading label; the independent
+    BEVDepth coins do so for about half of the views."""
+    frames = read_frames("nuscenes", root, "v1.0-trainval", None)
+    torch.manual_seed(0)
+    ds = make_ds(frames, augment=STRONG, train=True)
+    signs = np.concatenate([_handedness(ds[i % len(ds)]) for i in range(24)])
+    assert (signs > 0).all()
+    flips = [np.linalg.det(ds[i % len(ds)]["img_aug"][0, :2, :2].numpy()) < 0 for i in range(24)]
+    assert 0 < sum(flips) < 24  # flips still happen, as often as the BEV mirrors do
+    ind = make_ds(frames, augment=dataclasses.replace(STRONG, flip_mode="independent"), train=True)
+    signs = np.concatenate([_handedness(ind[i % len(ind)]) for i in range(24)])
+    assert 0.25 < (signs < 0).mean() < 0.75

@@ -1,5 +1,5 @@
 """docs/results.md is what tools/make_results.py renders from results/synthetic/*.json, and the
-table arithmetic (seed mean ± half-range, Closed Gap) is the hand-computed one."""
+table arithmetic (seed mean ± std, Closed Gap and its paired interval) is the hand-computed one."""
 
 from __future__ import annotations
 
@@ -10,7 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from udga.engine.report import add_record, aggregate, closed_gaps, format_text_table, read_metrics
+import numpy as np
+
+from udga.engine.report import add_record, aggregate, closed_gap_intervals, closed_gaps, format_text_table, read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -35,11 +37,11 @@ def test_aggregate_and_closed_gap_by_hand(tmp_path: Path) -> None:
         data = add_record(path, rec, {"kind": "main", "task": "x"})
     assert len(data["rows"]) == 4  # the second UDGA seed-0 record replaced the first
     groups = {g["row"]: g for g in aggregate(data["rows"])}
-    assert groups["Direct Transfer"]["target"]["nds_star"] == pytest.approx((0.15, 0.05))
+    assert groups["Direct Transfer"]["target"]["nds_star"] == pytest.approx((0.15, 0.05 * 2 ** 0.5))  # mean, std (ddof 1)
     gaps = closed_gaps(list(groups.values()))
     assert gaps["UDGA 5%"] == pytest.approx((0.45 - 0.15) / (0.55 - 0.15) * 100)
     text = format_text_table(data)
-    assert "+75.0%" in text and "0.150 ± 0.050" in text
+    assert "+75.0%" in text and "0.150 ± 0.071" in text
 
 
 def test_read_metrics_rejects_non_finite(tmp_path: Path) -> None:
@@ -49,3 +51,29 @@ def test_read_metrics_rejects_non_finite(tmp_path: Path) -> None:
         read_metrics(tmp_path, "target")
     with pytest.raises(FileNotFoundError, match="metrics_source.json"):
         read_metrics(tmp_path, "source")
+
+
+def _boot(values: list[float], fp: str = "f") -> dict:
+    return {"draws": {"nds_star": values}, "fingerprint": fp}
+
+
+def test_seed_mean_and_paired_closed_gap_intervals_by_hand(tmp_path: Path) -> None:
+    """Two DT seeds, one Oracle and one UDGA run with four bootstrap draws each (same split)."""
+    recs = [_rec("Direct Transfer", 0, 0.5, 0.10), _rec("Direct Transfer", 1, 0.5, 0.20), _rec("Oracle", 0, 0.2, 0.55),
+            _rec("UDGA 5%", 0, 0.5, 0.45)]
+    draws = {("Direct Transfer", 0): [0.10, 0.12, 0.08, 0.10], ("Direct Transfer", 1): [0.20, 0.18, 0.22, 0.20],
+             ("Oracle", 0): [0.55, 0.50, 0.60, 0.55], ("UDGA 5%", 0): [0.45, 0.40, 0.50, 0.30]}
+    for r in recs:
+        r["target"].update(_boot(draws[(r["row"], r["seed"])]))
+    groups = aggregate(recs)
+    by = {g["row"]: g for g in groups}
+    dt_mean = [0.15, 0.15, 0.15, 0.15]  # per draw, the mean of the two DT seeds
+    assert by["Direct Transfer"]["target"]["draws"]["nds_star"] == pytest.approx(dt_mean)
+    gaps = [(m - d) / (o - d) * 100 for m, d, o in zip(draws[("UDGA 5%", 0)], dt_mean, draws[("Oracle", 0)])]
+    lo, hi = closed_gap_intervals(groups)["UDGA 5%"]
+    assert lo == pytest.approx(np.quantile(gaps, 0.025)) and hi == pytest.approx(np.quantile(gaps, 0.975))
+    text = format_text_table({"kind": "main", "rows": recs})
+    ci = by["UDGA 5%"]["target"]["ci"]["nds_star"]
+    assert f"0.450 [{ci[0]:.3f}, {ci[1]:.3f}]" in text
+    recs[1]["target"]["fingerprint"] = "other split"  # seeds scored on different splits: no seed-mean interval
+    assert "nds_star" not in {g["row"]: g for g in aggregate(recs)}["Direct Transfer"]["target"]["ci"]

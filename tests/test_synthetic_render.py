@@ -179,3 +179,17 @@ def test_world_is_seeded_and_cars_differ():
     speeds = np.hypot(*a.velocity[cars].T)
     assert (speeds == 0).any() and (speeds > 0).any()  # parked and moving
     assert 5 <= a.ego_speed <= 12
+
+
+def test_a_cars_heading_shows_in_its_pixels_at_the_quickstart_input():
+    """Turning every car by pi must change a good share of its pixels at the cpu_tiny input width
+    (160 px) at 15-30 m, or the sign of the heading cannot be learned (the previous symmetric-box
+    cars changed a median of 10 % of them there; these change about 35 %)."""
+    from udga.data.synthetic.heading_cue import flip_pixel_change
+
+    rig = load_rig("nusc").scaled(352, 198)
+    rows = [r for i in range(3) for r in flip_pixel_change(sample_world(0, i, 8), rig, 3, 160)]
+    mid = [r for r in rows if 15 <= r["distance"] < 30 and r["pixels"] >= 3]
+    assert len(mid) >= 10
+    frac = np.median([r["changed"] / r["pixels"] for r in mid])
+    assert frac >= 0.25, frac

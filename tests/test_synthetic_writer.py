@@ -200,3 +200,18 @@ def test_benchmark_reports_rates():
     assert r["frames"] == 2 and r["cameras"] == 6 and r["wall_s"] > 0
     assert r["frames_per_s"] > 0 and r["steady_frames_per_s"] >= r["frames_per_s"]
     assert r["camera_images_per_s"] == pytest.approx(6 * r["frames_per_s"])
+
+
+def test_val_scenes_are_the_last_scenes_and_leave_train_unchanged(tmp_path):
+    a = generate(tmp_path / "q", ["nusc"], 4, 1, 9, 96, 54)
+    b = generate(tmp_path / "h", ["nusc"], 4, 1, 9, 96, 54, val_scenes=2)
+    split_a = json.loads((Path(a["roots"]["nusc"]) / VERSION / "splits.json").read_text())
+    split_b = json.loads((Path(b["roots"]["nusc"]) / VERSION / "splits.json").read_text())
+    assert len(split_a["val"]) == 1 and len(split_b["val"]) == 2  # default: a quarter
+    assert split_b["train"] == split_a["train"][:2] and split_b["val"][-1] == split_a["val"][-1]
+    with pytest.raises(ValueError, match="val_scenes"):
+        generate(tmp_path / "x", ["nusc"], 2, 1, 9, 96, 54, val_scenes=2)
+    from udga.data.synthetic import get_preset
+
+    demo = get_preset("demo")
+    assert demo.val_scenes * demo.frames >= 144 and (demo.scenes - demo.val_scenes) * demo.frames == 144

@@ -63,8 +63,13 @@ def test_train_writes_every_artefact(base_run):
                  "metrics_target.json", "latest.pt", "status.json"):
         assert (base_run / name).is_file(), name
     assert sorted(p.name for p in base_run.glob("iter_*.pt")) == ["iter_0000008.pt", "iter_0000010.pt"]
-    rows = [json.loads(line) for line in (base_run / "log.jsonl").read_text().splitlines()]
+    all_rows = [json.loads(line) for line in (base_run / "log.jsonl").read_text().splitlines()]
+    rows = [r for r in all_rows if "eval" not in r]
+    evals = [r for r in all_rows if "eval" in r]
     assert [r["step"] for r in rows] == list(range(1, 11))
+    assert evals and evals[-1]["step"] == 10  # the final evaluation, with the depth metrics per domain
+    for domain in ("source", "target"):
+        assert {"nds_star", "mAP", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy"} <= set(evals[-1]["eval"][domain])
     for row in rows:
         assert {"step", "epoch", "lr", "samples_per_s", "loss"} | LOSS_TERMS <= set(row), set(row)
     assert rows[-1]["epoch"] == 3  # 3 training frames per epoch at batch 1

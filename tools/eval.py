@@ -12,7 +12,8 @@ Model mode: predict with a checkpoint on each configured domain's split, then sc
         [--domains target] [--out-dir D] [--dt M.json --oracle M.json] [--base B.pt] [--no-adapters]
         [--ignore-base-mismatch]
 
-Both modes score through ``udga.evaluation.runner.score`` (same metrics file and table).
+Both modes score through ``udga.evaluation.runner.score`` with 95 % scene-bootstrap intervals
+``[lo, hi]`` (Closed Gap paired); model mode adds the depth metrics against LiDAR.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from udga.engine.cli import run_cli, split_overrides  # noqa: E402
 from udga.evaluation.config import EvalConfig  # noqa: E402
 from udga.evaluation.metrics import build_protocol, format_table  # noqa: E402
 from udga.evaluation.results_io import read_json  # noqa: E402
-from udga.evaluation.runner import load_ground_truth, score_results_file  # noqa: E402
+from udga.evaluation.runner import BootstrapSettings, load_ground_truth, score_results_file  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
 
@@ -46,6 +47,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-dist", type=float, help=f"d in metres (default {d.max_dist})")
     p.add_argument("--classes", nargs="+", help=f"classes to score, space or comma separated (default {d.classes})")
     p.add_argument("--no-filter-empty-gt", action="store_true", help="keep GT boxes with zero LiDAR points")
+    p.add_argument("--bootstrap-draws", type=int, help=f"scene-bootstrap resamples for the 95 %% intervals, 0 for none (default {d.bootstrap_draws})")
+    p.add_argument("--bootstrap-seed", type=int, help=f"seed of the resamples (default {d.bootstrap_seed}); equal seeds pair models")
     p.add_argument("--out", help="write the metrics JSON here")
     p.add_argument("--dt", help="Direct Transfer metrics JSON (for Closed Gap)")
     p.add_argument("--oracle", help="Oracle metrics JSON (for Closed Gap)")
@@ -72,18 +75,19 @@ def eval_config_from_args(args: argparse.Namespace, base: EvalConfig | None = No
     cfg.range = args.range or cfg.range
     cfg.max_dist = cfg.max_dist if args.max_dist is None else args.max_dist
     cfg.filter_empty_gt = cfg.filter_empty_gt and not args.no_filter_empty_gt
+    cfg.bootstrap_draws = cfg.bootstrap_draws if args.bootstrap_draws is None else args.bootstrap_draws
+    cfg.bootstrap_seed = cfg.bootstrap_seed if args.bootstrap_seed is None else args.bootstrap_seed
     return cfg
 
 
 def protocol_overrides(args: argparse.Namespace) -> list[str]:
-    """The protocol switches as ``eval.*`` config overrides (model mode)."""
+    """The protocol and bootstrap switches as ``eval.*`` config overrides (model mode)."""
     out = []
     if args.classes:
         out.append("eval.classes=[" + ",".join(c for item in args.classes for c in item.split(",") if c) + "]")
-    if args.range:
-        out.append(f"eval.range={args.range}")
-    if args.max_dist is not None:
-        out.append(f"eval.max_dist={args.max_dist}")
+    for flag in ("range", "max_dist", "bootstrap_draws", "bootstrap_seed"):
+        if getattr(args, flag) is not None:
+            out.append(f"eval.{flag}={getattr(args, flag)}")
     if args.no_filter_empty_gt:
         out.append("eval.filter_empty_gt=false")
     return out
@@ -113,13 +117,15 @@ def results_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"config overrides {args.overrides} need model mode (--config/--checkpoint)")
     if not Path(args.results).is_file():
         raise FileNotFoundError(f"results file not found: {args.results}")
-    protocol = build_protocol(eval_config_from_args(args))
+    eval_cfg = eval_config_from_args(args)
+    protocol = build_protocol(eval_cfg)
     class_map = read_json(args.class_map, "class map") if args.class_map else None
-    gt, poses = load_ground_truth(args.format, args.data_root, args.version, args.split, class_map=class_map)
+    gt, poses, scenes = load_ground_truth(args.format, args.data_root, args.version, args.split, class_map=class_map)
     log.info("%d frames of split %s loaded from %s", len(gt), args.split, args.data_root)
+    boot = BootstrapSettings.from_config(eval_cfg)
     metrics = score_results_file(args.results, gt, poses, protocol, allow_missing=args.allow_missing,
                                  dt=args.dt, oracle=args.oracle, out=args.out,
-                                 allow_protocol_mismatch=args.allow_protocol_mismatch)
+                                 allow_protocol_mismatch=args.allow_protocol_mismatch, scenes=scenes, bootstrap=boot)
     print(format_table(metrics))
     if args.out is None:
         print(json.dumps({k: metrics[k] for k in ("nds_star", "mAP", "mATE", "mASE", "mAOE")}))

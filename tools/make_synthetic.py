@@ -23,6 +23,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--rigs", default=None, help=f"comma-separated rig names or YAML paths (available: {', '.join(available_rigs())})")
     p.add_argument("--preset", default=None, help=f"named sizes ({', '.join(sorted(PRESETS))}); explicit flags override it")
     p.add_argument("--scenes", type=int, default=None, help="number of scenes")
+    p.add_argument("--val-scenes", type=int, default=None, help="scenes held out for val, the last ones (default: the preset's, or a quarter)")
     p.add_argument("--frames", type=int, default=None, help="key frames per scene (2 Hz)")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--width", type=int, default=None, help="image width, pixels (intrinsics scale with it; default 400 or the preset's)")
@@ -45,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = generate(
         args.out, [r.strip() for r in rigs if r.strip()], pick(args.scenes, preset.scenes), pick(args.frames, preset.frames),
         args.seed, pick(args.width, preset.width), pick(args.height, preset.height), save_depth=args.save_depth, workers=args.workers,
+        val_scenes=pick(args.val_scenes, preset.val_scenes),
     )
     for rig, root in summary["roots"].items():
         log.info("%s: %s (%d samples, %d annotations)", rig, root, summary["tables"][rig]["sample"], summary["tables"][rig]["sample_annotation"])

@@ -23,7 +23,7 @@ from udga.geometry import wrap_angle
 
 __all__ = [
     "ImageAugParams", "sample_image_aug", "image_aug_matrix", "warp_image",
-    "sample_bev_aug", "bev_aug_matrix", "transform_boxes",
+    "sample_bev_aug", "bev_aug_matrix", "transform_boxes", "mirror_parity",
 ]
 
 
@@ -124,6 +124,15 @@ def sample_bev_aug(rng: np.random.Generator, cfg: Optional[AugmentConfig]) -> np
         float(rng.uniform(*cfg.bev_rotation)), float(rng.uniform(*cfg.bev_scale)),
         bool(rng.random() < cfg.bev_flip_x), bool(rng.random() < cfg.bev_flip_y),
     )
+
+
+def mirror_parity(bev_aug: np.ndarray) -> bool:
+    """Whether ``bev_aug`` [4, 4] mirrors the ego frame (negative determinant of its planar part).
+
+    Flipping every image exactly then keeps the scene's handedness: a mirrored world seen through
+    mirrored images is a real (rotated) view, so a car's appearance agrees with its heading label.
+    """
+    return bool(np.linalg.det(np.asarray(bev_aug, dtype=np.float64)[:2, :2]) < 0)
 
 
 def transform_boxes(boxes: np.ndarray, M: np.ndarray) -> np.ndarray:

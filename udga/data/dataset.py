@@ -26,6 +26,7 @@ One sample (``DetectionDataset[i]``), ``N`` cameras, input ``H x W``, stride ``s
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
@@ -35,7 +36,8 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
-from udga.data.augment import ImageAugParams, image_aug_matrix, sample_bev_aug, sample_image_aug, transform_boxes, warp_image
+from udga.data.augment import (ImageAugParams, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
+                               warp_image)
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
 from udga.data.formats.io import load_image, load_lidar_points
@@ -229,8 +231,10 @@ class DetectionDataset(Dataset):
         for cam in fr.cameras:
             hw = (cam.height, cam.width) if cam.height and cam.width else load_image(cam.image_path).shape[:2]
             params.append((hw, sample_image_aug(rng, hw, self.input_size, aug_cfg)))
-        views = self._views(fr, params)
         bev_aug = sample_bev_aug(rng, aug_cfg)
+        if aug_cfg is not None and aug_cfg.flip and aug_cfg.flip_mode == "mirror_consistent":
+            params = [(hw, dataclasses.replace(p, flip=mirror_parity(bev_aug))) for hw, p in params]
+        views = self._views(fr, params)
         labelled = self.labelled is None or fr.frame_id in self.labelled
         boxes, labels = self._targets(fr, bev_aug, labelled)
         depth = np.zeros((len(fr.cameras), self.input_size[0] // self.stride, self.input_size[1] // self.stride), np.float32)

@@ -8,6 +8,7 @@ and the poses come from the same reader with the same options, so both live in o
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional, Sequence
 
@@ -19,12 +20,13 @@ from torch.utils.data import DataLoader, Dataset
 from udga.engine.distributed import DistContext, all_gather_objects
 from udga.engine.trainer import move_to_device
 from udga.evaluation import FrameBoxes, export_results
-from udga.evaluation.runner import score
+from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
+from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
-__all__ = ["predictions_to_frames", "predict_dataset", "evaluate_predictions", "EvalSet"]
+__all__ = ["predictions_to_frames", "predict_dataset", "evaluate_predictions", "EvalSet", "Predictions", "summary_line"]
 
 
 def _to_numpy(x: Any) -> np.ndarray:
@@ -58,54 +60,83 @@ class _Shard(torch.utils.data.Sampler):
         return len(self.indices)
 
 
+@dataclass
+class Predictions:
+    """What a model produced over one split: boxes per frame and, with depth metrics, per-frame depth sums."""
+
+    boxes: dict[str, FrameBoxes]
+    depth: dict[str, DepthSums]
+
+
+def _depth_sums(preds: Mapping[str, Any], batch: Mapping[str, Any], depth_range: tuple[float, float]) -> dict[str, DepthSums]:
+    """Per sample of the batch: expected depth and distribution against ``lidar_depth`` (udga.evaluation.depth)."""
+    expected, probs, lidar = (_to_numpy(x) for x in (preds["depth"], preds["depth_probs"], batch["lidar_depth"]))
+    return {batch["meta"][b]["frame_id"]: depth_frame_sums(expected[b], probs[b], lidar[b], depth_range)
+            for b in range(expected.shape[0])}
+
+
 @torch.no_grad()
 def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Callable], ctx: DistContext,
                     classes: Sequence[str], batch_size: int = 1, num_workers: int = 0, max_frames: Optional[int] = None,
-                    amp_dtype: Optional[torch.dtype] = None) -> dict[str, FrameBoxes]:
-    """Run ``model.predict`` over ``dataset`` (each rank its shard) and gather every rank's frames."""
+                    amp_dtype: Optional[torch.dtype] = None, depth_range: Optional[tuple[float, float]] = None) -> Predictions:
+    """Run the model over ``dataset`` (each rank its shard) and gather every rank's frames.
+
+    With ``depth_range`` (dmin, dmax of the depth bins) and a model whose predictions hold
+    ``depth`` and ``depth_probs``, the per-frame depth sums against the batch's LiDAR depth are kept too.
+    """
     length = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     subset = torch.utils.data.Subset(dataset, range(length))
     loader = DataLoader(subset, batch_size=batch_size, sampler=_Shard(length, ctx.rank, ctx.world_size),
                         collate_fn=collate_fn, num_workers=num_workers)
     was_training = model.training
     model.eval()
-    local: dict[str, FrameBoxes] = {}
+    boxes: dict[str, FrameBoxes] = {}
+    depth: dict[str, DepthSums] = {}
     for batch in loader:
         batch = move_to_device(batch, ctx.device)
         ctx_amp = torch.autocast("cuda", dtype=amp_dtype) if amp_dtype is not None else torch.autocast("cpu", enabled=False)
         with ctx_amp:
-            dets = model.predict(batch)
-        local.update(predictions_to_frames(dets, batch, classes))
+            preds = model(batch)
+            dets = model.predict(batch, preds)
+        boxes.update(predictions_to_frames(dets, batch, classes))
+        if depth_range is not None and "depth_probs" in preds and "lidar_depth" in batch:
+            depth.update(_depth_sums(preds, batch, depth_range))
     model.train(was_training)
-    merged: dict[str, FrameBoxes] = {}
-    for part in all_gather_objects(local):
-        merged.update(part)
+    merged = Predictions({}, {})
+    for part in all_gather_objects(Predictions(boxes, depth)):
+        merged.boxes.update(part.boxes)
+        merged.depth.update(part.depth)
     return merged
 
 
 class EvalSet:
-    """One evaluated split: its dataset (for the model), GT and poses (for the scorer)."""
+    """One evaluated split: its dataset (for the model), GT, poses and scene ids (for the scorer)."""
 
-    def __init__(self, name: str, dataset: Dataset, gt: Mapping[str, FrameBoxes], poses: Mapping[str, np.ndarray]) -> None:
-        self.name, self.dataset, self.gt, self.poses = name, dataset, gt, poses
+    def __init__(self, name: str, dataset: Dataset, gt: Mapping[str, FrameBoxes], poses: Mapping[str, np.ndarray],
+                 scenes: Mapping[str, str]) -> None:
+        self.name, self.dataset, self.gt, self.poses, self.scenes = name, dataset, gt, poses, scenes
 
 
-def evaluate_predictions(preds: Mapping[str, FrameBoxes], eval_set: EvalSet, protocol: Any, out_dir: str | os.PathLike,
+def evaluate_predictions(preds: Predictions, eval_set: EvalSet, protocol: Any, out_dir: str | os.PathLike,
                          tag: str, dt: Optional[str] = None, oracle: Optional[str] = None,
-                         extra: Optional[Mapping[str, Any]] = None, allow_protocol_mismatch: bool = False) -> dict[str, Any]:
+                         extra: Optional[Mapping[str, Any]] = None, allow_protocol_mismatch: bool = False,
+                         bootstrap: Optional[BootstrapSettings] = None, depth_bins: int = 0) -> dict[str, Any]:
     """Write ``<out_dir>/results_<tag>.json`` (nuScenes results, global frame) and score it.
 
     The GT is restricted to the predicted frames (``train.eval_max_frames`` evaluates a prefix).
-    Returns the metrics dict (also written to ``<out_dir>/metrics_<tag>.json``).
+    The depth metrics (over ``depth_bins`` bins) and the scene-bootstrap intervals are added when
+    ``preds`` holds depth sums and ``bootstrap`` draws. Returns the metrics dict (also written to
+    ``<out_dir>/metrics_<tag>.json``).
     """
     out_dir = Path(out_dir)
     results_path = out_dir / f"results_{tag}.json"
-    poses = {fid: eval_set.poses[fid] for fid in preds}
-    export_results(preds, poses, results_path)
-    gt = {fid: eval_set.gt[fid] for fid in preds}
+    poses = {fid: eval_set.poses[fid] for fid in preds.boxes}
+    export_results(preds.boxes, poses, results_path)
+    gt = {fid: eval_set.gt[fid] for fid in preds.boxes}
     info = {"results": str(results_path), "domain": eval_set.name, **(extra or {})}
-    return score(preds, gt, protocol, dt=dt, oracle=oracle, out=out_dir / f"metrics_{tag}.json", extra=info,
-                 allow_protocol_mismatch=allow_protocol_mismatch)
+    return score(preds.boxes, gt, protocol, dt=dt, oracle=oracle, out=out_dir / f"metrics_{tag}.json", extra=info,
+                 allow_protocol_mismatch=allow_protocol_mismatch, scenes=eval_set.scenes, depth=preds.depth,
+                 depth_bins=depth_bins, bootstrap=bootstrap)
 
 
 def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> list[EvalSet]:
@@ -115,7 +146,7 @@ def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> lis
     so model mode and a results-mode run over the same split score the same frames.
     """
     from udga.data import build_dataset
-    from udga.evaluation import frames_from_records
+    from udga.evaluation.boxes import frames_from_records, scenes_from_records
 
     sets = []
     for domain in domains:
@@ -125,11 +156,26 @@ def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> lis
             raise ValueError(f"evaluation on '{domain}' was requested but data.{domain} is not configured")
         dataset = build_dataset(cfg.data, domain, split, train=False)
         gt, poses = frames_from_records(dataset.frames, dict(cfg.data.class_map))
-        sets.append(EvalSet(domain, dataset, gt, poses))
+        sets.append(EvalSet(domain, dataset, gt, poses, scenes_from_records(dataset.frames)))
     return sets
 
 
-SUMMARY_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "closed_gap", "num_frames")
+SUMMARY_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "mAOE_pi", "closed_gap", "num_frames", *DEPTH_KEYS)
+
+
+def _eval_options(cfg: Any) -> dict[str, Any]:
+    """The scorer's options from the config: bootstrap settings and the depth-bin range and count."""
+    dmin, dmax, step = cfg.model.depth_bins
+    use_depth = bool(cfg.eval.depth_metrics)
+    return {"bootstrap": BootstrapSettings.from_config(cfg.eval), "depth_range": (dmin, dmax) if use_depth else None,
+            "depth_bins": int(round((dmax - dmin) / step))}
+
+
+def summary_line(m: Mapping[str, Any]) -> str:
+    """One log line of a metrics dict: the summary keys, with the NDS* interval when there is one."""
+    parts = [f"{k} {m[k]:.4f}" for k in SUMMARY_KEYS if k in m and k != "num_frames"]
+    ci = m.get("bootstrap", {}).get("intervals", {}).get("nds_star")
+    return " ".join(parts) + (f" nds_star_ci [{ci[0]:.4f}, {ci[1]:.4f}]" if ci else "")
 
 
 def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[EvalSet],
@@ -143,19 +189,19 @@ def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[
     from udga.evaluation import build_protocol, write_json
 
     protocol = build_protocol(cfg.eval)
+    opts = _eval_options(cfg)
 
     def evaluate_fn(model: nn.Module, step: int) -> dict:
         summary = {}
         for es in sets:
             preds = predict_dataset(model, es.dataset, collate, ctx, cfg.data.classes, cfg.data.batch_size,
-                                    cfg.data.num_workers, max_frames)
+                                    cfg.data.num_workers, max_frames, depth_range=opts["depth_range"])
             if ctx.is_main:
                 m = evaluate_predictions(preds, es, protocol, Path(work_dir) / "eval", f"{es.name}_{step:07d}",
-                                         extra={"step": step})
+                                         extra={"step": step}, bootstrap=opts["bootstrap"], depth_bins=opts["depth_bins"])
                 write_json(m, Path(work_dir) / f"metrics_{es.name}.json")
                 summary[es.name] = {k: m[k] for k in SUMMARY_KEYS if k in m}
-                logger.info("eval step %d %s: %s", step, es.name,
-                            " ".join(f"{k} {v:.4f}" for k, v in summary[es.name].items() if k != "num_frames"))
+                logger.info("eval step %d %s: %s", step, es.name, summary_line(m))
         return all_gather_objects(summary)[0]
     return evaluate_fn
 
@@ -223,18 +269,17 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
         model.to(ctx.device)
         domains = list(domains or [d for d in ("source", "target") if getattr(cfg.data, d) is not None])
         out = Path(out_dir) if out_dir else Path(checkpoint).parent / f"eval_{split}{'_no_adapters' if no_adapters else ''}"
-        protocol, results = build_protocol(cfg.eval), {}
+        protocol, results, opts = build_protocol(cfg.eval), {}, _eval_options(cfg)
         for es in build_eval_sets(cfg, domains, split):
             preds = predict_dataset(model, es.dataset, collate, ctx, cfg.data.classes, cfg.data.batch_size,
-                                    cfg.data.num_workers)
+                                    cfg.data.num_workers, depth_range=opts["depth_range"])
             if ctx.is_main:
                 refs = (dt, oracle) if es.name == "target" else (None, None)
                 results[es.name] = evaluate_predictions(preds, es, protocol, out, es.name, *refs, extra=info,
-                                                        allow_protocol_mismatch=allow_protocol_mismatch)
-                m = results[es.name]
-                logger.info("%s %s (%d frames): NDS* %.4f mAP %.4f mATE %.4f mASE %.4f mAOE %.4f%s", es.name, split,
-                            m["num_frames"], m["nds_star"], m["mAP"], m["mATE"], m["mASE"], m["mAOE"],
-                            f" Closed Gap {m['closed_gap']:.1f}%" if "closed_gap" in m else "")
+                                                        allow_protocol_mismatch=allow_protocol_mismatch,
+                                                        bootstrap=opts["bootstrap"], depth_bins=opts["depth_bins"])
+                logger.info("%s %s (%d frames): %s", es.name, split, results[es.name]["num_frames"],
+                            summary_line(results[es.name]))
         if ctx.is_main:
             write_json({"split": split, **info, **{d: {k: m[k] for k in SUMMARY_KEYS if k in m}
                                                    for d, m in results.items()}}, out / "metrics.json")

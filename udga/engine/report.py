@@ -19,14 +19,16 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
 __all__ = ["METRIC_KEYS", "read_metrics", "run_record", "add_record", "load_tables", "aggregate",
-           "closed_gaps", "format_text_table", "releases_markdown", "render_markdown", "draw_scatter", "write_plots"]
+           "closed_gaps", "closed_gap_intervals", "format_text_table", "releases_markdown", "render_markdown", "draw_scatter", "write_plots"]
 
 METRIC_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames")
+OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy")  # newer metrics files only
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
@@ -39,18 +41,28 @@ def _read_json(path: Path, what: str) -> dict:
     return json.loads(path.read_text(encoding="utf-8"))
 
 
-def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, float]:
-    """The summary metrics (``METRIC_KEYS``) of ``<folder>/metrics_<domain>.json``; non-finite
-    values are an error naming the file."""
+def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
+    """The summary metrics of ``<folder>/metrics_<domain>.json``: ``METRIC_KEYS`` (non-finite values
+    are an error naming the file), the ``OPTIONAL_KEYS`` it has (depth metrics, mAOE mod pi; None
+    where not finite), and with a scene bootstrap its ``ci`` intervals, ``draws`` (4 digits) and
+    ``fingerprint`` (for paired and seed-mean intervals)."""
     path = Path(folder) / f"metrics_{domain}.json"
     full = _read_json(path, f"metrics of domain '{domain}'")
     missing = [k for k in METRIC_KEYS if k not in full]
     if missing:
         raise ValueError(f"{path} lacks {missing}")
-    out = {k: float(full[k]) for k in METRIC_KEYS}
+    out: dict[str, Any] = {k: float(full[k]) for k in METRIC_KEYS}
     bad = [k for k, v in out.items() if not math.isfinite(v)]
     if bad:
         raise ValueError(f"{path}: non-finite {bad}")
+    for k in OPTIONAL_KEYS:
+        if k in full:
+            out[k] = float(full[k]) if full[k] is not None and math.isfinite(float(full[k])) else None
+    boot = full.get("bootstrap")
+    if boot:
+        out["ci"] = {k: v for k, v in boot["intervals"].items() if v is not None and k != "closed_gap"}
+        out["draws"] = {k: [None if v is None else round(v, 4) for v in vals] for k, vals in boot["samples"].items()}
+        out["fingerprint"] = boot["fingerprint"]
     return out
 
 
@@ -103,15 +115,28 @@ def load_tables(folder: str | os.PathLike) -> list[dict]:
 
 
 def _mean_spread(values: Sequence[float]) -> tuple[float, float]:
-    """Mean and half the range (max - min) / 2 of ``values`` (0 for one value)."""
+    """Mean and sample standard deviation (ddof 1) of ``values`` (0 for one value)."""
     mean = sum(values) / len(values)
-    return mean, (max(values) - min(values)) / 2.0
+    if len(values) < 2:
+        return mean, 0.0
+    return mean, math.sqrt(sum((v - mean) ** 2 for v in values) / (len(values) - 1))
+
+
+def _seed_draws(have: Sequence[Mapping[str, Any]], key: str) -> Optional[list[float]]:
+    """Per bootstrap draw the mean over seeds of ``key`` (None without draws or when the seeds'
+    draws were made on different splits: their fingerprints differ)."""
+    if not have or any(key not in m.get("draws", {}) for m in have) or len({m.get("fingerprint") for m in have}) != 1:
+        return None
+    cols = zip(*(m["draws"][key] for m in have))
+    return [math.nan if any(v is None for v in col) else sum(col) / len(col) for col in cols]
 
 
 def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """Group records by ``row`` (first-seen order): per metric ``(mean, spread)`` over seeds.
+    """Group records by ``row`` (the paper's row order): per metric ``(mean, std)`` over seeds, and
+    per domain ``ci`` {metric: [lo, hi]}, the 95 % scene-bootstrap interval of the seed mean, and
+    ``draws`` {metric: per-draw seed mean} where the records hold bootstrap draws.
 
-    Returns ``[{"row", "seeds", "params", "wall_s", "<domain>": {metric: (mean, spread)}}]``.
+    Returns ``[{"row", "seeds", "params", "wall_s", "<domain>": {metric: (mean, std), "ci", "draws"}}]``.
     """
     order: list[str] = []
     groups: dict[str, list[Mapping[str, Any]]] = {}
@@ -128,8 +153,15 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                                "wall_s": sum(r.get("wall_s") or 0.0 for r in recs) / len(recs)}
         for domain in ("source", "target", "source_no_adapters"):
             have = [r[domain] for r in recs if domain in r]
-            if have:
-                agg[domain] = {k: _mean_spread([m[k] for m in have]) for k in METRIC_KEYS[:5]}
+            if not have:
+                continue
+            agg[domain] = {k: _mean_spread([m[k] for m in have]) for k in METRIC_KEYS[:5]}
+            for k in OPTIONAL_KEYS:
+                if all(m.get(k) is not None for m in have):
+                    agg[domain][k] = _mean_spread([m[k] for m in have])
+            draws = {k: _seed_draws(have, k) for k in BOOTSTRAP_METRICS}
+            agg[domain]["draws"] = {k: v for k, v in draws.items() if v is not None}
+            agg[domain]["ci"] = {k: percentile_interval(v) for k, v in agg[domain]["draws"].items()}
         out.append(agg)
     return out
 
@@ -145,11 +177,30 @@ def closed_gaps(groups: Sequence[Mapping[str, Any]]) -> dict[str, Optional[float
     return {g["row"]: (g["target"]["nds_star"][0] - dt) / (oracle - dt) * 100.0 for g in groups}
 
 
-def _fmt(ms: Optional[tuple[float, float]], digits: int = 3) -> str:
+def closed_gap_intervals(groups: Sequence[Mapping[str, Any]]) -> dict[str, Optional[list[float]]]:
+    """The paired 95 % interval of every row's Closed Gap: per bootstrap draw the rows' seed-mean
+    target NDS* give ``(m - dt) / (oracle - dt)`` (None where a row lacks draws)."""
+    by = {g["row"]: g for g in groups}
+    draws = lambda row: by[row].get("target", {}).get("draws", {}).get("nds_star") if row in by else None  # noqa: E731
+    dt, oracle = draws(DT), draws(ORACLE)
+    out: dict[str, Optional[list[float]]] = {}
+    for g in groups:
+        m = draws(g["row"])
+        if m is None or dt is None or oracle is None or len(m) != len(dt) or len(m) != len(oracle):
+            out[g["row"]] = None
+            continue
+        gaps = [(a - b) / (c - b) * 100.0 for a, b, c in zip(m, dt, oracle) if c != b]
+        out[g["row"]] = percentile_interval(gaps)
+    return out
+
+
+def _fmt(ms: Optional[tuple[float, float]], digits: int = 3, ci: Optional[Sequence[float]] = None) -> str:
+    """``mean``, ``mean ± std`` over seeds, then ``[lo, hi]`` (the scene-bootstrap interval) when given."""
     if ms is None:
         return "-"
     mean, spread = ms
-    return f"{mean:.{digits}f}" if spread == 0 else f"{mean:.{digits}f} ± {spread:.{digits}f}"
+    text = f"{mean:.{digits}f}" if spread == 0 else f"{mean:.{digits}f} ± {spread:.{digits}f}"
+    return text + (f" [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]" if ci else "")
 
 
 def _params(n: Optional[int]) -> str:
@@ -157,17 +208,21 @@ def _params(n: Optional[int]) -> str:
 
 
 def main_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
-    """Header and cells of a main table (Closed Gap against DT and Oracle)."""
-    gaps = closed_gaps(groups)
-    head = ["Method", "Source NDS*", "Source mAP", "Target NDS*", "Target mAP", "Closed Gap", "Trainable params",
-            "Source NDS* / mAP, adapters removed", "seeds"]
+    """Header and cells of a main table (Closed Gap against DT and Oracle, with its paired interval)."""
+    gaps, gap_ci = closed_gaps(groups), closed_gap_intervals(groups)
+    head = ["Method", "Source NDS*", "Source mAP", "Target NDS*", "Target mAP", "Closed Gap", "Target mAOE",
+            "Target depth AbsRel", "Target depth entropy", "Trainable params", "Source NDS* / mAP, adapters removed", "seeds"]
     cells = []
     for g in groups:
         src, tgt, base = g.get("source", {}), g.get("target", {}), g.get("source_no_adapters")
-        gap = gaps.get(g["row"])
-        cells.append([g["row"], _fmt(src.get("nds_star")), _fmt(src.get("mAP")), _fmt(tgt.get("nds_star")),
-                      _fmt(tgt.get("mAP")), "-" if gap is None or g["row"] in (DT, ORACLE) else f"{gap:+.1f}%",
-                      _params(g["params"]),
+        sci, tci = src.get("ci", {}), tgt.get("ci", {})
+        gap, gci = gaps.get(g["row"]), gap_ci.get(g["row"])
+        gap_text = "-" if gap is None or g["row"] in (DT, ORACLE) else f"{gap:+.1f}%" + (
+            f" [{gci[0]:+.1f}, {gci[1]:+.1f}]" if gci else "")
+        cells.append([g["row"], _fmt(src.get("nds_star"), ci=sci.get("nds_star")), _fmt(src.get("mAP")),
+                      _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")), _fmt(tgt.get("mAP"), ci=tci.get("mAP")), gap_text,
+                      _fmt(tgt.get("mAOE")), _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
+                      _fmt(tgt.get("depth_entropy"), 2), _params(g["params"]),
                       f"{_fmt(base['nds_star'])} / {_fmt(base['mAP'])}" if base else "-", str(len(g["seeds"]) or 1)])
     return head, cells
 

@@ -120,16 +120,21 @@ class RunLogger:
             self._tb.add_image(f"vis/{name}", img, step, dataformats="HWC")
 
     def log_metrics(self, step: int, metrics: Mapping[str, Any], name: str = "metrics.json") -> Path | None:
-        """Write ``metrics.json`` (plus ``eval/metrics_<step>.json``) and TensorBoard eval scalars."""
+        """Write ``metrics.json`` (plus ``eval/metrics_<step>.json``), TensorBoard eval scalars and a
+        log.jsonl row ``{"step", "eval": {domain: {metric: value}}, "time"}``."""
         if not self.enabled:
             return None
         write_json({"step": step, **metrics}, self.work_dir / "eval" / f"metrics_{step:07d}.json")
         path = write_json({"step": step, **metrics}, self.work_dir / name)
+        scalars = {}
         for domain, values in metrics.items():
             if isinstance(values, Mapping):
-                for key, value in values.items():
-                    if isinstance(value, (int, float)) and math.isfinite(float(value)):
-                        self._tb.add_scalar(f"eval_{domain}/{key}", float(value), step)
+                scalars[domain] = {k: float(v) for k, v in values.items()
+                                   if isinstance(v, (int, float)) and math.isfinite(float(v))}
+                for key, value in scalars[domain].items():
+                    self._tb.add_scalar(f"eval_{domain}/{key}", value, step)
+        self._jsonl.write(json.dumps({"step": step, "eval": scalars, "time": time.time()}) + "\n")  # eval rows carry "eval"
+        self._jsonl.flush()
         return path
 
     def close(self) -> None:

@@ -30,7 +30,10 @@ __all__ = [
     "TP_METRICS",
     "ClassBoxes",
     "MetricCurves",
+    "MatchRecords",
     "accumulate",
+    "match_records",
+    "curves_from_records",
     "calc_ap",
     "calc_tp",
     "cummean",
@@ -79,13 +82,14 @@ class MetricCurves:
     scale_err: np.ndarray  # [101]
     orient_err: np.ndarray  # [101]
     attr_err: np.ndarray  # [101]
+    orient_err_pi: Optional[np.ndarray] = None  # [101] pi-periodic orientation error (diagnostic, not in the devkit)
 
     @classmethod
     def no_predictions(cls) -> "MetricCurves":
         """No GT or no match: precision 0 and every error 1."""
         ones = np.ones(NUM_RECALL)
         return cls(_RECALL_GRID.copy(), np.zeros(NUM_RECALL), np.zeros(NUM_RECALL), ones, ones.copy(),
-                   ones.copy(), ones.copy(), ones.copy())
+                   ones.copy(), ones.copy(), ones.copy(), ones.copy())
 
     @property
     def max_recall_ind(self) -> int:
@@ -180,7 +184,8 @@ def greedy_match(
 
 
 def _match_errors(gt: ClassBoxes, pred: ClassBoxes, yaw_period: float) -> dict[str, np.ndarray]:
-    """Per-match TP errors [K] for matched pairs (``gt[k]`` with ``pred[k]``)."""
+    """Per-match TP errors [K] for matched pairs (``gt[k]`` with ``pred[k]``), plus the
+    pi-periodic orientation error ``orient_err_pi`` (a diagnostic: heading axis right, sign ignored)."""
     d = pred.xy - gt.xy
     dv = pred.vel - gt.vel
     inter = np.minimum(gt.wlh, pred.wlh)
@@ -196,6 +201,7 @@ def _match_errors(gt: ClassBoxes, pred: ClassBoxes, yaw_period: float) -> dict[s
         "scale_err": 1 - iou,
         "orient_err": yaw_diff(gt.yaw, pred.yaw, yaw_period),
         "attr_err": 1 - attr_acc,
+        "orient_err_pi": yaw_diff(gt.yaw, pred.yaw, np.pi),
     }
 
 
@@ -213,6 +219,70 @@ def _curves(is_tp: np.ndarray, conf: np.ndarray, npos: int, errors: dict[str, np
         tmp = cummean(err)
         out[key] = np.interp(conf_i[::-1], match_conf[::-1], tmp[::-1])[::-1]
     return MetricCurves(recall=_RECALL_GRID.copy(), precision=prec_i, confidence=conf_i, **out)
+
+
+@dataclass
+class MatchRecords:
+    """The greedy-matching outcome of one class: everything its curves depend on.
+
+    Frames are independent in the matching, so the curves of any multiset of frames (a
+    bootstrap resample) follow from these records without matching again (:func:`curves_from_records`).
+    """
+
+    dist_ths: tuple[float, ...]  # T thresholds, metres
+    frame: np.ndarray  # [P] int64 frame of each prediction, predictions in score order
+    score: np.ndarray  # [P] confidence, score order
+    matched: np.ndarray  # [T, P] bool: the prediction is a TP at threshold t
+    errors: list[dict[str, np.ndarray]]  # per threshold: TP errors [P] (values at matched predictions; NaN elsewhere)
+    gt_frame: np.ndarray  # [G] int64 frame of each GT box
+
+
+def match_records(gt: ClassBoxes, pred: ClassBoxes, num_frames: int, dist_ths: Sequence[float] = (0.5, 1.0, 2.0, 4.0),
+                  yaw_period: float = 2 * np.pi) -> MatchRecords:
+    """Rank ``pred`` by score and match it to ``gt`` at every threshold (arguments as :func:`accumulate`)."""
+    ths = tuple(float(t) for t in dist_ths)
+    order = _score_order(pred.score) if len(pred) else np.zeros(0, dtype=np.int64)
+    ps = pred.take(order)
+    match = greedy_match(gt, ps, num_frames, ths)  # [T, P]
+    errors = []
+    for t in range(len(ths)):
+        k = np.nonzero(match[t] >= 0)[0]
+        full = {}
+        for key, val in _match_errors(gt.take(match[t, k]), ps.take(k), yaw_period).items():
+            full[key] = np.full(len(ps), np.nan)
+            full[key][k] = val
+        errors.append(full)
+    score = ps.score if ps.score is not None else np.zeros(0)
+    return MatchRecords(ths, ps.frame.astype(np.int64), score, match >= 0, errors, gt.frame.astype(np.int64))
+
+
+def curves_from_records(rec: MatchRecords, frame_count: Optional[np.ndarray] = None) -> dict[float, MetricCurves]:
+    """The devkit's curves per threshold of the frames weighted by ``frame_count``.
+
+    Args:
+        rec: one class's :func:`match_records`.
+        frame_count: [F] int, how many times each frame is taken (a bootstrap resample), or None
+            (every frame once: exactly :func:`accumulate`). A frame taken k times contributes its
+            GT and its predictions k times, the copies adjacent in score order.
+    """
+    if frame_count is None:
+        sel, npos = np.arange(len(rec.frame)), len(rec.gt_frame)
+    else:
+        sel = np.repeat(np.arange(len(rec.frame)), frame_count[rec.frame])
+        npos = int(frame_count[rec.gt_frame].sum())
+    if npos == 0 or len(sel) == 0:
+        return {t: MetricCurves.no_predictions() for t in rec.dist_ths}
+    score = rec.score[sel]
+    result = {}
+    for t, th in enumerate(rec.dist_ths):
+        is_tp = rec.matched[t][sel]
+        if not is_tp.any():
+            result[th] = MetricCurves.no_predictions()
+            continue
+        k = sel[is_tp]
+        errors = {key: val[k] for key, val in rec.errors[t].items()}
+        result[th] = _curves(is_tp, score, npos, errors, score[is_tp])
+    return result
 
 
 def accumulate(
@@ -233,22 +303,7 @@ def accumulate(
     Returns:
         ``{threshold: MetricCurves}``.
     """
-    npos = len(gt)
-    if npos == 0 or len(pred) == 0:
-        return {float(t): MetricCurves.no_predictions() for t in dist_ths}
-    order = _score_order(pred.score)
-    ps = pred.take(order)
-    match = greedy_match(gt, ps, num_frames, dist_ths)  # [T, P]
-    result = {}
-    for t, th in enumerate(dist_ths):
-        is_tp = match[t] >= 0
-        if not is_tp.any():
-            result[float(th)] = MetricCurves.no_predictions()
-            continue
-        k = np.nonzero(is_tp)[0]
-        errors = _match_errors(gt.take(match[t, k]), ps.take(k), yaw_period)
-        result[float(th)] = _curves(is_tp, ps.score, npos, errors, ps.score[k])
-    return result
+    return curves_from_records(match_records(gt, pred, num_frames, dist_ths, yaw_period))
 
 
 def calc_ap(curves: MetricCurves, min_recall: float = 0.1, min_precision: float = 0.1) -> float:

@@ -113,6 +113,11 @@ class FrameBoxes:
         )
 
 
+def scenes_from_records(records: Iterable[FrameRecord]) -> dict[str, str]:
+    """``{frame_id: scene_id}`` of reader records (the unit of the scene bootstrap)."""
+    return {rec.frame_id: str(rec.scene_id) for rec in records}
+
+
 def frames_from_records(
     records: Iterable[FrameRecord], class_map: Optional[Mapping[str, str]] = None
 ) -> tuple[dict[str, FrameBoxes], dict[str, np.ndarray]]:

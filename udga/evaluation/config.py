@@ -20,3 +20,6 @@ class EvalConfig:
     dist_th_tp: float = 2.0  # threshold whose matches give ATE/ASE/AOE/AVE/AAE
     min_recall: float = 0.1  # AP and TP errors use recall above this
     min_precision: float = 0.1  # precision offset of AP
+    bootstrap_draws: int = 1000  # scene-bootstrap resamples for the 95 % intervals (NDS*, mAP, depth AbsRel); 0: none
+    bootstrap_seed: int = 0  # seed of the resamples: the same seed and split give every model the same draws (paired)
+    depth_metrics: bool = True  # model mode: expected depth against LiDAR (AbsRel, RMSE, delta1, entropy)

@@ -30,14 +30,14 @@ from typing import Any, Iterable, Mapping, Optional
 
 import numpy as np
 
-from udga.evaluation.algo import TP_METRICS, MetricCurves, accumulate, calc_ap, calc_tp
+from udga.evaluation.algo import TP_METRICS, MatchRecords, MetricCurves, calc_ap, calc_tp, curves_from_records, match_records
 from udga.evaluation.boxes import FlatBoxes, FrameBoxes, cap_mask, flatten, range_mask
 from udga.evaluation.config import EvalConfig
 from udga.evaluation.results_io import DETECTION_NAMES
 from udga.utils import get_logger
 
 __all__ = ["NUSCENES_CLASS_RANGE", "EvalProtocol", "build_protocol", "check_classes", "evaluate", "closed_gap",
-           "add_closed_gap", "format_table"]
+           "add_closed_gap", "format_table", "MatchTable", "match_table", "table_summary", "nds_star", "evaluate_table"]
 
 _LOG = get_logger(__name__)
 _SHORT = {"trans_err": "mATE", "scale_err": "mASE", "orient_err": "mAOE", "vel_err": "mAVE", "attr_err": "mAAE"}
@@ -158,8 +158,9 @@ def _class_metrics(curves: dict[float, MetricCurves], name: str, p: EvalProtocol
     ap = {str(t): calc_ap(curves[float(t)], p.min_recall, p.min_precision) for t in p.dist_ths}
     out: dict[str, Any] = {"ap": ap, "mean_ap": float(np.mean(list(ap.values())))}
     tp_curves = curves[float(p.dist_th_tp)]
-    for m in TP_METRICS:
-        out[m] = math.nan if m in _NAN_METRICS.get(name, ()) else calc_tp(tp_curves, p.min_recall, m)
+    for m in TP_METRICS + ("orient_err_pi",):
+        nan = (m if m != "orient_err_pi" else "orient_err") in _NAN_METRICS.get(name, ())
+        out[m] = math.nan if nan else calc_tp(tp_curves, p.min_recall, m)
     return out
 
 
@@ -167,43 +168,92 @@ def _score(err: float) -> float:
     return max(0.0, 1.0 - err)  # NaN -> 0, like the devkit
 
 
+@dataclass
+class MatchTable:
+    """The scored frames of one evaluation and every class's matching outcome (``match_records``):
+    what a scene bootstrap needs to rescore any resample of the frames without matching again."""
+
+    frames: list[str]  # F frame ids, in devkit list order (``MatchRecords.frame`` indexes them)
+    records: dict[str, MatchRecords]  # class -> records
+    protocol: EvalProtocol
+    gt_has_vel_attr: bool  # the filtered GT of the scored classes carries velocities and attributes (full NDS)
+
+
+def match_table(gt: Mapping[str, FrameBoxes], preds: Mapping[str, FrameBoxes], protocol: EvalProtocol,
+                allow_missing: bool = False) -> MatchTable:
+    """Validate, filter and match (every class, every threshold); arguments as :func:`evaluate`."""
+    p = protocol
+    order = _check_frames(gt, preds, allow_missing)
+    check_classes(p.classes, {n for g in gt.values() for n in g.names}, "the GT boxes of the evaluated frames")
+    fg, fp = _prepare(gt, preds, order, p)
+    records = {}
+    for name in p.classes:
+        period = np.pi if name in _PI_PERIOD_CLASSES else 2 * np.pi
+        records[name] = match_records(fg.of_class(name), fp.of_class(name), len(order), p.dist_ths, period)
+    gcls = np.isin(fg.names, list(p.classes))
+    full = bool(np.isfinite(fg.boxes.vel[gcls]).any() and (fg.boxes.attr[gcls] != "").any())
+    return MatchTable(order, records, p, full)
+
+
+def _mean_errors(per_class: Mapping[str, Mapping[str, Any]], keys: Iterable[str]) -> dict[str, float]:
+    """NaN-mean over classes of each TP error (NaN when every class has NaN)."""
+    errs = {}
+    for m in keys:
+        vals = np.array([c[m] for c in per_class.values()], dtype=float)
+        errs[m] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+    return errs
+
+
+def nds_star(m_ap: float, errs: Mapping[str, float]) -> float:
+    """NDS* = (3 mAP + sum over ATE, ASE, AOE of (1 - min(1, err))) / 6 (Eq. 9 of the paper)."""
+    return (3 * m_ap + sum(_score(errs[m]) for m in _NDS_STAR_METRICS)) / 6
+
+
+def table_summary(table: MatchTable, frame_count: Optional[np.ndarray] = None) -> dict[str, float]:
+    """``nds_star``, ``mAP``, ``mATE``, ``mASE``, ``mAOE`` of the frames weighted by ``frame_count``
+    ([F] ints, a resample; None: each frame once, the values of :func:`evaluate`)."""
+    per_class = {name: _class_metrics(curves_from_records(rec, frame_count), name, table.protocol)
+                 for name, rec in table.records.items()}
+    m_ap = float(np.mean([c["mean_ap"] for c in per_class.values()]))
+    errs = _mean_errors(per_class, _NDS_STAR_METRICS)
+    return {"nds_star": nds_star(m_ap, errs), "mAP": m_ap, **{_SHORT[m]: errs[m] for m in _NDS_STAR_METRICS}}
+
+
 def evaluate(gt: Mapping[str, FrameBoxes], preds: Mapping[str, FrameBoxes], protocol: EvalProtocol,
              allow_missing: bool = False, return_curves: bool = False) -> dict[str, Any]:
     """Score predictions against GT (both ``{frame_id: FrameBoxes}``, ego frame).
 
     Returns a JSON-ready dict: ``nds_star``, ``mAP``, ``mATE``, ``mASE``, ``mAOE``
-    (+ ``mAVE``, ``mAAE``, ``nds`` when the GT has velocities and attributes), ``ap``
-    (threshold -> mean AP over classes), ``num_gt``, ``num_pred``, ``per_class`` and
-    ``protocol``. With ``return_curves`` the ``MetricCurves`` are under ``"curves"``
+    (+ ``mAVE``, ``mAAE``, ``nds`` when the GT has velocities and attributes), ``mAOE_pi``
+    (the pi-periodic AOE: a diagnostic of whether the heading *axis* is right, not part of
+    NDS*), ``ap`` (threshold -> mean AP over classes), ``num_gt``, ``num_pred``, ``per_class``
+    and ``protocol``. With ``return_curves`` the ``MetricCurves`` are under ``"curves"``
     (``{class: {threshold: curves}}``, not JSON-ready).
     """
-    p = protocol
-    order = _check_frames(gt, preds, allow_missing)
-    check_classes(p.classes, {n for g in gt.values() for n in g.names}, "the GT boxes of the evaluated frames")
-    fg, fp = _prepare(gt, preds, order, p)
+    return evaluate_table(match_table(gt, preds, protocol, allow_missing), return_curves)
+
+
+def evaluate_table(table: MatchTable, return_curves: bool = False) -> dict[str, Any]:
+    """:func:`evaluate` from an already matched :class:`MatchTable`."""
+    p = table.protocol
     per_class, all_curves = {}, {}
-    for name in p.classes:
-        g, q = fg.of_class(name), fp.of_class(name)
-        period = np.pi if name in _PI_PERIOD_CLASSES else 2 * np.pi
-        curves = accumulate(g, q, len(order), p.dist_ths, period)
+    for name, rec in table.records.items():
+        curves = curves_from_records(rec)
         all_curves[name] = curves
-        per_class[name] = _class_metrics(curves, name, p) | {"num_gt": len(g), "num_pred": len(q)}
+        per_class[name] = _class_metrics(curves, name, p) | {"num_gt": len(rec.gt_frame), "num_pred": len(rec.frame)}
     m_ap = float(np.mean([c["mean_ap"] for c in per_class.values()]))
-    errs = {}
-    for m in TP_METRICS:
-        vals = np.array([c[m] for c in per_class.values()], dtype=float)
-        errs[m] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
+    errs = _mean_errors(per_class, TP_METRICS + ("orient_err_pi",))
     out: dict[str, Any] = {
-        "nds_star": (3 * m_ap + sum(_score(errs[m]) for m in _NDS_STAR_METRICS)) / 6,
+        "nds_star": nds_star(m_ap, errs),
         "mAP": m_ap,
         **{_SHORT[m]: errs[m] for m in _NDS_STAR_METRICS},
+        "mAOE_pi": errs["orient_err_pi"],
         "ap": {str(t): float(np.mean([c["ap"][str(t)] for c in per_class.values()])) for t in p.dist_ths},
         "num_gt": int(sum(c["num_gt"] for c in per_class.values())),
         "num_pred": int(sum(c["num_pred"] for c in per_class.values())),
-        "num_frames": len(order),
+        "num_frames": len(table.frames),
     }
-    gcls = np.isin(fg.names, list(p.classes))
-    if np.isfinite(fg.boxes.vel[gcls]).any() and (fg.boxes.attr[gcls] != "").any():
+    if table.gt_has_vel_attr:
         out["mAVE"], out["mAAE"] = errs["vel_err"], errs["attr_err"]
         out["nds"] = (5 * m_ap + sum(_score(errs[m]) for m in TP_METRICS)) / 10
     out["per_class"] = per_class
@@ -270,12 +320,33 @@ def format_table(metrics: Mapping[str, Any]) -> str:
                     + [f"{c[m]:.4f}" for m in TP_METRICS])
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     lines = ["  ".join(v.rjust(w) for v, w in zip(r, widths)) for r in rows]
-    summary = [f"NDS* {metrics['nds_star']:.4f}", f"mAP {metrics['mAP']:.4f}"]
+    intervals = metrics.get("bootstrap", {}).get("intervals", {})
+
+    def value(key: str, label: str, fmt: str = ".4f", unit: str = "") -> str:
+        ci = intervals.get(key)
+        text = f"{label} {metrics[key]:{fmt}}{unit}"
+        return text + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
+
+    summary = [value("nds_star", "NDS*"), value("mAP", "mAP")]
     summary += [f"{k} {metrics[k]:.4f}" for k in ("mATE", "mASE", "mAOE", "mAVE", "mAAE", "nds") if k in metrics]
+    if "mAOE_pi" in metrics:
+        summary.append(f"(mAOE mod pi {metrics['mAOE_pi']:.4f})")
     if "closed_gap" in metrics:
-        summary.append(f"Closed Gap {metrics['closed_gap']:.2f}%")
+        summary.append(value("closed_gap", "Closed Gap", ".2f", "%"))
+    lines += ["", "  ".join(summary)]
+    if "depth_abs_rel" in metrics:
+        lines.append("  ".join([value("depth_abs_rel", "depth AbsRel"), f"RMSE {metrics['depth_rmse']:.3f} m",
+                                f"delta1 {metrics['depth_delta1']:.4f}",
+                                f"entropy {metrics['depth_entropy']:.3f} (uniform {metrics['depth_entropy_uniform']:.3f})",
+                                f"cells {metrics['depth_num_cells']}"]))
+        lines.append("  ".join(f"{name} m: AbsRel {b['depth_abs_rel']:.4f} ({b['depth_num_cells']} cells)"
+                               for name, b in metrics.get("depth_buckets", {}).items()))
+    if intervals:
+        boot = metrics["bootstrap"]
+        lines.append(f"[..]: {boot['level']:.0%} scene-bootstrap intervals ({boot['draws']} draws over "
+                     f"{boot['num_scenes']} scenes, seed {boot['seed']})")
     prot = metrics.get("protocol", {})
-    lines += ["", "  ".join(summary),
+    lines += [
               f"protocol: classes={prot.get('classes')} range={prot.get('range')} {prot.get('max_dist')} m "
               f"filter_empty_gt={prot.get('filter_empty_gt')} max_boxes={prot.get('max_boxes_per_frame')}"]
     return "\n".join(lines)

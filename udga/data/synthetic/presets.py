@@ -2,15 +2,17 @@
 
 - ``tiny``: for tests and CI. 2 scenes x 3 key frames at 192x108 (16:9, the native aspect of
   every rig, so the scaled pixels stay square); one scene lands in ``train``, one in ``val``.
-- ``demo``: for the CPU quickstart. 24 scenes x 8 key frames (192 frames; 18 train / 6 val
-  scenes) at 352x198: the dataset resizes to the cpu_small input (96 x 256) with room for
-  crop augmentation, and about 150 train frames x 10 epochs is what a ResNet-18 detector
-  gets through in roughly 8 minutes on 2 CPU cores.
+- ``demo``: for the CPU quickstart. 36 scenes x 8 key frames (288 frames; 18 train / 18 val
+  scenes, 144 frames each) at 352x198: the dataset resizes to the cpu_tiny input (64 x 160)
+  with room for crop augmentation; 144 train frames x 10 epochs is what the cpu_tiny detector
+  gets through in about 6 minutes on 2 CPU cores, and 144 val frames from 18 scenes give
+  scene-bootstrap intervals that can separate rows (48 frames from 6 scenes could not).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 __all__ = ["Preset", "PRESETS", "get_preset"]
 
@@ -24,11 +26,12 @@ class Preset:
     width: int  # image width, pixels
     height: int  # image height, pixels
     rigs: tuple[str, ...]  # rigs written when none are named
+    val_scenes: Optional[int] = None  # scenes held out for val (the last ones); None: a quarter of them
 
 
 PRESETS = {
     "tiny": Preset(scenes=2, frames=3, width=192, height=108, rigs=("nusc", "nusc_height")),
-    "demo": Preset(scenes=24, frames=8, width=352, height=198, rigs=("nusc", "lyft")),
+    "demo": Preset(scenes=36, frames=8, width=352, height=198, rigs=("nusc", "lyft"), val_scenes=18),
 }
 
 

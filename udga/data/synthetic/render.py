@@ -20,7 +20,7 @@ from udga.data.synthetic.textures import HAZE, MATERIALS, ground_colour_sd, obje
 from udga.data.synthetic.world import World
 from udga.geometry import box_corners, invert_transform, project_points, rpy_to_rotmat, transform_points
 
-__all__ = ["Primitives", "scene_primitives", "render_camera", "FACES", "MAX_DEPTH", "NEAR"]
+__all__ = ["Primitives", "scene_primitives", "render_camera", "car_body_height", "FACES", "MAX_DEPTH", "NEAR"]
 
 MAX_DEPTH = 200.0  # m; surfaces beyond are sky
 NEAR = 0.05  # m; near clipping plane
@@ -29,6 +29,15 @@ FOG_DISTANCE = 250.0  # m; e-folding distance of the haze
 # udga.geometry.box_corners order and the outward normal in the box frame
 FACES = np.array([[0, 1, 5, 4], [2, 3, 7, 6], [3, 0, 4, 7], [1, 2, 6, 5], [4, 5, 6, 7]])
 FACE_NORMALS = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], dtype=np.float64)
+
+
+CAR_CABIN_REAR = -0.44  # rear end of a car's cabin, fraction of its length from the centre (+ is the front)
+CAR_SCREEN_LENGTH = 0.10  # length of the windscreen step in front of the cabin, fraction of the car's length
+
+
+def car_body_height(shape_height: np.ndarray) -> np.ndarray:
+    """Body height fraction of a car (0.40-0.50 of its height) from the world's sampled value (0.50-0.62)."""
+    return 0.40 + (np.asarray(shape_height) - 0.50) * (0.10 / 0.12)
 
 
 @dataclass
@@ -61,18 +70,23 @@ def _sub_boxes(boxes: np.ndarray, x0: np.ndarray, x1: np.ndarray, z0: np.ndarray
 def scene_primitives(world: World, t: float) -> Primitives:
     """The world's boxes at time t (s), all inside their annotated boxes.
 
-    A car is a body (lower 50-62 %) and a cabin (45-65 % of the length, a little to the
-    rear); a truck a cargo box and a lower cab in front; other objects are one box each.
-    Scenery (buildings, poles, trees) follows with owner -1.
+    A car is asymmetric front to back, so that its heading can be told from a few pixels: a
+    body (the lower 40-50 %), a cabin that starts 6 % of the length from the rear (a near-vertical
+    hatch) and ends 30-50 % of the length from the front (a long low bonnet), and a windscreen
+    step half the cabin's height in front of it (a stepped sloped windscreen). A truck is a cargo
+    box and a lower cab in front; other objects are one box each. Scenery (buildings, poles,
+    trees) follows with owner -1.
     """
     objs = world.boxes_at(t)
     kinds = np.array(world.kinds)
     one = np.ones(len(objs))
     parts = []  # (object indices, boxes, material name)
     car, truck = np.nonzero(kinds == "car")[0], np.nonzero(kinds == "truck")[0]
-    cl, bh = world.shape[car, 0], world.shape[car, 1]
+    cl, bh = world.shape[car, 0], car_body_height(world.shape[car, 1])
+    cabin_rear, cabin_front = CAR_CABIN_REAR * one[car], CAR_CABIN_REAR + cl  # fractions of l from the centre
     parts.append((car, _sub_boxes(objs[car], -0.5 * one[car], 0.5 * one[car], 0 * one[car], bh, 1.0), "car_body"))
-    parts.append((car, _sub_boxes(objs[car], -0.08 - cl / 2, -0.08 + cl / 2, bh, one[car], 0.92), "car_cabin"))
+    parts.append((car, _sub_boxes(objs[car], cabin_rear, cabin_front, bh, one[car], 0.92), "car_cabin"))
+    parts.append((car, _sub_boxes(objs[car], cabin_front, cabin_front + CAR_SCREEN_LENGTH, bh, bh + 0.5 * (1 - bh), 0.92), "car_cabin"))
     parts.append((truck, _sub_boxes(objs[truck], -0.5 * one[truck], 0.22 * one[truck], 0 * one[truck], one[truck], 1.0), "truck_box"))
     parts.append((truck, _sub_boxes(objs[truck], 0.25 * one[truck], 0.5 * one[truck], 0 * one[truck], 0.82 * one[truck], 0.96), "truck_cab"))
     for kind in ("pedestrian", "cone", "barrier"):

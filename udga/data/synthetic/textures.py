@@ -266,11 +266,15 @@ def _paint_car_body(col, idx, face, a, b, z, get, n) -> None:
     axle = np.abs(a) - (l / 2 - 0.9)
     wheel = side & (axle ** 2 + (z - r) ** 2 < r ** 2)
     set_columns(col, idx[wheel], 0.05 + 0.02 * n[wheel])
-    ends = face <= 1
-    set_columns(col, idx[ends & (z < 0.22 * h)], 0.12)  # bumper
-    lamp = ends & (np.abs(a) > w / 2 - 0.42) & (np.abs(a) < w / 2 - 0.08) & (z > 0.6 * h) & (z < 0.85 * h)
-    set_columns(col, idx[lamp & (face == 0)], _HEAD_LIGHT)  # head lights (front, +x)
-    set_columns(col, idx[lamp & (face == 1)], _TAIL_LIGHT)  # tail lights (back, -x)
+    # The ends differ in colour whatever the paint, so the heading shows at 30 m in a few pixels:
+    # the front (+x) has a bright bar of head lights and chrome grille over its upper half, the
+    # back (-x) a red bar of tail lights over its upper half and a dark bumper below.
+    front, back = face == 0, face == 1
+    band = (np.abs(a) < w / 2 - 0.06) & (z > 0.5 * h) & (z < 0.92 * h)
+    set_columns(col, idx[(front | back) & (z < 0.22 * h)], 0.12)  # bumpers
+    set_columns(col, idx[front & band], _HEAD_LIGHT * (1.0 - 0.08 * (np.abs(a[front & band]) < w[front & band] / 2 - 0.45)))
+    set_columns(col, idx[back & band], _TAIL_LIGHT)
+    set_columns(col, idx[back & (z >= 0.22 * h) & (z <= 0.5 * h)], 0.2)  # rear panel, darker than the paint
 
 
 def _paint_car_cabin(col, idx, face, a, b, z, get, n) -> None:

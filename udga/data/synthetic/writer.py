@@ -20,7 +20,7 @@ import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
-from typing import Iterator, Sequence, Union
+from typing import Iterator, Optional, Sequence, Union
 
 import cv2
 import numpy as np
@@ -231,17 +231,23 @@ def _init_worker() -> None:
     cv2.setNumThreads(1)
 
 
-def val_scene_count(num_scenes: int) -> int:
-    """Scenes held out for ``val``: a quarter (at least 1 when there are 2 or more scenes); the last ones."""
-    return 0 if num_scenes < 2 else max(1, int(round(num_scenes * 0.25)))
+def val_scene_count(num_scenes: int, val_scenes: Optional[int] = None) -> int:
+    """Scenes held out for ``val`` (the last ones): ``val_scenes`` when given, else a quarter (at
+    least 1 when there are 2 or more scenes). At least one scene stays in ``train``."""
+    if val_scenes is None:
+        return 0 if num_scenes < 2 else max(1, int(round(num_scenes * 0.25)))
+    if not 0 <= val_scenes < num_scenes:
+        raise ValueError(f"val_scenes must be from 0 to scenes - 1 = {num_scenes - 1}, got {val_scenes}")
+    return val_scenes
 
 
 def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], scenes: int, frames: int, seed: int,
-             width: int, height: int, save_depth: bool = False, workers: int = 1) -> dict:
+             width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None) -> dict:
     """Render ``scenes`` scenes x ``frames`` key frames (2 Hz) of the seeded world through every rig.
 
     Writes ``<out_dir>/<rig>/`` nuScenes roots (see the module docstring). ``workers`` > 1
-    renders scenes in parallel processes. Returns ``{"roots": {rig: path}, "tables": {rig:
+    renders scenes in parallel processes; ``val_scenes`` (default: a quarter) of the last scenes
+    form the ``val`` split, so the train scenes do not depend on it. Returns ``{"roots": {rig: path}, "tables": {rig:
     {table: rows}}, "scenes", "frames", "width", "height", "scene_seconds"}`` (the wall time
     each scene took inside its worker, all rigs).
     """
@@ -249,6 +255,7 @@ def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], 
         raise ValueError(f"need at least one scene and one frame, got scenes={scenes} frames={frames}")
     if width < 8 or height < 8:
         raise ValueError(f"image size {width}x{height} is too small")
+    n_val = val_scene_count(scenes, val_scenes)
     rig_objs = [(r if isinstance(r, Rig) else load_rig(r)).scaled(width, height) for r in rigs]
     if len({r.name for r in rig_objs}) != len(rig_objs):
         raise ValueError(f"duplicate rig names in {[r.name for r in rig_objs]}")
@@ -262,7 +269,6 @@ def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], 
             results = list(pool.map(_scene_job, jobs))
     else:
         results = [_scene_job(j) for j in jobs]
-    n_val = val_scene_count(scenes)
     val_names = [r["name"] for r in results[len(results) - n_val:]] if n_val else []
     summary = {"roots": {}, "tables": {}, "scenes": scenes, "frames": frames, "width": width, "height": height,
                "scene_seconds": [r["seconds"] for r in results]}

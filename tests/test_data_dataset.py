@@ -254,11 +254,11 @@ def test_mirror_consistent_flips_keep_every_view_proper(root):
     BEVDepth coins do so for about half of the views."""
     frames = read_frames("nuscenes", root, "v1.0-trainval", None)
     torch.manual_seed(0)
-    ds = make_ds(frames, augment=STRONG, train=True)
+    ds = make_ds(frames, augment=dataclasses.replace(STRONG, flip_mode="mirror_consistent"), train=True)
     signs = np.concatenate([_handedness(ds[i % len(ds)]) for i in range(24)])
     assert (signs > 0).all()
     flips = [np.linalg.det(ds[i % len(ds)]["img_aug"][0, :2, :2].numpy()) < 0 for i in range(24)]
     assert 0 < sum(flips) < 24  # flips still happen, as often as the BEV mirrors do
-    ind = make_ds(frames, augment=dataclasses.replace(STRONG, flip_mode="independent"), train=True)
+    ind = make_ds(frames, augment=STRONG, train=True)  # the default: BEVDepth's independent coins
     signs = np.concatenate([_handedness(ind[i % len(ind)]) for i in range(24)])
     assert 0.25 < (signs < 0).mean() < 0.75

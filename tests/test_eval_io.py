@@ -136,7 +136,7 @@ def tiny_root(tmp_path_factory):
 
 
 def test_cli_results_mode_scores_exported_gt_and_closed_gap(tiny_root, tmp_path, capsys):
-    gt, poses = load_ground_truth("nuscenes", str(tiny_root), "v1.0-trainval", "val")
+    gt, poses, _ = load_ground_truth("nuscenes", str(tiny_root), "v1.0-trainval", "val")
     assert len(gt) == 6 and sum(len(g) for g in gt.values()) == 10
     assert set(np.concatenate([g.names for g in gt.values()])) == {"car", "pedestrian"}
     perfect = {f: FrameBoxes(g.boxes, g.names, np.linspace(0.9, 0.5, len(g)), None, g.velocities, g.attributes)
@@ -152,7 +152,9 @@ def test_cli_results_mode_scores_exported_gt_and_closed_gap(tiny_root, tmp_path,
     assert metrics["num_gt"] == metrics["num_pred"] == 6  # scene-0002 boxes lie > 50 m from the ego
     assert metrics["protocol"]["range"] == "square" and metrics["protocol"]["classes"] == ["car", "pedestrian"]
     assert set(metrics) >= {"nds_star", "mAP", "mATE", "mASE", "mAOE", "ap", "num_gt", "num_pred", "protocol", "per_class"}
-    assert "NDS* 1.0000" in capsys.readouterr().out
+    assert metrics["bootstrap"]["num_scenes"] == 2 and metrics["bootstrap"]["draws"] == 1000  # resampled by scene
+    assert metrics["bootstrap"]["intervals"]["nds_star"] == pytest.approx([1.0, 1.0])  # perfect in every draw
+    assert "NDS* 1.0000 [1.0000, 1.0000]" in capsys.readouterr().out
     # closed gap: DT 0.2, Oracle 0.6 -> (1.0 - 0.2) / 0.4 = 200 %
     (tmp_path / "dt.json").write_text(json.dumps({"nds_star": 0.2}))
     (tmp_path / "or.json").write_text(json.dumps({"nds_star": 0.6}))
@@ -203,7 +205,7 @@ def test_frame_boxes_from_model_outputs_and_records(tiny_root):
         FrameBoxes([[0, 0, 0, *CAR, 0]], ["car", "car"])
     with pytest.raises(ValueError, match=r"boxes must be \[M, 7\]"):
         FrameBoxes(np.zeros((2, 6)), ["car", "car"])
-    gt, poses = load_ground_truth("nuscenes", str(tiny_root), "v1.0-trainval", "val", class_map={"vehicle.car": "car"})
+    gt, poses, _ = load_ground_truth("nuscenes", str(tiny_root), "v1.0-trainval", "val", class_map={"vehicle.car": "car"})
     assert set(np.concatenate([g.names for g in gt.values()])) == {"car"}  # unmapped categories are dropped
     assert all(p.shape == (4, 4) for p in poses.values())
 

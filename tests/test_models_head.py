@@ -53,8 +53,9 @@ def _ideal_outputs(head: CenterPointHead, targets):
     return outputs
 
 
-def test_target_decode_round_trip():
-    head = _head()
+@pytest.mark.parametrize("yaw_frame", ["ego", "view"])
+def test_target_decode_round_trip(yaw_frame):
+    head = _head(yaw_frame=yaw_frame)
     boxes, labels = _boxes()
     targets = head.get_targets([boxes], [labels])
     assert [float(t["num_pos"]) for t in targets[0]] == [2.0, 2.0]
@@ -67,6 +68,18 @@ def test_target_decode_round_trip():
         assert int(dets["labels"][i]) == int(label)
         assert abs(float(wrap_angle(dets["boxes"][i, 6] - box[6]))) < 0.1
         torch.testing.assert_close(dets["boxes"][i, 2:6], box[2:6], rtol=1e-4, atol=1e-4)
+
+
+def test_view_yaw_frame_regresses_the_observation_angle():
+    """A car heading +x straight ahead and one heading -x straight behind both show their rear to the
+    ego: with yaw_frame view their rot targets are equal (observation angle 0), with ego opposite."""
+    boxes = torch.tensor([[12.4, 0.4, 0.8, 4.5, 1.9, 1.6, 0.0], [-12.4, -0.4, 0.8, 4.5, 1.9, 1.6, math.pi]])
+    labels = torch.tensor([0, 0])
+    for frame, same in (("view", True), ("ego", False)):
+        codes = _head(tasks=((0,),), yaw_frame=frame).get_targets([boxes], [labels])[0][0]["codes"][:, -2:]
+        assert torch.allclose(codes[0], codes[1], atol=1e-5) == same, frame
+    with pytest.raises(ValueError, match="yaw_frame"):
+        _head(yaw_frame="camera")
 
 
 def test_heatmap_peak_and_radius():

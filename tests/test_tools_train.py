@@ -159,7 +159,8 @@ def test_torchrun_gloo_ddp_runs_and_its_checkpoint_loads(world, tmp_path):
     ckpt = torch.load(work / "latest.pt", weights_only=True)
     assert ckpt["world_size"] == 2 and ckpt["step"] == 2
     assert json.loads((work / "metrics_target.json").read_text())["num_frames"] == 3  # gathered from both ranks
-    assert len((work / "log.jsonl").read_text().splitlines()) == 2  # rank 0 alone logs
+    rows = [json.loads(r) for r in (work / "log.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in rows if "eval" not in r] == [1, 2] and len(rows) == 3  # rank 0 alone logs (+ its eval row)
     from udga.config import config_from_dict
     from udga.engine.checkpoint import load_model_state
     from udga.engine.run import build_model
@@ -274,7 +275,7 @@ def test_model_mode_eval_matches_results_mode(world, base_run, tmp_path):
     summary = json.loads((out / "metrics.json").read_text())
     assert {"source", "target"} <= set(summary)
     cfg = load_config(world / "dg.yaml", SMALL)
-    gt, poses = load_ground_truth("nuscenes", str(world / "nusc"), "v1.0-trainval", "val", dict(cfg.data.class_map))
+    gt, poses, _ = load_ground_truth("nuscenes", str(world / "nusc"), "v1.0-trainval", "val", dict(cfg.data.class_map))
     again = score_results_file(out / "results_target.json", gt, poses, build_protocol(cfg.eval))
     for key in ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_pred"):
         assert again[key] == pytest.approx(results["target"][key], abs=1e-9), key

@@ -29,6 +29,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--width", type=int, default=None, help="image width, pixels (intrinsics scale with it; default 400 or the preset's)")
     p.add_argument("--height", type=int, default=None, help="image height, pixels (default 225 or the preset's)")
     p.add_argument("--save-depth", action="store_true", help="also write the true per-pixel depth as depth/<CHANNEL>/*.npz")
+    p.add_argument("--turn-cars", action="store_true", help="diagnostic world: every car turned by pi (driving backwards)")
     p.add_argument("--workers", type=int, default=1, help="parallel scene processes")
     return p.parse_args(argv)
 
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = generate(
         args.out, [r.strip() for r in rigs if r.strip()], pick(args.scenes, preset.scenes), pick(args.frames, preset.frames),
         args.seed, pick(args.width, preset.width), pick(args.height, preset.height), save_depth=args.save_depth, workers=args.workers,
-        val_scenes=pick(args.val_scenes, preset.val_scenes),
+        val_scenes=pick(args.val_scenes, preset.val_scenes), turn_cars=args.turn_cars,
     )
     for rig, root in summary["roots"].items():
         log.info("%s: %s (%d samples, %d annotations)", rig, root, summary["tables"][rig]["sample"], summary["tables"][rig]["sample_annotation"])

@@ -30,10 +30,10 @@ class AugmentConfig:
     resize_range: tuple[float, float] = (0.94, 1.25)  # random factor on the scale that makes the image cover the input
     bottom_crop: tuple[float, float] = (0.0, 0.0)  # fraction of the resized height cut from the bottom (range)
     flip: bool = True  # random horizontal image flip (p = 0.5)
-    # mirror_consistent: one flip for all cameras, exactly when bev_aug mirrors (odd number of BEV flips), so the
-    # image never shows a car mirrored against its heading label (docs/differences.md); independent: each camera
-    # flips on its own coin (BEVDepth), which contradicts the heading of side views in half of the samples
-    flip_mode: Literal["mirror_consistent", "independent"] = "mirror_consistent"
+    # independent: each camera flips on its own coin (BEVDepth); then in about half of the views the image shows
+    # the world mirrored against the (augmented) labels. mirror_consistent: all cameras flip exactly when bev_aug
+    # mirrors (an odd number of BEV flips), so every view is a real view of the augmented world (docs/differences.md)
+    flip_mode: Literal["independent", "mirror_consistent"] = "independent"
     rotation: tuple[float, float] = (-5.4, 5.4)  # image rotation about its centre, degrees (range)
     bev_rotation: tuple[float, float] = (-22.5, 22.5)  # BEV rotation about ego z, degrees (the paper's "ext aug")
     bev_scale: tuple[float, float] = (0.95, 1.05)  # BEV isotropic scale (range)

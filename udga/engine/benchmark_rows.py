@@ -130,6 +130,11 @@ def other_rows(args: BenchOptions) -> list:
 
         r = benchmark_vs_devkit(n_frames=600 if args.quick else 6000, run_devkit=not args.quick)
         rows += _rows(f"evaluation ({r['n_frames']} frames)", r, ["ours_s", "devkit_s", "speedup", "max_abs_diff"])
+        from udga.evaluation.benchmark import benchmark_intervals
+
+        r = benchmark_intervals(draws=200 if args.quick else 1000)
+        rows += _rows(f"depth metrics per frame (6 x 56 x 8 x 20) and scene bootstrap ({r['draws']} draws, "
+                      f"{r['n_frames']} frames, {r['scenes']} scenes)", r, ["depth_ms_per_frame", "score_s", "bootstrap_s"])
     if importlib.util.find_spec("udga.losses.benchmark"):
         from udga.losses.benchmark import benchmark_dg_losses
 

@@ -7,8 +7,9 @@ a record is one evaluated model (one seed): ``{"row", "seed", "config", "commit"
 "params": {"total", "trainable"}, "source": metrics, "target": metrics,
 "source_no_adapters": metrics (adapted models), "work_dir"}`` where ``metrics`` holds NDS*, mAP
 and the TP errors of one domain's val split. ``kind`` is ``main`` (Closed Gap against the rows
-named ``Direct Transfer`` and ``Oracle``), ``carla`` (one model on several target rigs) or
-``ablation``.
+named ``Direct Transfer`` and ``Oracle``), ``carla`` (one model on several target rigs),
+``ablation`` or ``study`` (variants of one model on the target only). Metrics carry, where the
+evaluation made them, the depth metrics and the scene-bootstrap intervals and draws.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "dept
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
-KIND_ORDER = ("main", "carla", "ablation")
+KIND_ORDER = ("main", "carla", "ablation", "study")
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -239,10 +240,25 @@ def carla_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[
     return head, cells
 
 
+def study_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """Variants of one model on the target val split: detection, orientation and depth, with intervals."""
+    head = ["Variant", "Target NDS*", "Target mAP", "mATE", "mAOE", "mAOE mod pi", "depth AbsRel", "depth entropy", "seeds"]
+    cells = []
+    for g in groups:
+        t = g["target"]
+        ci = t.get("ci", {})
+        cells.append([g["row"], _fmt(t["nds_star"], ci=ci.get("nds_star")), _fmt(t["mAP"], ci=ci.get("mAP")),
+                      _fmt(t["mATE"]), _fmt(t["mAOE"]), _fmt(t.get("mAOE_pi")),
+                      _fmt(t.get("depth_abs_rel"), ci=ci.get("depth_abs_rel")), _fmt(t.get("depth_entropy"), 2),
+                      str(len(g["seeds"]) or 1)])
+    return head, cells
+
+
 def table_cells(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of a results file by its ``kind``."""
     groups = aggregate(table["rows"])
-    return carla_columns(groups) if table.get("kind") == "carla" else main_columns(groups)
+    columns = {"carla": carla_columns, "study": study_columns}.get(table.get("kind"), main_columns)
+    return columns(groups)
 
 
 def format_text_table(table: Mapping[str, Any]) -> str:

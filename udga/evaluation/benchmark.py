@@ -16,7 +16,7 @@ import numpy as np
 from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.metrics import EvalProtocol, evaluate
 
-__all__ = ["make_benchmark_case", "benchmark_vs_devkit"]
+__all__ = ["make_benchmark_case", "benchmark_vs_devkit", "benchmark_intervals"]
 
 
 def make_benchmark_case(n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, seed: int = 0):
@@ -74,3 +74,38 @@ def benchmark_vs_devkit(n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, 
     diffs += [abs(ours["per_class"]["car"][m] - v) for m, v in ref[("car", "tp")].items()]
     out["max_abs_diff"] = float(max(diffs))
     return out
+
+
+def benchmark_intervals(n_frames: int = 144, frames_per_scene: int = 8, draws: int = 1000, cameras: int = 6,
+                        depth_cells: tuple[int, int, int] = (56, 8, 20), seed: int = 0) -> dict[str, Any]:
+    """Time the additions to an evaluation: the depth sums of one frame (``cameras`` x D x h x w,
+    the cpu_tiny map by default) and ``draws`` scene-bootstrap resamples of an ``n_frames`` split.
+
+    Returns ``depth_ms_per_frame``, ``score_s`` (one ``evaluate``), ``bootstrap_s`` (all draws, NDS*
+    and mAP) and the number of scenes.
+    """
+    from udga.evaluation.bootstrap import bootstrap_table, scene_draws
+    from udga.evaluation.depth import depth_frame_sums
+    from udga.evaluation.metrics import match_table
+
+    rng = np.random.default_rng(seed)
+    D, h, w = depth_cells
+    logits = rng.normal(0, 1, (cameras, D, h, w))
+    probs = np.exp(logits) / np.exp(logits).sum(1, keepdims=True)
+    expected = (probs * (np.arange(D) + 2.5)[None, :, None, None]).sum(1)
+    lidar = np.where(rng.random((cameras, h, w)) < 0.3, rng.uniform(2, 60, (cameras, h, w)), 0.0)
+    t0 = time.perf_counter()
+    reps = 50
+    for _ in range(reps):
+        depth_frame_sums(expected, probs, lidar, (2.0, 58.0))
+    depth_ms = (time.perf_counter() - t0) / reps * 1e3
+    gt, preds = make_benchmark_case(n_frames, 12, 40, seed)
+    scene_of = {f: f"scene-{i // frames_per_scene}" for i, f in enumerate(gt)}
+    t0 = time.perf_counter()
+    evaluate(gt, preds, EvalProtocol())
+    score_s = time.perf_counter() - t0
+    table = match_table(gt, preds, EvalProtocol())
+    t0 = time.perf_counter()
+    bootstrap_table(table, scene_draws(table.frames, scene_of, draws, 0))
+    return {"depth_ms_per_frame": depth_ms, "score_s": score_s, "bootstrap_s": time.perf_counter() - t0,
+            "draws": draws, "n_frames": n_frames, "scenes": len(set(scene_of.values()))}

@@ -79,9 +79,15 @@ def percentile_interval(samples: Sequence[float], level: float = 0.95) -> Option
 
 
 def bootstrap_table(table: MatchTable, draws: BootstrapDraws) -> dict[str, np.ndarray]:
-    """Per draw ``nds_star`` and ``mAP`` [R] of a detection :class:`MatchTable` (frames in its order)."""
-    out = {"nds_star": np.empty(len(draws.counts)), "mAP": np.empty(len(draws.counts))}
+    """Per draw ``nds_star`` and ``mAP`` [R] of a detection :class:`MatchTable` (frames in its order).
+
+    A draw without any GT box of some scored class leaves AP undefined: it is NaN (and left out of
+    the interval) rather than the devkit's 0 for "nothing to find".
+    """
+    out = {"nds_star": np.full(len(draws.counts), np.nan), "mAP": np.full(len(draws.counts), np.nan)}
     for r, count in enumerate(draws.counts):
+        if any(count[rec.gt_frame].sum() == 0 for rec in table.records.values()):
+            continue
         s = table_summary(table, count)
         out["nds_star"][r], out["mAP"][r] = s["nds_star"], s["mAP"]
     return out
@@ -94,6 +100,7 @@ def bootstrap_record(samples: Mapping[str, np.ndarray], draws: BootstrapDraws, l
         "unit": "scene", "draws": int(len(draws.counts)), "seed": draws.seed, "level": level,
         "num_scenes": draws.num_scenes, "fingerprint": draws.fingerprint,
         "intervals": {k: percentile_interval(v, level) for k, v in samples.items()},
+        "undefined_draws": {k: int(np.count_nonzero(~np.isfinite(np.asarray(v, dtype=float)))) for k, v in samples.items()},
         "samples": {k: [None if not math.isfinite(x) else round(float(x), 6) for x in v] for k, v in samples.items()},
     }
 

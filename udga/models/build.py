@@ -48,6 +48,7 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
         bbox_weight=hd.bbox_weight, code_weights=hd.code_weights, focal_alpha=hd.focal_alpha,
         focal_gamma=hd.focal_gamma, top_k=hd.top_k, score_threshold=hd.score_threshold,
         post_center_range=hd.post_center_range, nms_radius=hd.nms_radius, max_per_sample=hd.max_per_sample,
+        yaw_frame=hd.yaw_frame,
     )
     model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, cfg.input_size,
                              cfg.depth_bins, cfg.depth_loss.weight, cfg.prev_depth)

@@ -7,8 +7,12 @@ its heatmap peak is the cell ``(floor(v), floor(u))`` and its ``reg`` target is
 ``(u - floor(u), v - floor(v))``.
 
 Regression code per object, in the order of the heads dict: ``reg`` (2), ``height`` (z of the
-geometric centre, 1), ``dim`` (log l, w, h, 3), ``rot`` (sin yaw, cos yaw, 2), ``vel``
-(vx, vy, 2).
+geometric centre, 1), ``dim`` (log l, w, h, 3), ``rot`` (sin a, cos a, 2), ``vel``
+(vx, vy, 2). With ``yaw_frame`` ``ego`` the angle a is the yaw; with ``view`` it is the
+observation angle ``yaw - azimuth`` of the peak cell (its centre's bearing from the ego origin),
+the angle that a car's appearance determines (monocular detectors regress it): the same
+rear view means heading +x ahead of the ego and -x behind it, and a translation-equivariant
+head can only learn the one that does not depend on where the cell is.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ import torch
 
 __all__ = [
     "HEAD_NAMES",
+    "YAW_FRAMES",
+    "cell_azimuth",
     "gaussian_radius",
     "draw_gaussian",
     "encode_codes",
@@ -31,6 +37,7 @@ __all__ = [
 ]
 
 HEAD_NAMES = ("reg", "height", "dim", "rot", "vel")
+YAW_FRAMES = ("ego", "view")
 _HEAD_CHANNELS = {"reg": 2, "height": 1, "dim": 3, "rot": 2, "vel": 2}
 
 
@@ -62,17 +69,23 @@ def draw_gaussian(heatmap: torch.Tensor, ix: int, iy: int, radius: int) -> None:
     heatmap[y0:y1, x0:x1] = torch.maximum(heatmap[y0:y1, x0:x1], g)
 
 
+def cell_azimuth(ix: torch.Tensor, iy: torch.Tensor, bev_range: float, res: float) -> torch.Tensor:
+    """Bearing atan2(y, x) [M] (rad, augmented ego frame) of the centres of cells (ix, iy) [M]."""
+    return torch.atan2(-bev_range + (iy.float() + 0.5) * res, -bev_range + (ix.float() + 0.5) * res)
+
+
 def encode_codes(boxes: torch.Tensor, velocities: Optional[torch.Tensor], heads: Sequence[str],
-                 bev_range: float, res: float) -> tuple[torch.Tensor, torch.Tensor]:
+                 bev_range: float, res: float, yaw_frame: str = "ego") -> tuple[torch.Tensor, torch.Tensor]:
     """Boxes [M, 7] (augmented ego frame) -> (cells [M, 2] int64 (ix, iy), codes [M, sum(channels)])."""
     u = (boxes[:, 0] + bev_range) / res
     v = (boxes[:, 1] + bev_range) / res
     cells = torch.stack([torch.floor(u), torch.floor(v)], -1).long()  # [M, 2]
+    angle = boxes[:, 6] - (cell_azimuth(cells[:, 0], cells[:, 1], bev_range, res) if yaw_frame == "view" else 0.0)
     parts = {
         "reg": torch.stack([u - cells[:, 0], v - cells[:, 1]], -1),
         "height": boxes[:, 2:3],
         "dim": torch.log(boxes[:, 3:6].clamp(min=1e-3)),
-        "rot": torch.stack([torch.sin(boxes[:, 6]), torch.cos(boxes[:, 6])], -1),
+        "rot": torch.stack([torch.sin(angle), torch.cos(angle)], -1),
     }
     if "vel" in heads:
         if velocities is None:
@@ -83,7 +96,7 @@ def encode_codes(boxes: torch.Tensor, velocities: Optional[torch.Tensor], heads:
 
 def sample_targets(boxes: torch.Tensor, labels: torch.Tensor, velocities: Optional[torch.Tensor],
                    task_classes: Sequence[int], heads: Sequence[str], grid: tuple[int, int], bev_range: float,
-                   res: float, overlap: float, min_radius: int) -> dict[str, torch.Tensor]:
+                   res: float, overlap: float, min_radius: int, yaw_frame: str = "ego") -> dict[str, torch.Tensor]:
     """Targets of one sample and one task.
 
     Args:
@@ -99,7 +112,8 @@ def sample_targets(boxes: torch.Tensor, labels: torch.Tensor, velocities: Option
     lookup = {int(c): k for k, c in enumerate(task_classes)}
     chans = torch.tensor([lookup.get(int(l), -1) for l in labels.tolist()], dtype=torch.long, device=device)
     keep = chans >= 0
-    cells, codes = encode_codes(boxes[keep].float(), None if velocities is None else velocities[keep].float(), heads, bev_range, res)
+    cells, codes = encode_codes(boxes[keep].float(), None if velocities is None else velocities[keep].float(), heads, bev_range, res,
+                                yaw_frame)
     chans = chans[keep]
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < X) & (cells[:, 1] >= 0) & (cells[:, 1] < Y)
     cells, codes, chans, sizes = cells[inside], codes[inside], chans[inside], boxes[keep][inside, 3:5]
@@ -148,7 +162,7 @@ def circle_nms(centres: torch.Tensor, scores: torch.Tensor, radius: float) -> to
 
 def decode_task(outputs: dict[str, torch.Tensor], task_classes: Sequence[int], heads: Sequence[str], bev_range: float,
                 res: float, top_k: int, score_threshold: float, post_center_range: Sequence[float],
-                nms_radius: float) -> dict[str, torch.Tensor]:
+                nms_radius: float, yaw_frame: str = "ego") -> dict[str, torch.Tensor]:
     """One sample, one task: maps ``{heatmap [K, Y, X], reg, height, dim, rot, (vel) [c, Y, X]}`` -> boxes.
 
     Returns:
@@ -163,6 +177,8 @@ def decode_task(outputs: dict[str, torch.Tensor], task_classes: Sequence[int], h
     x = (ix.float() + get["reg"][:, 0]) * res - bev_range
     y = (iy.float() + get["reg"][:, 1]) * res - bev_range
     yaw = torch.atan2(get["rot"][:, 0], get["rot"][:, 1])
+    if yaw_frame == "view":
+        yaw = torch.remainder(yaw + cell_azimuth(ix, iy, bev_range, res) + math.pi, 2 * math.pi) - math.pi
     cols = [x[:, None], y[:, None], get["height"], torch.exp(get["dim"]), yaw[:, None]]
     if "vel" in heads:
         cols.append(get["vel"])

@@ -66,6 +66,9 @@ class HeadConfig:
     )  # decode: keep centres inside (xmin, ymin, zmin, xmax, ymax, zmax), augmented ego frame, metres
     nms_radius: list[float] = field(default_factory=lambda: [2.0])  # circle NMS radius per task, metres of BEV centre distance (<= 0 disables); CenterPoint configs give squared distances (car 4 -> 2 m)
     max_per_sample: int = 500  # decode: most boxes kept per sample after NMS
+    # rot regresses the yaw (ego, CenterPoint) or the observation angle yaw - bearing of the peak cell (view):
+    # the angle appearance gives, the same for a rear view ahead of and behind the ego (centerpoint_utils)
+    yaw_frame: Literal["ego", "view"] = "ego"
 
 
 @dataclass

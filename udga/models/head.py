@@ -13,6 +13,7 @@ from torch import nn
 from udga.models.blocks import conv_bn_relu
 from udga.models.centerpoint_utils import (
     HEAD_NAMES,
+    YAW_FRAMES,
     decode_task,
     gaussian_focal_loss,
     sample_regression_l1,
@@ -62,8 +63,10 @@ class CenterPointHead(nn.Module):
                  code_weights: Optional[Sequence[float]] = None, focal_alpha: float = 2.0, focal_gamma: float = 4.0,
                  top_k: int = 500, score_threshold: float = 0.1,
                  post_center_range: Sequence[float] = (-61.2, -61.2, -10.0, 61.2, 61.2, 10.0),
-                 nms_radius: Sequence[float] = (2.0,), max_per_sample: int = 500) -> None:
+                 nms_radius: Sequence[float] = (2.0,), max_per_sample: int = 500, yaw_frame: str = "ego") -> None:
         super().__init__()
+        if yaw_frame not in YAW_FRAMES:
+            raise ValueError(f"model.head.yaw_frame must be one of {list(YAW_FRAMES)}, got {yaw_frame!r}")
         unknown = sorted(set(heads) - set(HEAD_NAMES))
         missing = sorted({"reg", "height", "dim", "rot"} - set(heads))
         if unknown or missing:
@@ -84,9 +87,10 @@ class CenterPointHead(nn.Module):
              for t in self.tasks]
         )
         self.target_args = dict(heads=self.heads, grid=self.grid, bev_range=self.bev_range, res=self.res,
-                                overlap=gaussian_overlap, min_radius=min_radius)
+                                overlap=gaussian_overlap, min_radius=min_radius, yaw_frame=yaw_frame)
         self.loss_args = dict(heatmap_weight=heatmap_weight, bbox_weight=bbox_weight, alpha=focal_alpha, gamma=focal_gamma)
-        self.decode_args = dict(top_k=top_k, score_threshold=score_threshold, post_center_range=tuple(post_center_range))
+        self.decode_args = dict(top_k=top_k, score_threshold=score_threshold, post_center_range=tuple(post_center_range),
+                                yaw_frame=yaw_frame)
         self.nms_radius, self.max_per_sample = list(nms_radius), max_per_sample
 
     def forward(self, bev: torch.Tensor) -> list[dict[str, torch.Tensor]]:

@@ -19,13 +19,15 @@ from udga.data.synthetic.render import render_camera, scene_primitives
 from udga.data.synthetic.rigs import Rig
 from udga.data.synthetic.world import KEYFRAME_DT, World
 
-__all__ = ["flip_pixel_change", "CHANGE_THRESHOLD"]
+__all__ = ["flip_pixel_change", "turned_cars", "CHANGE_THRESHOLD"]
 
 CHANGE_THRESHOLD = 20.0  # mean absolute RGB difference (0..255) at which an input pixel counts as changed
 
 
-def _turned_cars(world: World) -> World:
-    """A copy of ``world`` with every car's yaw turned by pi (boxes, paint and motion unchanged)."""
+def turned_cars(world: World) -> World:
+    """A copy of ``world`` with every car's yaw turned by pi (boxes, paint and motion unchanged: moving
+    cars then drive backwards). A model that reads the heading from the cars' appearance follows the
+    turn; one that learned "the lane gives the direction" does not."""
     boxes0 = world.boxes0.copy()
     car = np.array([k == "car" for k in world.kinds], dtype=bool)
     boxes0[car, 6] = (boxes0[car, 6] + 2 * math.pi) % (2 * math.pi) - math.pi
@@ -44,7 +46,7 @@ def flip_pixel_change(world: World, rig: Rig, frame: int, input_width: int) -> l
         ``changed`` (those whose mean |RGB difference| exceeds ``CHANGE_THRESHOLD``).
     """
     t = frame * KEYFRAME_DT
-    turned = _turned_cars(world)
+    turned = turned_cars(world)
     prims, prims_turned = scene_primitives(world, t), scene_primitives(turned, t)
     ego2global = world.ego_pose(t)
     boxes = world.boxes_at(t)

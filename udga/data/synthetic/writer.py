@@ -26,6 +26,7 @@ import cv2
 import numpy as np
 
 from udga.data.synthetic.frame import render_frame, render_lidar, visibility_level
+from udga.data.synthetic.heading_cue import turned_cars
 from udga.data.synthetic.rigs import Rig, lidar_to_ego, load_rig
 from udga.data.synthetic.world import CATEGORY_OF_KIND, KEYFRAME_DT, World, sample_world
 from udga.geometry import rotmat_to_quat, yaw_to_quat
@@ -75,9 +76,11 @@ def _stem(scene: str, channel: str, ts: int) -> str:
 
 def _scene_job(args: tuple) -> dict:
     """Render and write one scene through every rig; return its table rows (rig independent and per rig)."""
-    seed, idx, frames, rigs, out_dir, save_depth = args
+    seed, idx, frames, rigs, out_dir, save_depth, turn_cars = args
     start = time.perf_counter()
     world = sample_world(seed, idx, frames)
+    if turn_cars:
+        world = turned_cars(world)
     name = f"scene-{idx:04d}"
     samples = [token("sample", seed, idx, f) for f in range(frames)]
     rows: dict = {"sample": [], "sample_annotation": [], "lidar": [], "cams": {r.name: [] for r in rigs}}
@@ -242,12 +245,13 @@ def val_scene_count(num_scenes: int, val_scenes: Optional[int] = None) -> int:
 
 
 def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], scenes: int, frames: int, seed: int,
-             width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None) -> dict:
+             width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None, turn_cars: bool = False) -> dict:
     """Render ``scenes`` scenes x ``frames`` key frames (2 Hz) of the seeded world through every rig.
 
     Writes ``<out_dir>/<rig>/`` nuScenes roots (see the module docstring). ``workers`` > 1
     renders scenes in parallel processes; ``val_scenes`` (default: a quarter) of the last scenes
-    form the ``val`` split, so the train scenes do not depend on it. Returns ``{"roots": {rig: path}, "tables": {rig:
+    form the ``val`` split, so the train scenes do not depend on it. ``turn_cars`` (a diagnostic
+    world) turns every car by pi (``heading_cue.turned_cars``). Returns ``{"roots": {rig: path}, "tables": {rig:
     {table: rows}}, "scenes", "frames", "width", "height", "scene_seconds"}`` (the wall time
     each scene took inside its worker, all rigs).
     """
@@ -261,7 +265,7 @@ def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], 
         raise ValueError(f"duplicate rig names in {[r.name for r in rig_objs]}")
     out = Path(out_dir)
     _prepare_dirs(out, rig_objs, save_depth)
-    jobs = [(seed, i, frames, rig_objs, str(out), save_depth) for i in range(scenes)]
+    jobs = [(seed, i, frames, rig_objs, str(out), save_depth, turn_cars) for i in range(scenes)]
     if workers > 1:
         # spawn, not fork: a forked child deadlocks on thread pools (OpenCV, OpenMP) the parent already used
         ctx = multiprocessing.get_context("spawn")

@@ -8,6 +8,8 @@
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc: L_d; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
+# - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
+#   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
 # - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB
 #   each, SHA-256 in results/synthetic/checkpoints/manifest.json) for scripts/quickstart.sh;
 # - results/synthetic/<table>.json (raw metrics, config, seed, commit, wall time of every row),
@@ -166,6 +168,38 @@ camnorm() {  # DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled 
   ROW_BASE=dg_scaled ROW_TAG=_scaled ROW_FILE=$file adapt_row lyft2nusc "$W" udga 5pct "UDGA 5%" "train.seed=$FIRST" "$cam"
 }
 
+orientation() {  # the Oracle (lyft2nusc) with each flip / heading-target variant, on nusc val and on the turned-car world
+  local file=$OUT/orientation_lyft2nusc.json cfg=configs/synthetic/lyft2nusc_oracle.yaml
+  local roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc") turned=${DATA}_turned
+  [ -f "$turned/nusc/v1.0-trainval/sample.json" ] || "$PY" tools/make_synthetic.py --out "$turned" --preset "$PRESET" \
+    --rigs nusc --workers 2 --turn-cars
+  local meta=(--kind study --task lyft2nusc --title "Orientation study: the Oracle (DT recipe trained on synthetic nusc) with each flip and heading target, nusc val"
+              --note "Rows marked 'turned cars' evaluate the same checkpoints on a copy of the val world whose cars are all turned by pi (python tools/make_synthetic.py --turn-cars): a model that reads the heading from the car follows the turn, one that learned the lane prior does not.")
+  for variant in "independent:BEVDepth flips (independent):" "consistent:mirror-consistent flips:data.augment.flip_mode=mirror_consistent" \
+                 "noflip:no flips:data.augment.flip=false data.augment.bev_flip_x=0 data.augment.bev_flip_y=0" \
+                 "view:BEVDepth flips, view-angle head:model.head.yaw_frame=view" \
+                 "view_consistent:mirror-consistent flips, view-angle head:data.augment.flip_mode=mirror_consistent model.head.yaw_frame=view"; do
+    IFS=: read -r name row over <<< "$variant"
+    read -r -a ovr <<< "$over"
+    for seed in "${SEED_LIST[@]}"; do
+      local dir=$WORKS/orientation/${name}_seed$seed
+      if ! finished "$dir"; then
+        say "orientation: $row, seed $seed (python tools/train.py $cfg ${ovr[*]})"
+        timed "$dir" "$PY" tools/train.py "$cfg" "train.work_dir=$dir" "${roots[@]}" "train.seed=$seed" "${ovr[@]}" "${EXTRA[@]}" --auto-resume
+      fi
+      for pair in "eval_val:$DATA/nusc" "eval_turned:$turned/nusc"; do  # scored here, so every row has the same metrics
+        [ -f "$dir/${pair%%:*}/metrics_target.json" ] || "$PY" tools/eval.py --config "$cfg" --checkpoint "$dir/latest.pt" \
+          --domains target --out-dir "$dir/${pair%%:*}" "data.source.root=$DATA/lyft" "data.target.root=${pair#*:}" "${ovr[@]}" \
+          "${EXTRA[@]}" > /dev/null
+      done
+      "$PY" tools/make_results.py add "$file" --row "$row" --run "$dir" --metrics "$dir/eval_val" --domains target \
+        --wall "$(wall "$dir")" "${meta[@]}"
+      "$PY" tools/make_results.py add "$file" --row "$row, turned cars" --run "$dir" --metrics "$dir/eval_turned" --domains target
+      meta=()
+    done
+  done
+}
+
 render() {
   local W; W=$(work_of lyft2nusc "$FIRST")
   if [ -f "$W/udga_5pct/adapter.pt" ]; then
@@ -184,6 +218,7 @@ if has main; then for task in $TASKS; do main_task "$task"; done; fi
 if has carla; then carla; fi
 if has ablation; then ablation; fi
 if has camnorm; then camnorm; fi
+if has orientation; then orientation; fi
 if has ship; then ship; fi
 if has render; then render; fi
 say "done"

@@ -211,6 +211,14 @@ def test_eval_tool_model_mode_writes_metrics_json(world, base_run, tmp_path):
     assert {"nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames"} <= set(summary["target"])
     assert summary["target"]["num_frames"] == 3 and "NDS" in proc.stdout
     assert (tmp_path / "results_target.json").is_file() and (tmp_path / "metrics_target.json").is_file()
+    full = json.loads((tmp_path / "metrics_target.json").read_text())
+    assert full["depth_num_cells"] > 0 and 0 < full["depth_abs_rel"] < 10 and 0 <= full["depth_delta1"] <= 1
+    assert 0 < full["depth_entropy"] <= full["depth_entropy_uniform"] + 1e-6 and set(full["depth_buckets"]) == {"0-15", "15-30", "30-60"}
+    assert full["bootstrap"]["num_scenes"] == 1 and len(full["bootstrap"]["samples"]["depth_abs_rel"]) == 1000
+    lo, hi = full["bootstrap"]["intervals"]["nds_star"]
+    assert lo == pytest.approx(full["nds_star"]) and hi == pytest.approx(full["nds_star"])  # one val scene: every draw is it
+    assert f"NDS* {full['nds_star']:.4f} [" in proc.stdout and "depth AbsRel" in proc.stdout and "mAOE mod pi" in proc.stdout
+    assert {"depth_abs_rel", "depth_entropy", "mAOE_pi"} <= set(summary["target"])
 
 
 def test_adapters_on_a_different_base_need_ignore_base_mismatch(world, adapt_run, base_run, tmp_path):

@@ -133,6 +133,7 @@ add_row "UDGA 5%" "$UDGA" --no-adapters "$NOAD"
 echo
 say "done ($MODE; stages reused from an earlier run say so above); every number below is from $WORK"
 echo "Synthetic $SRC -> $TGT, val splits. The Source columns of 'UDGA 5%' are measured WITH its adapters;"
-echo "the last column repeats the source with the adapters REMOVED (the frozen DG base)."
+echo "the last column repeats the source with the adapters REMOVED (the frozen DG base). [lo, hi]: 95 % scene-bootstrap"
+echo "intervals over the val scenes (Closed Gap: paired over the same draws); depth: expected depth against LiDAR."
 "$PY" tools/make_results.py print "$TABLE"
 echo "(table: $TABLE; per-run metrics: $WORK/*/metrics_*.json; total wall time of this invocation: $((SECONDS - T0)) s)"

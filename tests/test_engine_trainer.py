@@ -321,3 +321,46 @@ def test_lr_scale_multiplies_the_optimizer_lr_only(tmp_path):
     assert trainer.lr_effective == pytest.approx(3e-2) and ocfg.lr == 1e-2
     trainer.fit()
     assert [r["lr"] for r in read_log(tmp_path)] == pytest.approx([3e-2, 3e-2])
+
+
+def _two_terms(model: nn.Module, batch: dict) -> dict:
+    pred = model(batch)
+    return {"loss_mse": ((pred - batch["y"]) ** 2).mean(), "loss_depth": 3.0 * pred.abs().mean(),
+            "depth_entropy_frac": torch.tensor(0.95)}
+
+
+def test_grad_shares_split_the_module_gradient_by_term(tmp_path):
+    from udga.engine.losses import grad_shares
+
+    torch.manual_seed(0)
+    net = Net(0.0)
+    batch = Regression()[0] | {"x": Regression().x[:4], "y": Regression().y[:4]}
+    terms = {k: v for k, v in _two_terms(net, batch).items() if k.startswith("loss")}
+    out = grad_shares(terms, net.body[0])
+    norms = {}
+    for key, name in (("det", "loss_mse"), ("d", "loss_depth")):
+        g = torch.autograd.grad(terms[name], list(net.body[0].parameters()), retain_graph=True)
+        norms[key] = math.sqrt(sum(float((x ** 2).sum()) for x in g))
+    assert out["grad_norm_det"] == pytest.approx(norms["det"], rel=1e-5) and out["grad_norm_d"] == pytest.approx(norms["d"], rel=1e-5)
+    assert out["grad_share_det"] == pytest.approx(norms["det"] / (norms["det"] + norms["d"]), rel=1e-5)
+    assert out["grad_share_det"] + out["grad_share_d"] == pytest.approx(1.0)
+    trainer = make_trainer(tmp_path / "run", loss_fn=_two_terms, grad_share_module="body.0", max_iters=4)
+    trainer.fit()
+    rows = [r for r in read_log(tmp_path / "run") if "eval" not in r]
+    assert all({"grad_share_det", "grad_share_d", "grad_norm_det"} <= set(r) for r in rows)
+    # the extra backward passes leave the update alone: the same run without them ends with the same weights
+    a = make_trainer(tmp_path / "with", loss_fn=_two_terms, grad_share_module="body.0", max_iters=3, dropout=0.0)
+    b = make_trainer(tmp_path / "without", loss_fn=_two_terms, grad_share_module="", max_iters=3, dropout=0.0)
+    a.fit(), b.fit()
+    for x, y in zip(a.model.parameters(), b.model.parameters()):
+        assert torch.equal(x, y)
+
+
+@pytest.mark.parametrize("entropy, warned", [(0.95, True), (0.5, False)])
+def test_depth_collapse_warns_at_the_epoch_end(tmp_path, caplog, entropy, warned):
+    def terms(model, batch):
+        return {**mse_terms(model, batch), "depth_entropy_frac": torch.tensor(entropy)}
+
+    with caplog.at_level("WARNING"):
+        make_trainer(tmp_path, loss_fn=terms, max_iters=13, grad_share_module="").fit()  # one epoch is 12 steps
+    assert ("depth collapse: in epoch 0" in caplog.text) == warned

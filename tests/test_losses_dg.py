@@ -91,13 +91,15 @@ def test_cuda_matches_cpu():
 def test_forward_batch_reads_the_batch_contract():
     cur, prev = render_frame(frame=1), render_frame(frame=0)
     motion = (torch.linalg.inv(cur["ego2global"]) @ prev["ego2global"]).float()[None]
-    batch = {"imgs": (cur["images"] - 0.5) / 0.25, **geometry(cur), "labelled": torch.tensor([True]),
+    geo = {k: v for k, v in geometry(cur).items() if k != "image_valid"}
+    batch = {"imgs": (cur["images"] - 0.5) / 0.25, **geo, "img_valid": cur["image_valid"], "labelled": torch.tensor([True]),
              "prev": {"imgs": prev["images"], "intrinsics": prev["intrinsics"], "cam2ego": prev["cam2ego"],
-                      "img_aug": prev["img_aug"], "cur_from_prev": motion, "valid": torch.tensor([True])}}
+                      "img_aug": prev["img_aug"], "img_valid": prev["image_valid"], "cur_from_prev": motion,
+                      "valid": torch.tensor([True])}}
     losses = build_dg_losses(_cfg(overlap_weight=1.0, photometric_weight=1.0), depth_bins=BINS)
     out = losses.forward_batch(batch, cur["depth"], images=cur["images"], prev_images=prev["images"], prev_depth=prev["depth"])
     direct = losses(cur["depth"], **geometry(cur), images=cur["images"], labelled=batch["labelled"],
-                    prev=dict(batch["prev"], images=prev["images"], depth=prev["depth"]))
+                    prev=dict(batch["prev"], images=prev["images"], depth=prev["depth"], image_valid=prev["image_valid"]))
     assert float(out["ov_raw"]) == pytest.approx(float(direct["ov_raw"])) and float(out["p_raw"]) == pytest.approx(float(direct["p_raw"]))
     no_prev = losses(cur["depth"], **geometry(cur), images=cur["images"])
     assert float(out["ov_valid_frac"]) > float(no_prev["ov_valid_frac"])  # the temporal pairs were used

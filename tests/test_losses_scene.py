@@ -59,12 +59,13 @@ def render_frame(rig_name: str = "nusc", H: int = 128, W: int = 352, stride: int
     aug = torch.eye(3) if img_aug is None else torch.tensor(np.asarray(img_aug), dtype=torch.float32)
     out["img_aug"] = aug.expand(1, N, 3, 3).clone() if aug.dim() == 2 else aug[None].clone()
     out["bev_aug"] = torch.eye(4)[None]
+    out["image_valid"] = torch.ones(1, N, H, W, dtype=torch.bool)  # rendered straight into the input: no padding
     return out
 
 
 def geometry(f: dict) -> dict:
-    """The geometry keyword arguments of DGLosses.__call__ for a rendered frame."""
-    return {k: f[k] for k in ("intrinsics", "cam2ego", "img_aug", "bev_aug")}
+    """The geometry keyword arguments of DGLosses.__call__ for a rendered frame (with its padding mask)."""
+    return {k: f[k] for k in ("intrinsics", "cam2ego", "img_aug", "bev_aug", "image_valid")}
 
 
 def make_losses(**kw) -> DGLosses:

@@ -22,7 +22,7 @@ from udga.data.config import AugmentConfig
 from udga.geometry import wrap_angle
 
 __all__ = [
-    "ImageAugParams", "sample_image_aug", "image_aug_matrix", "warp_image",
+    "ImageAugParams", "sample_image_aug", "image_aug_matrix", "warp_image", "valid_region",
     "sample_bev_aug", "bev_aug_matrix", "transform_boxes", "mirror_parity",
 ]
 
@@ -104,6 +104,16 @@ def warp_image(img: np.ndarray, img_hw_out: tuple[int, int], p: ImageAugParams) 
     oh, ow = img_hw_out
     M = _post_resize_matrix(img_hw_out, p)
     return cv2.warpAffine(resized, M[:2], (ow, oh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+
+
+def valid_region(img_hw: tuple[int, int], out_hw: tuple[int, int], p: ImageAugParams) -> np.ndarray:
+    """bool [outH, outW]: network-input pixels that show the stored image wholly, not the zero padding
+    that crop and rotation bring in (the same warp as :func:`warp_image`, applied to a ones image)."""
+    nh, nw = _resized_hw(img_hw, p.scale)
+    oh, ow = out_hw
+    M = _post_resize_matrix(out_hw, p)
+    ones = np.ones((nh, nw), np.float32)
+    return cv2.warpAffine(ones, M[:2], (ow, oh), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=0) > 1 - 1e-3
 
 
 def bev_aug_matrix(rotation_deg: float = 0.0, scale: float = 1.0, flip_x: bool = False, flip_y: bool = False) -> np.ndarray:

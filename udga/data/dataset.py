@@ -37,7 +37,7 @@ import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
 from udga.data.augment import (ImageAugParams, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
-                               warp_image)
+                               valid_region, warp_image)
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
 from udga.data.formats.io import load_image, load_lidar_points
@@ -256,8 +256,9 @@ class DetectionDataset(Dataset):
         return out
 
     def _views(self, fr: FrameRecord, params: list[tuple[tuple[int, int], ImageAugParams]]) -> dict[str, np.ndarray]:
-        """Images [N, 3, H, W] normalised, intrinsics [N, 3, 3], cam2ego [N, 4, 4], img_aug [N, 3, 3]."""
-        imgs, Ks, c2e, augs = [], [], [], []
+        """Images [N, 3, H, W] normalised, intrinsics [N, 3, 3], cam2ego [N, 4, 4], img_aug [N, 3, 3],
+        img_valid [N, H, W] bool (pixels showing the image, not the crop / rotation padding)."""
+        imgs, Ks, c2e, augs, valid = [], [], [], [], []
         for cam, (hw, p) in zip(fr.cameras, params):
             img = load_image(cam.image_path, hw if cam.height and cam.width else None, cam.K, cam.distortion)
             if tuple(img.shape[:2]) != tuple(hw):
@@ -267,11 +268,13 @@ class DetectionDataset(Dataset):
             Ks.append(cam.K)
             c2e.append(cam.cam2ego)
             augs.append(image_aug_matrix(hw, self.input_size, p))
+            valid.append(valid_region(hw, self.input_size, p))
         return {
             "imgs": np.stack(imgs).astype(np.float32),
             "intrinsics": np.stack(Ks).astype(np.float32),
             "cam2ego": np.stack(c2e).astype(np.float32),
             "img_aug": np.stack(augs).astype(np.float32),
+            "img_valid": np.stack(valid),
         }
 
     def _targets(self, fr: FrameRecord, bev_aug: np.ndarray, labelled: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -307,7 +310,7 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     if not samples:
         raise ValueError("collate: empty list of samples")
     batch: dict[str, Any] = {}
-    for key in ("imgs", "intrinsics", "cam2ego", "img_aug", "bev_aug", "lidar_depth", "labelled"):
+    for key in ("imgs", "intrinsics", "cam2ego", "img_aug", "img_valid", "bev_aug", "lidar_depth", "labelled"):
         batch[key] = torch.stack([s[key] for s in samples])
     batch["gt_boxes"] = [s["gt_boxes"] for s in samples]
     batch["gt_labels"] = [s["gt_labels"] for s in samples]

@@ -36,6 +36,8 @@ class TrainConfig:
     accumulate_steps: int = 1  # micro-batches per optimizer step (gradient accumulation)
     ema_decay: float = 0.0  # exponential moving average of the weights (0 disables; e.g. 0.999)
     log_interval: int = 50  # iterations between log.jsonl records / log lines
+    grad_share_module: str = "depthnet"  # at log steps, split this module's gradient norm by loss term (grad_share_det/_d/_ov/_p); "" disables
+    depth_collapse_frac: float = 0.9  # warn at each epoch end (from the first) whose mean depth entropy is above this share of uniform (log D); 0 disables
     progress: Literal["auto", "bar", "lines"] = "auto"  # auto: tqdm bar on a TTY, periodic log lines otherwise
     tb_image_interval: int = 0  # iterations between visualisation images in TensorBoard (0 disables)
     checkpoint_interval: int = 1000  # iterations between checkpoints (latest.pt and a kept copy)

@@ -12,6 +12,7 @@ and passes the diagnostics through for logging.
 
 from __future__ import annotations
 
+import math
 from typing import Any, Callable, Mapping, Optional, Sequence
 
 import torch
@@ -19,7 +20,7 @@ from torch import nn
 
 from udga.engine.checkpoint import unwrap_model
 
-__all__ = ["compose_terms", "make_detector_loss_fn", "denormalize"]
+__all__ = ["compose_terms", "make_detector_loss_fn", "denormalize", "depth_entropy_frac", "grad_shares"]
 
 DEPTH_TERM = "loss_depth"
 
@@ -70,11 +71,45 @@ def make_detector_loss_fn(dg_losses: Optional[Callable[..., Mapping[str, torch.T
         if dg_losses is not None and getattr(dg_losses, "active", True):
             prev = batch.get("prev")
             if prev is not None:
-                prev = {**prev, "images": denormalize(prev["imgs"], img_mean, img_std)}
+                prev = {**prev, "images": denormalize(prev["imgs"], img_mean, img_std), "image_valid": prev.get("img_valid")}
                 if "prev_depth" in preds:
                     prev["depth"] = preds["prev_depth"]
             dg = dg_losses(preds["depth"], batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"],
                            images=denormalize(batch["imgs"], img_mean, img_std), depth_logits=preds.get("depth_logits"),
-                           prev=prev, labelled=batch.get("labelled"), input_hw=tuple(batch["imgs"].shape[-2:]))
-        return compose_terms(det, dg, det_weight)
+                           prev=prev, labelled=batch.get("labelled"), input_hw=tuple(batch["imgs"].shape[-2:]),
+                           image_valid=batch.get("img_valid"))
+        terms = compose_terms(det, dg, det_weight)
+        if "depth_probs" in preds:
+            terms["depth_entropy_frac"] = depth_entropy_frac(preds["depth_probs"].detach())
+        return terms
     return loss_fn
+
+
+def depth_entropy_frac(probs: torch.Tensor) -> torch.Tensor:
+    """Mean entropy of depth distributions [..., D, h, w] (bins on dim -3) as a share of uniform, log D:
+    1 means no depth was learned at all (a diagnostic, no gradient)."""
+    p = probs.float().clamp(min=1e-12)
+    return (-(p * p.log()).sum(-3)).mean() / math.log(probs.shape[-3])
+
+
+GRAD_SHARE_GROUPS = {"loss_depth": "d", "loss_ov": "ov", "loss_p": "p"}  # any other loss_* term is detection ("det")
+
+
+def grad_shares(terms: Mapping[str, torch.Tensor], module: nn.Module) -> dict[str, float]:
+    """``grad_share_<group>`` and ``grad_norm_<group>``: the gradient norm of each loss group (det, d, ov, p)
+    on ``module``'s trainable parameters, and its share of their sum (one extra backward per group)."""
+    params = [p for p in module.parameters() if p.requires_grad]
+    groups: dict[str, torch.Tensor] = {}
+    for name, value in terms.items():
+        key = GRAD_SHARE_GROUPS.get(name, "det")
+        groups[key] = groups[key] + value if key in groups else value
+    norms = {}
+    for key, value in groups.items():
+        if not value.requires_grad:
+            continue
+        grads = torch.autograd.grad(value, params, retain_graph=True, allow_unused=True)
+        norms[key] = float(torch.sqrt(sum((g.float() ** 2).sum() for g in grads if g is not None) + 0.0))
+    total = sum(norms.values())
+    out = {f"grad_norm_{k}": v for k, v in norms.items()}
+    out.update({f"grad_share_{k}": (v / total if total > 0 else 0.0) for k, v in norms.items()})
+    return out

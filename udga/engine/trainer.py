@@ -29,6 +29,7 @@ from udga.engine.checkpoint import (
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, all_gather_objects, all_reduce_flag
 from udga.engine.ema import ModelEMA
+from udga.engine.losses import grad_shares
 from udga.engine.optim import build_optimizer, build_scheduler
 from udga.engine.runlog import RunLogger, log_steps, write_json
 from udga.engine.sampler import EpochSeededDataset, ResumableSampler
@@ -154,8 +155,22 @@ class Trainer:
         self._rng_to_restore: Optional[dict] = None
         self.skipped_steps = 0
         self._stop_requested = False
+        self._share_module = self._find_share_module(unwrap_model(self.model))
+        self._entropy: list[float] = []  # this epoch's logged depth_entropy_frac values
 
     # ------------------------------------------------------------------ setup helpers
+
+    def _find_share_module(self, model: nn.Module) -> Optional[nn.Module]:
+        """The module of ``train.grad_share_module`` (None when empty; a warning when the model lacks it)."""
+        name = self.cfg.grad_share_module
+        if not name:
+            return None
+        try:
+            return model.get_submodule(name)
+        except AttributeError:
+            logger.warning("train.grad_share_module %r is not a submodule of %s: no grad_share_* logged",
+                           name, type(model).__name__)
+            return None
 
     def _wrap_ddp(self, model: nn.Module) -> nn.Module:
         if not self.ctx.distributed:
@@ -289,11 +304,24 @@ class Trainer:
             if self.ctx.distributed and log_steps(st.step, self.total_iters, self.cfg.log_interval):
                 record = mean_over_ranks(record)
             log.log_step(st.step, st.epoch, record)
+            if "depth_entropy_frac" in record:
+                self._entropy.append(record["depth_entropy_frac"])
             self._check_stop()
             metrics = self._after_step(log) or metrics
         if st.batches_in_epoch >= self.iters_per_epoch * self.accum:
+            self._check_depth_collapse()
             st.epoch, st.batches_in_epoch = st.epoch + 1, 0
         return metrics
+
+    def _check_depth_collapse(self) -> None:
+        """At an epoch end: warn when the epoch's mean depth entropy is above ``train.depth_collapse_frac`` of uniform."""
+        values, self._entropy = self._entropy, []
+        frac = self.cfg.depth_collapse_frac
+        if frac > 0 and values and sum(values) / len(values) > frac:
+            logger.warning("depth collapse: in epoch %d the depth distributions' mean entropy is %.1f %% of uniform "
+                           "(above train.depth_collapse_frac = %.0f %%); the depth net is not learning depth (see "
+                           "depth_entropy_frac in log.jsonl and the depth metrics of the evaluation)",
+                           self.state.epoch, 100 * sum(values) / len(values), 100 * frac)
 
     def _after_step(self, log: RunLogger) -> dict[str, Any]:
         step = self.state.step
@@ -336,6 +364,9 @@ class Trainer:
                 if all_reduce_flag(bad is not None, self.ctx.device):
                     skip = self._on_non_finite(bad or "on another rank")
                     break
+                if i == 0 and self._share_module is not None and log_steps(self.state.step + 1, self.total_iters,
+                                                                           self.cfg.log_interval):
+                    out.update({k: torch.tensor(v) for k, v in grad_shares(terms, self._share_module).items()})
                 self.scaler.scale(total / len(group)).backward()
             names = [*out, "loss"]
             values = torch.stack([torch.as_tensor(v).detach().float().mean().to(self.ctx.device)

@@ -37,6 +37,8 @@ class PhotometricConfig:
     ssim_weight: float = 0.85  # alpha in alpha * (1 - SSIM) / 2 + (1 - alpha) * L1
     min_over_sources: bool = True  # per pixel of i keep only the smallest error over its source views (monodepth2-style)
     occlusion_mask: bool = False  # also drop pixels that L_ov's occlusion test rejects (uses both depths)
+    auto_mask: bool = True  # monodepth2 auto-masking: drop a pixel whose unwarped error (same pixel of j) is not above its warped error (static scene, objects moving with the camera)
+    mask_padding: bool = True  # drop pixels on the zero padding of crop / rotation, in i and where they land in j (needs batch["img_valid"])
 
 
 @dataclass

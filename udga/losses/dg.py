@@ -25,7 +25,7 @@ from torch import Tensor
 from udga.losses.config import LossConfig
 from udga.losses.overlap import PairBatch, distribution_residuals, expected_residuals
 from udga.losses.pairs import NoOverlapError, camera_label, frustum_overlap, spatial_pairs, temporal_pairs
-from udga.losses.photometric import photometric_residuals, resize_images, upsample_depth
+from udga.losses.photometric import auto_mask, identity_residuals, photometric_residuals, resize_images, resize_masks, upsample_depth
 from udga.losses.reduce import masked_mean, min_over_sources
 from udga.losses.views import Views, build_views
 from udga.losses.warp import input_to_scaled_pixels, relative_transforms
@@ -47,6 +47,7 @@ class DGLosses:
         min_overlap: float = 0.02, pair_depth_range: Optional[tuple[float, float]] = None,
         pair_grid: tuple[int, int, int] = (12, 24, 12), temporal: bool = True, no_overlap_policy: str = "error",
         self_supervised_on_unlabelled: bool = False, camera_names: Optional[Sequence[str]] = None,
+        photometric_auto_mask: bool = False, photometric_mask_padding: bool = False,
     ) -> None:
         if overlap_form not in ("expected", "distribution"):
             raise ValueError(f"loss.overlap.form must be 'expected' or 'distribution', got {overlap_form!r}")
@@ -63,6 +64,7 @@ class DGLosses:
         self.photometric_scale, self.ssim_weight = float(photometric_scale), float(ssim_weight)
         self.photometric_min_over_sources = photometric_min_over_sources
         self.photometric_occlusion_mask = photometric_occlusion_mask
+        self.photometric_auto_mask, self.photometric_mask_padding = photometric_auto_mask, photometric_mask_padding
         self.min_overlap = float(min_overlap)
         self.pair_depth_range = tuple(pair_depth_range) if pair_depth_range is not None else (self.depth_bins[0], self.depth_bins[1])
         self.pair_grid, self.temporal = tuple(pair_grid), temporal
@@ -78,7 +80,7 @@ class DGLosses:
     def __call__(
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor,
         images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None, prev: Optional[dict[str, Any]] = None,
-        labelled: Optional[Tensor] = None, input_hw: Optional[tuple[int, int]] = None,
+        labelled: Optional[Tensor] = None, input_hw: Optional[tuple[int, int]] = None, image_valid: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
         """The weighted terms and diagnostics for one batch.
 
@@ -92,11 +94,16 @@ class DGLosses:
                 optionally ``depth`` / ``depth_logits`` predicted on the previous frame.
             labelled: [B] bool; unless self_supervised_on_unlabelled, only labelled samples count.
             input_hw: network input (H, W); taken from ``images`` when given.
+            image_valid: [B, N, H, W] bool, input pixels that show the image (``batch["img_valid"]``;
+                ``prev["image_valid"]`` for the previous frame); needed with ``photometric_mask_padding``.
         """
         if not self.active:
             return {}
+        if self.photometric_weight > 0 and self.photometric_mask_padding and image_valid is None:
+            raise ValueError("loss.photometric.mask_padding is on but no 'image_valid' (batch['img_valid']) was given")
         with torch.autocast(device_type=depth.device.type, enabled=False):  # geometry and SSIM need fp32
-            return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw)
+            return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw,
+                                 image_valid if self.photometric_mask_padding else None)
 
     def forward_batch(
         self, batch: dict[str, Any], depth: Tensor, images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None,
@@ -111,21 +118,23 @@ class DGLosses:
         prev = None
         if batch.get("prev") is not None:
             prev = {k: batch["prev"].get(k) for k in ("intrinsics", "cam2ego", "img_aug", "cur_from_prev", "valid")}
-            prev.update(images=prev_images, depth=prev_depth, depth_logits=prev_depth_logits)
+            prev.update(images=prev_images, depth=prev_depth, depth_logits=prev_depth_logits, image_valid=batch["prev"].get("img_valid"))
         H, W = batch["imgs"].shape[-2:] if "imgs" in batch else (None, None)
         return self(depth, batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"], images=images,
                     depth_logits=depth_logits, prev=prev, labelled=batch.get("labelled"),
-                    input_hw=(int(H), int(W)) if H is not None else None)
+                    input_hw=(int(H), int(W)) if H is not None else None, image_valid=batch.get("img_valid"))
 
     def _compute(
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
         depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor], input_hw: Optional[tuple[int, int]],
+        image_valid: Optional[Tensor],
     ) -> dict[str, Tensor]:
         """The body of ``__call__`` (fp32)."""
         out: dict[str, Tensor] = {}
         use_prev = prev if self.temporal else None
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
-                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap_weight > 0 and self.overlap_form == "distribution")
+                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap_weight > 0 and self.overlap_form == "distribution",
+                        image_valid=image_valid)
         out["nonfinite_depth"] = v.nonfinite.float()
         spatial = self._spatial_pairs(v)
         out["ov_pairs"] = torch.tensor(float(len(spatial)), device=depth.device)
@@ -135,8 +144,10 @@ class DGLosses:
         if self.photometric_weight > 0:
             if v.images is None:
                 raise ValueError("L_p (loss.photometric_weight > 0) needs the de-normalised input images (argument 'images')")
-            raw, frac = self._photometric(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=False))
+            raw, frac, auto = self._photometric(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=False))
             out.update(loss_p=self.photometric_weight * raw, p_raw=raw.detach(), p_valid_frac=frac)
+            if self.photometric_auto_mask:
+                out["p_automask_frac"] = auto
         return out
 
     # ------------------------------------------------------------------ pairs
@@ -200,10 +211,12 @@ class DGLosses:
                                                self.occlusion_tolerance, self.max_rel_diff, self.edge_tolerance, self.bce_eps)
         return self._reduce(res, mask, pairs, v, self.overlap_min_over_sources)
 
-    def _photometric(self, v: Views, pairs: list[tuple[int, int]]) -> tuple[Tensor, Tensor]:
-        """Unweighted L_p over ordered pairs (scalar) and its valid share."""
+    def _photometric(self, v: Views, pairs: list[tuple[int, int]]) -> tuple[Tensor, Tensor, Tensor]:
+        """Unweighted L_p over ordered pairs (scalar), its valid share, and the share of valid pixels
+        that auto-masking drops (0 when it is off)."""
+        zero = v.depth.new_zeros(())
         if not pairs:
-            return v.depth.sum() * 0.0, v.depth.new_zeros(())
+            return v.depth.sum() * 0.0, zero, zero
         H, W = v.input_hw
         out_hw = (max(1, round(H * self.photometric_scale)), max(1, round(W * self.photometric_scale)))
         S = input_to_scaled_pixels((H, W), out_hw, v.K.device)
@@ -216,8 +229,36 @@ class DGLosses:
             pd = torch.tensor([p[1] < v.num_depth_views for p in pairs], device=v.K.device)
             d_dst, val_dst = upsample_depth(v.depth[:, dst.clamp(max=v.num_depth_views - 1)], v.valid[:, dst.clamp(max=v.num_depth_views - 1)], out_hw)
             occ = (d_dst.detach(), val_dst & pd[None, :, None, None], self.occlusion_tolerance)
-        res, mask = photometric_residuals(d_src, val_src, imgs[:, src], imgs[:, dst], K[:, src], K[:, dst], T, ok, self.ssim_weight, occ)
-        return self._reduce(res, mask, pairs, v, self.photometric_min_over_sources)
+        img_ok = None
+        if v.image_valid is not None:
+            vm = resize_masks(v.image_valid, out_hw)  # [B, V, h', w']
+            img_ok = (vm[:, src], vm[:, dst])
+        res, mask = photometric_residuals(d_src, val_src, imgs[:, src], imgs[:, dst], K[:, src], K[:, dst], T, ok, self.ssim_weight,
+                                          occ, img_ok)
+        if not self.photometric_auto_mask:
+            loss, frac = self._reduce(res, mask, pairs, v, self.photometric_min_over_sources)
+            return loss, frac, zero
+        return self._auto_masked(res, mask, imgs[:, src], imgs[:, dst], ok, img_ok, pairs, v)
+
+    def _auto_masked(self, res: Tensor, mask: Tensor, img_src: Tensor, img_dst: Tensor, ok: Tensor,
+                     img_ok: Optional[tuple[Tensor, Tensor]], pairs: list[tuple[int, int]], v: Views) -> tuple[Tensor, Tensor, Tensor]:
+        """monodepth2's auto-mask: keep a pixel of i only where its (min over sources) warped error is
+        below its (min over sources) unwarped error; per pair when min over sources is off."""
+        B, P, M = res.shape
+        with torch.no_grad():
+            ident = identity_residuals(img_src, img_dst, self.ssim_weight)  # [B, P, M]
+            id_mask = ok[..., None].expand(B, P, M)
+            if img_ok is not None:
+                id_mask = id_mask & img_ok[0].reshape(B, P, M) & img_ok[1].reshape(B, P, M)
+        src = [p[0] for p in pairs]
+        if self.photometric_min_over_sources:  # per pixel of i: the best source, warped and unwarped
+            (res, mask), (ident, id_mask) = min_over_sources(res, mask, src), min_over_sources(ident, id_mask, src)
+        keep = auto_mask(res.detach(), mask, ident, id_mask)
+        loss = masked_mean(res, keep)
+        dropped = ((mask & ~keep).float().sum() / mask.float().sum().clamp(min=1.0)).detach()
+        kept = keep if self.photometric_min_over_sources else min_over_sources(res, keep, src)[1]
+        cur = torch.tensor([s < v.num_cameras for s in sorted(set(src))], device=res.device)
+        return loss, (kept[:, cur].float().sum() / (B * v.num_cameras * M)).detach(), dropped
 
 
 def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float], camera_names: Optional[Sequence[str]] = None) -> DGLosses:
@@ -231,6 +272,7 @@ def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float], cam
         min_overlap=cfg.pairs.min_overlap, pair_depth_range=cfg.pairs.depth_range, pair_grid=cfg.pairs.grid,
         temporal=cfg.pairs.temporal, no_overlap_policy=cfg.no_overlap_policy,
         self_supervised_on_unlabelled=cfg.self_supervised_on_unlabelled, camera_names=camera_names,
+        photometric_auto_mask=cfg.photometric.auto_mask, photometric_mask_padding=cfg.photometric.mask_padding,
     )
 
 

@@ -8,8 +8,11 @@ p*_{i->j} by Eq. 3, image j is sampled there bilinearly and compared with image 
 
 with a 3x3 SSIM (monodepth2-style: reflection padding, mean pooling, C1 = 0.01^2,
 C2 = 0.03^2), both terms averaged over the RGB channels. Pixels whose depth is invalid,
-that land behind j or outside image j (or, optionally, that L_ov's occlusion test
-rejects) are masked. Images are expected in [0, 1].
+that land behind j or outside image j, that lie on the crop / rotation padding of i or land
+on that of j (or, optionally, that L_ov's occlusion test rejects) are masked. Images are
+expected in [0, 1]. ``identity_residuals`` is the same error without the warp (pixel p of i
+against pixel p of j): monodepth2's auto-mask keeps a pixel only where warping explains it
+better than not moving at all.
 """
 
 from __future__ import annotations
@@ -22,7 +25,8 @@ from torch import Tensor
 
 from udga.losses.warp import cell_centres, inside, reproject, sample_at
 
-__all__ = ["SSIM_C1", "SSIM_C2", "ssim_dissimilarity", "resize_images", "upsample_depth", "photometric_residuals"]
+__all__ = ["SSIM_C1", "SSIM_C2", "ssim_dissimilarity", "resize_images", "resize_masks", "upsample_depth", "photometric_error",
+           "photometric_residuals", "identity_residuals", "auto_mask"]
 
 SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
@@ -58,6 +62,35 @@ def resize_images(images: Tensor, out_hw: tuple[int, int]) -> Tensor:
     return flat.reshape(B, V, C, *out_hw)
 
 
+def resize_masks(masks: Tensor, out_hw: tuple[int, int]) -> Tensor:
+    """Masks [B, V, H, W] -> [B, V, h', w'] bool: a pixel is valid when all of its (area-)footprint is."""
+    B, V, H, W = masks.shape
+    if (H, W) == tuple(out_hw):
+        return masks.to(torch.bool)
+    mode = "area" if out_hw[0] <= H and out_hw[1] <= W else "bilinear"
+    kw = {} if mode == "area" else {"align_corners": False}
+    frac = F.interpolate(masks.reshape(B * V, 1, H, W).float(), size=out_hw, mode=mode, **kw)
+    return (frac > 1 - 1e-4).reshape(B, V, *out_hw)
+
+
+def photometric_error(x: Tensor, y: Tensor, alpha: float) -> Tensor:
+    """alpha (1 - SSIM) / 2 + (1 - alpha) L1, averaged over channels: [..., 3, h, w] x2 -> [..., h, w]."""
+    return alpha * ssim_dissimilarity(x, y).mean(-3) + (1 - alpha) * (x - y).abs().mean(-3)
+
+
+def identity_residuals(img_src: Tensor, img_dst: Tensor, alpha: float = 0.85) -> Tensor:
+    """The error [B, P, M] of pixel p of i against pixel p of j, unwarped (monodepth2's identity reprojection)."""
+    B, P = img_src.shape[:2]
+    return photometric_error(img_src.float(), img_dst.float(), alpha).reshape(B, P, -1)
+
+
+def auto_mask(warped: Tensor, warped_ok: Tensor, identity: Tensor, identity_ok: Tensor) -> Tensor:
+    """monodepth2's auto-mask (all [B, U, M]): keep a valid pixel only where its warped error is strictly
+    below its unwarped one. A static scene (no motion) or a surface moving with the camera explains the
+    pixel without any warp, so it is dropped; a static surface seen with parallax is kept."""
+    return warped_ok & ~(identity_ok & (identity <= warped))
+
+
 def upsample_depth(depth: Tensor, valid: Tensor, out_hw: tuple[int, int]) -> tuple[Tensor, Tensor]:
     """Depth [B, P, h, w] (sanitised) and valid mask -> the same at ``out_hw``.
 
@@ -74,6 +107,7 @@ def upsample_depth(depth: Tensor, valid: Tensor, out_hw: tuple[int, int]) -> tup
 def photometric_residuals(
     depth_src: Tensor, valid_src: Tensor, img_src: Tensor, img_dst: Tensor, K_src: Tensor, K_dst: Tensor,
     T: Tensor, pair_valid: Tensor, alpha: float = 0.85, occlusion: Optional[tuple[Tensor, Tensor, float]] = None,
+    image_valid: Optional[tuple[Tensor, Tensor]] = None,
 ) -> tuple[Tensor, Tensor]:
     """Per-pixel photometric error [B, P, M] (M = h'*w') of pairs i -> j and its mask.
 
@@ -84,14 +118,15 @@ def photometric_residuals(
         T: [B, P, 4, 4] camera i -> camera j; pair_valid: [B, P] bool.
         occlusion: optional (depth_dst [B, P, h', w'] sanitised, valid_dst, tolerance) to also
             drop pixels occluded in j (see udga.losses.overlap).
+        image_valid: optional (valid_src, valid_dst) [B, P, h', w'] bool: pixels of i and j that show
+            the image (not crop / rotation padding); a pixel must be valid in i and land on valid pixels of j.
     """
     B, P, C, h, w = img_src.shape
     uv = cell_centres(h, w, 1.0, img_src.device)  # [M, 2]
     uv_j, z, _ = reproject(uv, depth_src.reshape(B, P, h * w), K_src, K_dst, T)
     warped = sample_at(img_dst, uv_j)  # [B, P, 3, M]
     warped = warped.reshape(B, P, C, h, w)
-    pe = alpha * ssim_dissimilarity(img_src.float(), warped).mean(2) + (1 - alpha) * (img_src.float() - warped).abs().mean(2)
-    pe = pe.reshape(B, P, h * w)
+    pe = photometric_error(img_src.float(), warped, alpha).reshape(B, P, h * w)
     with torch.no_grad():
         mask = valid_src.reshape(B, P, h * w) & pair_valid[..., None] & (z > 1e-3) & inside(uv_j, (h, w))
         if occlusion is not None:
@@ -99,4 +134,7 @@ def photometric_residuals(
             inv_dst = sample_at((1.0 / depth_dst)[:, :, None], uv_j)[:, :, 0]
             dst_ok = sample_at(valid_dst.float()[:, :, None], uv_j)[:, :, 0] > 1 - 1e-4
             mask &= dst_ok & (1.0 / inv_dst.clamp(min=1e-6) >= (1 - tol) * z)
+        if image_valid is not None:
+            src_ok, dst_img_ok = image_valid
+            mask &= src_ok.reshape(B, P, h * w) & (sample_at(dst_img_ok.float()[:, :, None], uv_j)[:, :, 0] > 1 - 1e-4)
     return torch.where(mask, pe, torch.zeros_like(pe)), mask

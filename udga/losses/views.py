@@ -20,7 +20,8 @@ class Views:
     K [B, V, 3, 3] augmented intrinsics (input pixels); A [B, V, 4, 4] camera -> augmented
     current ego; view_ok [B, V] bool (sample counts, previous frame valid); depth / valid
     [B, Vd, h, w] sanitised depth and validity of the first Vd views (Vd = N, or V with
-    previous depth); probs [B, Vd, D, h, w] or None; images [B, V, 3, H, W] in [0, 1] or None.
+    previous depth); probs [B, Vd, D, h, w] or None; images [B, V, 3, H, W] in [0, 1] or None;
+    image_valid [B, V, H, W] bool (input pixels that show the image, not crop / rotation padding) or None.
     """
 
     K: Tensor
@@ -34,6 +35,7 @@ class Views:
     input_hw: tuple[int, int]
     stride: float
     nonfinite: Tensor
+    image_valid: Optional[Tensor] = None
 
     @property
     def num_views(self) -> int:
@@ -77,7 +79,7 @@ def _stride(depth_hw: tuple[int, int], input_hw: tuple[int, int]) -> float:
 def build_views(
     depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
     depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor],
-    input_hw: Optional[tuple[int, int]], ss_on_unlabelled: bool, need_probs: bool,
+    input_hw: Optional[tuple[int, int]], ss_on_unlabelled: bool, need_probs: bool, image_valid: Optional[Tensor] = None,
 ) -> Views:
     """Validate the inputs (errors name the key) and assemble the views; see DGLosses.__call__."""
     B, N, h, w = depth.shape
@@ -100,7 +102,11 @@ def build_views(
         _expect("depth_logits", depth_logits, (B, N, None, h, w))
         probs, valid, bad = _probs(depth_logits, valid)
         nonfinite = nonfinite + bad
-    views = Views(K, A, ok, d, valid, probs, images.float() if images is not None else None, N, tuple(input_hw), stride, nonfinite)
+    if image_valid is not None:
+        _expect("image_valid", image_valid, (B, N, *input_hw))
+        image_valid = image_valid.to(torch.bool)
+    views = Views(K, A, ok, d, valid, probs, images.float() if images is not None else None, N, tuple(input_hw), stride, nonfinite,
+                  image_valid)
     return _add_prev(views, prev, bev_aug, need_probs) if prev is not None else views
 
 
@@ -124,6 +130,12 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool)
             raise ValueError("temporal pairs are on (loss.pairs.temporal) but 'prev' has no 'images' (de-normalised, [0, 1])")
         _check_images("prev.images", prev["images"], tuple(images.shape))
         images = torch.cat([images, prev["images"].float()], 1)
+    image_valid = v.image_valid
+    if image_valid is not None:
+        if prev.get("image_valid") is None:
+            raise ValueError("'image_valid' is given for the current frame but 'prev' has none (batch['prev']['img_valid'])")
+        _expect("prev.image_valid", prev["image_valid"], tuple(image_valid.shape))
+        image_valid = torch.cat([image_valid, prev["image_valid"].to(torch.bool)], 1)
     depth, valid, probs, nonfinite = v.depth, v.valid, v.probs, v.nonfinite
     # previous-frame depth joins the views only with what the form needs (the distribution form: its logits too)
     if prev.get("depth") is not None and (not need_probs or prev.get("depth_logits") is not None):
@@ -136,4 +148,4 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool)
             probs, nonfinite = torch.cat([probs, p_p], 1), nonfinite + bad
         depth, valid = torch.cat([depth, d_p], 1), torch.cat([valid, val_p], 1)
     return Views(torch.cat([v.K, K_p], 1), torch.cat([v.A, A_p], 1), torch.cat([v.view_ok, ok_p], 1), depth, valid,
-                 probs, images, N, v.input_hw, v.stride, nonfinite)
+                 probs, images, N, v.input_hw, v.stride, nonfinite, image_valid)

@@ -37,8 +37,18 @@ def test_baselines_differ_from_dg_only_where_the_paper_says():
     oracle = load_config(ROOT / "configs/synthetic/lyft2nusc_oracle.yaml")
     assert (dt.loss.depth_weight, dt.loss.overlap_weight, dt.loss.photometric_weight) == (3.0, 0.0, 0.0)
     assert dg.loss.overlap_weight > 0 and dg.loss.photometric_weight > 0
-    assert tuple(dt.data.augment.bev_rotation) == (0.0, 0.0) and dt.model == dg.model and dt.train == dg.train
+    # DT is stock BEVDepth: the same augmentation as DG (BEV rotation +-22.5 deg included), no previous frame
+    assert dt.data.augment == dg.data.augment and tuple(dt.data.augment.bev_rotation) == (-22.5, 22.5)
+    assert dg.data.load_prev and dg.model.prev_depth and not dt.data.load_prev and not dt.model.prev_depth
+    assert dg.loss.photometric.scale == 1.0 and dg.loss.photometric.auto_mask and dg.loss.photometric.mask_padding
+    assert replace_prev(dt.model) == replace_prev(dg.model) and dt.train == dg.train
     assert oracle.data.train_domain == "target" and oracle.loss == dt.loss
+
+
+def replace_prev(model_cfg):
+    from dataclasses import replace
+
+    return replace(model_cfg, prev_depth=False)
 
 
 def _with(cfg, section: str, **fields):

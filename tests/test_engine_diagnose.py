@@ -37,3 +37,11 @@ def test_camera_zscores_on_two_synthetic_rigs(tmp_path) -> None:
     assert out["target"]["max"] > 100.0 and {"cx", "cy"} & set(out["target"]["largest"])
     with pytest.raises(ValueError, match="no depthnet.cam_bn statistics"):
         camera_zscores(cfg, {"depthnet.reduce.0.weight": torch.zeros(1)})
+
+
+def test_photometric_scale_probe_finds_more_signal_at_the_full_input():
+    from udga.engine.diagnose import photometric_scale_probe
+
+    out = photometric_scale_probe(scales=(0.25, 1.0), factors=(0.85, 1.0, 1.15), frames=2)
+    assert set(out) == {0.25, 1.0} and all(0 < v["valid_frac"] < 1 for v in out.values())
+    assert out[1.0]["contrast"] > out[0.25]["contrast"] and out[1.0]["contrast"] > 0.2

@@ -5,11 +5,15 @@ base: ../model/cpu_tiny.yaml
 data:
   source: {format: nuscenes, root: data/synthetic/lyft, version: v1.0-trainval, train_split: train, val_split: val}
   target: {format: nuscenes, root: data/synthetic/nusc, version: v1.0-trainval, train_split: train, val_split: val}
+  load_prev: true    # the previous key frame: temporal pairs of L_ov / L_p carry the ego motion's parallax (Sec. 3.3)
+model:
+  prev_depth: true   # depth of the previous frame (no grad) for the temporal L_ov
 loss:
   depth_weight: 0.0
   overlap_weight: 5.0      # λ_ov on the *relative* residual |D_j - D*| / D* (scale-free; ~0.1 for a 10 % depth error)
   overlap: {form: expected, residual: rel, edge_tolerance: 0.0}   # at 8x20 depth cells every cell is next to an "edge": the edge mask removed all of L_ov
   photometric_weight: 2.0  # λ_p on the SSIM + L1 photometric error (~0.2 at the start)
+  photometric: {scale: 1.0}   # L_p at the full input (64x160): at 0.25 (16x40) it carried almost no signal (docs/results.md)
 optim:
   lr: 1.0e-3
   warmup_iters: 50

@@ -13,7 +13,7 @@ from typing import Any, Mapping, Sequence
 
 import torch
 
-__all__ = ["bn_zscores", "camera_zscores"]
+__all__ = ["bn_zscores", "camera_zscores", "photometric_scale_probe"]
 
 
 def bn_zscores(vectors: torch.Tensor, running_mean: torch.Tensor, running_var: torch.Tensor,
@@ -52,4 +52,60 @@ def camera_zscores(cfg: Any, state: Mapping[str, torch.Tensor], domains: Sequenc
         z = bn_zscores(vec, mean, var)
         order = z.argsort(descending=True)[:top].tolist()
         out[domain] = {"max": float(z.max()), "largest": {CAMERA_VECTOR_NAMES[i]: round(float(z[i]), 1) for i in order}}
+    return out
+
+
+def photometric_scale_probe(rig_name: str = "nusc", input_hw: tuple[int, int] = (64, 160), stride: int = 8,
+                            scales: Sequence[float] = (0.25, 0.5, 1.0), factors: Sequence[float] = (0.85, 0.92, 1.0, 1.08, 1.15),
+                            frames: int = 6, seed: int = 0, masks: bool = True) -> dict[float, dict[str, float]]:
+    """Where L_p carries signal: synthetic frames through the training image augmentation (resize,
+    crop, rotation, flip), the renderer's true depth on the augmented depth cells scaled by each of
+    ``factors``, and L_p (spatial pairs) at each of ``scales`` of the input.
+
+    Returns per scale: ``argmin_true`` (share of frames whose L_p is lowest at factor 1), ``contrast``
+    (mean over frames of (L_p at the farthest factors - L_p at 1) / L_p at 1) and ``valid_frac``.
+    ``masks``: auto-masking and the padding mask on (the DG configs), else off.
+    """
+    import numpy as np
+
+    from udga.data.augment import image_aug_matrix, sample_image_aug, valid_region, warp_image
+    from udga.data.config import AugmentConfig
+    from udga.data.synthetic import load_rig, sample_world
+    from udga.data.synthetic.render import render_camera, scene_primitives
+    from udga.losses.dg import DGLosses
+
+    rig = load_rig(rig_name).scaled(352, 198)
+    rng = np.random.default_rng(seed)
+    S = np.array([[1 / stride, 0, 0.5 / stride - 0.5], [0, 1 / stride, 0.5 / stride - 0.5], [0, 0, 1]])  # input -> cell
+    hw = (input_hw[0] // stride, input_hw[1] // stride)
+    curves = {s: [] for s in scales}
+    for f in range(frames):
+        world = sample_world(seed, f, 2)
+        prims, ego = scene_primitives(world, 0.0), world.ego_pose(0.0)
+        views = []
+        for cam in rig.cameras:
+            stored = render_camera(world, prims, cam.K, ego @ cam.cam2ego, cam.width, cam.height)
+            p = sample_image_aug(rng, (cam.height, cam.width), input_hw, AugmentConfig())
+            A = image_aug_matrix((cam.height, cam.width), input_hw, p)
+            depth = render_camera(world, prims, S @ A @ cam.K, ego @ cam.cam2ego, hw[1], hw[0])["depth"]
+            views.append((warp_image(stored["image"], input_hw, p).transpose(2, 0, 1) / 255.0,
+                          valid_region((cam.height, cam.width), input_hw, p), depth, cam.K, A, cam.cam2ego))
+        batch = [torch.tensor(np.stack([v[k] for v in views]), dtype=torch.float32)[None] for k in range(6)]
+        images, valid, depth, K, A, c2e = batch
+        for s in scales:
+            losses = DGLosses(depth_bins=(2.0, 58.0, 1.0), photometric_weight=1.0, photometric_scale=s,
+                              photometric_auto_mask=masks, photometric_mask_padding=masks, temporal=False)
+            row = []
+            for fac in factors:
+                out = losses(torch.where(depth > 0, depth * fac, depth), K, c2e, A, torch.eye(4)[None], images=images,
+                             image_valid=valid.bool())
+                row.append((float(out["p_raw"]), float(out["p_valid_frac"])))
+            curves[s].append(row)
+    mid = list(factors).index(1.0)
+    out = {}
+    for s, rows in curves.items():
+        err = np.array([[e for e, _ in r] for r in rows])  # [frames, factors]
+        out[s] = {"argmin_true": float((err.argmin(1) == mid).mean()),
+                  "contrast": float(np.mean((err[:, [0, -1]].mean(1) - err[:, mid]) / np.maximum(err[:, mid], 1e-9))),
+                  "valid_frac": float(np.mean([r[mid][1] for r in rows]))}
     return out

@@ -403,3 +403,30 @@ def test_dry_run_names_a_missing_dataset_root(world, tmp_path):
                     f"data.source.root={missing}", f"data.target.root={world}/nusc", check=False)
     assert proc.returncode == 2 and f"data.source.root = {missing}" in proc.stderr, proc.stderr[-2000:]
     assert not (tmp_path / "wd").exists()  # refused before the work dir is made
+
+
+def test_recalibration_tool_and_adaptation_option(world, base_run, tmp_path):
+    """tools/recalibrate.py writes target BatchNorm statistics that eval.py applies to the base ("DT + recal");
+    --no-adapters is the base; adapters.recalibrate_frames stores them in adapter.pt."""
+    base = base_run / "latest.pt"
+    out = tmp_path / "recal.pt"
+    run_tool("recalibrate.py", "--config", str(world / "dg.yaml"), "--base", str(base), "--frames", "2", "--out", str(out), *SMALL)
+    stats = torch.load(out, weights_only=True)
+    assert stats["format"] == "udga-bnstats-v1" and stats["frames"] == 2 and stats["statistics"]
+    from udga.engine.evaluate import evaluate_checkpoint
+
+    plain = evaluate_checkpoint(str(world / "dg.yaml"), str(base), SMALL, domains=["target"], out_dir=str(tmp_path / "p"))
+    recal = evaluate_checkpoint(str(world / "dg.yaml"), str(out), SMALL, domains=["target"], out_dir=str(tmp_path / "r"),
+                                base=str(base))
+    removed = evaluate_checkpoint(str(world / "dg.yaml"), str(out), SMALL, domains=["target"], out_dir=str(tmp_path / "n"),
+                                  base=str(base), no_adapters=True)
+    assert removed["target"]["nds_star"] == plain["target"]["nds_star"]
+    assert removed["target"]["depth_abs_rel"] == plain["target"]["depth_abs_rel"]
+    assert recal["target"]["depth_abs_rel"] != plain["target"]["depth_abs_rel"]  # other statistics, other depth
+    missing = run_tool("recalibrate.py", "--config", str(world / "dg.yaml"), "--base", str(tmp_path / "nope.pt"),
+                       "--out", str(tmp_path / "x.pt"), *SMALL, check=False)
+    assert missing.returncode == 2 and "nope.pt" in missing.stderr
+    run_tool("adapt.py", "--config", str(world / "udga.yaml"), "--split", "5pct", "--base", str(base), *SMALL,
+             f"train.work_dir={tmp_path / 'ar'}", "train.max_iters=1", "train.eval_domains=[]", "adapters.recalibrate_frames=2")
+    adapter = torch.load(tmp_path / "ar_5pct" / "adapter.pt", weights_only=True)
+    assert set(adapter["bn_statistics"]) == set(stats["statistics"])

@@ -50,9 +50,17 @@ _EXPORTS = {
     "parameter_table": "report",
     "SSFLayer": "ssf",
     "WrappedModule": "wrapper",
+    "recalibrate_batchnorm": "recal",
+    "bnstats_state_dict": "recal",
+    "load_bnstats_state_dict": "recal",
+    "bn_statistics": "recal",
 }
 
 __all__ = [
+    "recalibrate_batchnorm",
+    "bnstats_state_dict",
+    "load_bnstats_state_dict",
+    "bn_statistics",
     "ADAPTER_PRESETS",
     "LOCATIONS",
     "AdapterConfig",

@@ -8,6 +8,9 @@ An adapter checkpoint is a dict (``torch.save``-able, loadable with ``weights_on
      "base_sha256": hex or None,                    # SHA-256 of the base checkpoint file
      "base_fingerprint": hex}                       # SHA-256 of the frozen base tensors
 
+A base recalibrated on the target (``udga.adapters.recal``) adds ``"bn_statistics"``: its
+BatchNorm statistics, installed on load; the base's own statistics stay the fingerprinted ones.
+
 Loading checks the base twice: the file hash (when both sides name a file) and the
 fingerprint of the model's own non-adapter tensors (always), so a wrong base is caught even
 when no file is at hand. ``ignore_base_mismatch=True`` turns both into a warning.
@@ -33,6 +36,7 @@ from torch import nn
 from udga.adapters.config import AdapterConfig
 from udga.adapters.inject import CONFIG_ATTR, adapter_config_of, config_from_dict, config_to_dict, inject_adapters, wrapper_modules
 from udga.adapters.layer import AdapterLayer
+from udga.adapters.recal import bn_statistics, install_statistics, source_statistics
 from udga.adapters.ssf import SSFLayer, fold_ssf
 from udga.utils import get_logger
 
@@ -48,6 +52,7 @@ __all__ = [
     "merged_checkpoint",
     "load_merged_checkpoint",
     "BaseMismatchError",
+    "check_base",
 ]
 
 log = get_logger(__name__)
@@ -95,7 +100,11 @@ def _learned_base_state(model: nn.Module) -> dict[str, torch.Tensor]:
                 key = f"{name}.{buf}" if name else buf
                 if getattr(module, buf, None) is not None and key not in skip:
                     state[key] = getattr(module, buf)
-    return {_BASE_LAYER.sub("", k).lstrip("."): v for k, v in state.items()}
+    state = {_BASE_LAYER.sub("", k).lstrip("."): v for k, v in state.items()}
+    source = source_statistics(model)  # a recalibrated base is still the same base: fingerprint its own statistics
+    if source is not None:
+        state.update({k: v for k, v in source.items() if k in state})
+    return state
 
 
 def base_fingerprint(model: nn.Module) -> str:
@@ -121,16 +130,19 @@ def adapter_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | No
     cfg = adapter_config_of(model)
     if cfg is None or next(wrapper_modules(model), None) is None:
         raise ValueError("adapter_state_dict: the model holds no adapters (method none/full_ft: save the whole model)")
-    return {
+    out = {
         "format": FORMAT,
         "config": config_to_dict(cfg),
         "tensors": {k: v.detach().to("cpu").clone() for k, v in _adapter_tensor_names(model).items()},
         "base_sha256": sha256_file(base_checkpoint) if base_checkpoint is not None else None,
         "base_fingerprint": base_fingerprint(model),
     }
+    if source_statistics(model) is not None:  # recalibrated on the target (udga.adapters.recal): the statistics travel along
+        out["bn_statistics"] = bn_statistics(model)
+    return out
 
 
-def _check_base(state: dict, model: nn.Module, base_checkpoint: str | os.PathLike | None, ignore: bool) -> None:
+def check_base(state: dict, model: nn.Module, base_checkpoint: str | os.PathLike | None, ignore: bool) -> None:
     problems = []
     if base_checkpoint is not None:
         if state.get("base_sha256") is None:
@@ -168,7 +180,7 @@ def load_adapter_state_dict(
     if current is not None and config_to_dict(current) != config_to_dict(stored):
         diff = sorted(k for k, v in config_to_dict(stored).items() if config_to_dict(current).get(k) != v)
         raise ValueError(f"adapter checkpoint config differs from the model's injected adapters in {diff}")
-    _check_base(state, model, base_checkpoint, ignore_base_mismatch)
+    check_base(state, model, base_checkpoint, ignore_base_mismatch)
     if current is None:
         inject_adapters(model, stored)
     own = _adapter_tensor_names(model)
@@ -181,6 +193,8 @@ def load_adapter_state_dict(
             raise ValueError(f"adapter tensor {key!r}: checkpoint shape {tuple(src.shape)} != model {tuple(dst.shape)}")
         with torch.no_grad():
             dst.copy_(src.to(device=dst.device, dtype=dst.dtype))
+    if "bn_statistics" in state:
+        install_statistics(model, state["bn_statistics"])
     return [n for n, _ in wrapper_modules(model)]
 
 

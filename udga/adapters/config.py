@@ -107,6 +107,7 @@ class AdapterConfig:
     ssf_targets: SSFTargets = field(default_factory=SSFTargets)  # method=ssf: what is wrapped per location
     lr_scaling: Literal["none", "inverse_sqrt", "inverse"] = "none"  # lr hint: multiply the base lr by (reference / trainable)^p, p=0.5 or 1
     lr_reference_params: float = 8.8e6  # trainable-parameter count at which the base lr was tuned (the paper's 8.8M)
+    recalibrate_frames: int = 0  # beyond the paper: re-estimate the frozen base's BatchNorm statistics on this many unlabelled target train frames before adapting (AdaBN; stored in adapter.pt); 0: off
 
     def __post_init__(self) -> None:
         if self.preset not in ADAPTER_PRESETS:
@@ -117,6 +118,8 @@ class AdapterConfig:
             raise ValueError(f"adapters.r must be >= 1, got {self.r}")
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:
             raise ValueError(f"adapters.kernel_size must be a positive odd number, got {self.kernel_size}")
+        if self.recalibrate_frames < 0:
+            raise ValueError(f"adapters.recalibrate_frames must be >= 0, got {self.recalibrate_frames}")
         if self.lr_reference_params <= 0:
             raise ValueError(f"adapters.lr_reference_params must be > 0, got {self.lr_reference_params}")
         for loc in self.targets:

@@ -211,19 +211,33 @@ def is_adapter_state(state: Mapping[str, Any]) -> bool:
     return isinstance(state, Mapping) and str(state.get("format", "")).startswith("udga-adapters")
 
 
+def is_bnstats_state(state: Mapping[str, Any]) -> bool:
+    """A statistics-only file of ``udga.adapters.recal`` (``udga-bnstats-v1``)."""
+    return isinstance(state, Mapping) and str(state.get("format", "")).startswith("udga-bnstats")
+
+
 def load_for_eval(model: nn.Module, ckpt: Mapping[str, Any], path: str, base: Optional[str],
                   no_adapters: bool, default_base: Optional[str] = None,
                   ignore_base_mismatch: bool = False) -> dict[str, Any]:
-    """Load a full checkpoint, or a base + adapter checkpoint (``--no-adapters``: the base alone).
+    """Load a full checkpoint, a base + adapter checkpoint or a base + recalibrated BatchNorm statistics
+    (``--no-adapters``: the base alone, its own statistics).
 
     An adapter checkpoint is an adapters-package file (``adapter.pt``) or an adaptation run's
     ``latest.pt``; its base is ``base``, else the run's stored ``train.init_checkpoint``, else
     ``default_base`` (the evaluated config's ``train.init_checkpoint``). Adapters trained on
     another base are refused unless ``ignore_base_mismatch`` (then a warning). Returns what was loaded.
     """
-    from udga.adapters import load_adapter_state_dict
+    from udga.adapters import load_adapter_state_dict, load_bnstats_state_dict
     from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 
+    if is_bnstats_state(ckpt):  # recalibrated statistics only (tools/recalibrate.py): the base with them
+        if not (base or default_base):
+            raise CheckpointError(f"{path} holds BatchNorm statistics only; pass --base with the checkpoint they were made for")
+        base = base or default_base
+        load_model_state(model, load_checkpoint(base), base)
+        if not no_adapters:
+            load_bnstats_state_dict(model, ckpt, base, ignore_base_mismatch)
+        return {"checkpoint": str(path), "base": str(base), "recalibrated": not no_adapters, "adapters": False}
     state = ckpt if is_adapter_state(ckpt) else ckpt.get("model", ckpt)
     if not is_adapter_state(state):
         if no_adapters:

@@ -357,6 +357,10 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
     try:
         base_sha = sha256_file(base_path)
         model = build_model(cfg, torch.device("cpu"), init=True)  # the frozen base, then the adapters
+        if cfg.adapters.recalibrate_frames > 0 and not resume:  # AdaBN before adapting; a resumed run reloads them
+            from udga.engine.recalibrate import recalibrate_on_target
+
+            recalibrate_on_target(model, cfg, cfg.adapters.recalibrate_frames, torch.device("cpu"))
         setup_adaptation(model, cfg.adapters)
         model.to(ctx.device)
         # adapters.lr_scaling: fewer trainable parameters, larger steps. Applied to the optimizer only:

@@ -10,6 +10,8 @@
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
+# - stage dgselect (not in the default STAGES): the DG recipe's candidates (temporal pairs, L_p resolution and masks,
+#   λ_p, the L_ov form), chosen on the source val split;
 # - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB
 #   each, SHA-256 in results/synthetic/checkpoints/manifest.json) for scripts/quickstart.sh;
 # - results/synthetic/<table>.json (raw metrics, config, seed, commit, wall time of every row),
@@ -17,7 +19,7 @@
 #   qualitative multi-view PNG (tools/visualize.py).
 # Every finished run is reused. Rows not yet run stay listed as pending with this command.
 # Environment: PYTHON, DATA (data/synthetic), SEEDS ("0 1"), TASKS ("lyft2nusc nusc2nusc_height"),
-# STAGES ("main carla ablation camnorm ship render"), EXTRA (overrides for every run), PRESET (demo), and the
+# STAGES ("main carla ablation camnorm ship render"), ROWS (all; headline: only DT, Oracle, DG, UDGA 5 %), EXTRA (overrides for every run), PRESET (demo), and the
 # output places OUT (results/synthetic), MD (docs/results.md), IMG (docs/img), WORKS (work_dirs/synthetic), QS_WORK.
 # The runs of lyft2nusc seed 0 live in work_dirs/quickstart (the quickstart makes the same four).
 set -euo pipefail
@@ -92,7 +94,7 @@ main_task() {  # main_task <task>
     "$PY" tools/make_results.py add "$file" --row "DG" --run "$W/dg" --wall "$(wall "$W/dg")"
     "$PY" tools/make_results.py add "$file" --row "UDGA 5%" --run "$W/udga_5pct" --wall "$(wall "$W/udga_5pct")" \
       --no-adapters "$W/udga_5pct/eval_val_no_adapters"
-    [ "$seed" = "$FIRST" ] || continue
+    [ "$seed" = "$FIRST" ] && [ "${ROWS:-all}" = all ] || continue  # ROWS=headline: DT, Oracle, DG and UDGA 5 % only
     adapt_row "$task" "$W" udga 1pct "UDGA 1%" data.batch_size=1  # 1 % of 144 frames is 1 frame
     adapt_row "$task" "$W" fullft 5pct "Full FT 5%"
     adapt_row "$task" "$W" ssf 5pct "SSF 5%"
@@ -200,6 +202,28 @@ orientation() {  # the Oracle (lyft2nusc) with each flip / heading-target varian
   done
 }
 
+dgselect() {  # the DG recipe's candidates on lyft2nusc (first seed), chosen on the source val split (docs/results.md)
+  local file=$OUT/dgselect_lyft2nusc.json cfg=configs/synthetic/lyft2nusc_dg.yaml
+  local roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc")
+  local meta=(--kind selection --task lyft2nusc --title "DG recipe candidates: synthetic lyft -> nusc, chosen on the source val split"
+              --note "Candidates are ranked by the source columns (val split of the training rig); the target columns are reported, never used to choose.")
+  for variant in "v1:world-v1 recipe (no temporal pairs, L_p at 1/4 resolution, no masks):data.load_prev=false model.prev_depth=false loss.photometric.scale=0.25 loss.photometric.auto_mask=false loss.photometric.mask_padding=false" \
+                 "p2:temporal pairs, L_p at full resolution with masks, λ_p 2:loss.photometric_weight=2.0" \
+                 "p10:temporal pairs, L_p at full resolution with masks, λ_p 10:loss.photometric_weight=10.0" \
+                 "p30:temporal pairs, L_p at full resolution with masks, λ_p 30:loss.photometric_weight=30.0" \
+                 "p10_dist:the same, λ_p 10, distribution L_ov (λ_ov 30):loss.photometric_weight=10.0 loss.overlap.form=distribution loss.overlap_weight=30.0"; do
+    IFS=: read -r name row over <<< "$variant"
+    read -r -a ovr <<< "$over"
+    local dir=$WORKS/dgselect/${name}_seed$FIRST
+    if ! finished "$dir"; then
+      say "dgselect: $row (python tools/train.py $cfg ${ovr[*]})"
+      timed "$dir" "$PY" tools/train.py "$cfg" "train.work_dir=$dir" "${roots[@]}" "train.seed=$FIRST" "${ovr[@]}" "${EXTRA[@]}" --auto-resume
+    fi
+    "$PY" tools/make_results.py add "$file" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${meta[@]}"
+    meta=()
+  done
+}
+
 render() {
   local W; W=$(work_of lyft2nusc "$FIRST")
   if [ -f "$W/udga_5pct/adapter.pt" ]; then
@@ -219,6 +243,7 @@ if has carla; then carla; fi
 if has ablation; then ablation; fi
 if has camnorm; then camnorm; fi
 if has orientation; then orientation; fi
+if has dgselect; then dgselect; fi
 if has ship; then ship; fi
 if has render; then render; fi
 say "done"

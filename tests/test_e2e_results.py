@@ -77,3 +77,12 @@ def test_seed_mean_and_paired_closed_gap_intervals_by_hand(tmp_path: Path) -> No
     assert f"0.450 [{ci[0]:.3f}, {ci[1]:.3f}]" in text
     recs[1]["target"]["fingerprint"] = "other split"  # seeds scored on different splits: no seed-mean interval
     assert "nds_star" not in {g["row"]: g for g in aggregate(recs)}["Direct Transfer"]["target"]["ci"]
+
+
+def test_selection_table_puts_the_source_columns_first() -> None:
+    recs = [_rec("candidate a", 0, 0.30, 0.10), _rec("candidate b", 0, 0.25, 0.20)]
+    recs[0]["source"]["depth_abs_rel"], recs[1]["source"]["depth_abs_rel"] = 1.5, 0.4
+    text = format_text_table({"kind": "selection", "rows": recs})
+    head = text.splitlines()[0]
+    assert head.index("Source NDS*") < head.index("Source depth AbsRel") < head.index("Target NDS*")
+    assert "1.500" in text and "0.400" in text and "candidate b" in text

@@ -47,7 +47,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--no-adapters", default=None, help="folder with the --no-adapters evaluation (source column)")
     a.add_argument("--wall", type=float, default=None, help="wall time of the run, seconds")
     a.add_argument("--domains", nargs="+", default=["source", "target"], help="domains to read")
-    a.add_argument("--kind", choices=["main", "carla", "ablation", "study"], help="table kind (new files)")
+    a.add_argument("--kind", choices=["main", "carla", "ablation", "study", "selection"], help="table kind (new files)")
     a.add_argument("--task", help="task name, e.g. lyft2nusc")
     a.add_argument("--title", help="table title")
     a.add_argument("--note", help="a sentence printed under the title")

@@ -12,7 +12,7 @@ loss:
   depth_weight: 0.0
   overlap_weight: 5.0      # λ_ov on the *relative* residual |D_j - D*| / D* (scale-free; ~0.1 for a 10 % depth error)
   overlap: {form: expected, residual: rel, edge_tolerance: 0.0}   # at 8x20 depth cells every cell is next to an "edge": the edge mask removed all of L_ov
-  photometric_weight: 2.0  # λ_p on the SSIM + L1 photometric error (~0.2 at the start)
+  photometric_weight: 10.0  # λ_p: chosen on the lyft2nusc source val split (docs/results.md, DG recipe candidates); 2 gave L_p 2 % of the depth net's gradient
   photometric: {scale: 1.0}   # L_p at the full input (64x160): at 0.25 (16x40) it carried almost no signal (docs/results.md)
 optim:
   lr: 1.0e-3

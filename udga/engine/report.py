@@ -8,7 +8,8 @@ a record is one evaluated model (one seed): ``{"row", "seed", "config", "commit"
 "source_no_adapters": metrics (adapted models), "work_dir"}`` where ``metrics`` holds NDS*, mAP
 and the TP errors of one domain's val split. ``kind`` is ``main`` (Closed Gap against the rows
 named ``Direct Transfer`` and ``Oracle``), ``carla`` (one model on several target rigs),
-``ablation`` or ``study`` (variants of one model on the target only). Metrics carry, where the
+``ablation``, ``study`` (variants of one model on the target only) or ``selection`` (candidate
+recipes, source val first: the model-selection protocol). Metrics carry, where the
 evaluation made them, the depth metrics and the scene-bootstrap intervals and draws.
 """
 
@@ -33,7 +34,7 @@ OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "dept
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
-KIND_ORDER = ("main", "carla", "ablation", "study")
+KIND_ORDER = ("main", "carla", "ablation", "study", "selection")
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -254,10 +255,25 @@ def study_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[
     return head, cells
 
 
+def selection_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """Candidate recipes: the source val columns that choose (NDS*, depth) first, the target after them."""
+    head = ["Candidate", "Source NDS*", "Source depth AbsRel", "Source depth entropy", "Target NDS*",
+            "Target depth AbsRel", "seeds"]
+    cells = []
+    for g in groups:
+        src, tgt = g.get("source", {}), g.get("target", {})
+        sci, tci = src.get("ci", {}), tgt.get("ci", {})
+        cells.append([g["row"], _fmt(src.get("nds_star"), ci=sci.get("nds_star")),
+                      _fmt(src.get("depth_abs_rel"), ci=sci.get("depth_abs_rel")), _fmt(src.get("depth_entropy"), 2),
+                      _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")), _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
+                      str(len(g["seeds"]) or 1)])
+    return head, cells
+
+
 def table_cells(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of a results file by its ``kind``."""
     groups = aggregate(table["rows"])
-    columns = {"carla": carla_columns, "study": study_columns}.get(table.get("kind"), main_columns)
+    columns = {"carla": carla_columns, "study": study_columns, "selection": selection_columns}.get(table.get("kind"), main_columns)
     return columns(groups)
 
 

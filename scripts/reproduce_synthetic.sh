@@ -30,6 +30,7 @@ SEEDS=${SEEDS:-0 1}
 TASKS=${TASKS:-lyft2nusc nusc2nusc_height}
 STAGES=${STAGES:-main carla ablation camnorm ship render}
 PRESET=${PRESET:-demo}
+RECAL_FRAMES=${RECAL_FRAMES:-36}  # unlabelled target frames of the "+ recal" rows
 OUT=${OUT:-results/synthetic}
 MD=${MD:-docs/results.md}
 IMG=${IMG:-docs/img}
@@ -76,6 +77,21 @@ adapt_row() {
   "$PY" tools/make_results.py add "${ROW_FILE:-$OUT/main_$task.json}" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${noad[@]}"
 }
 
+recal_rows() {  # recal_rows <task> <work> <file> <seed>: "DT + recal" (zero labels) and "UDGA 5% + recal" (beyond the paper, AdaBN)
+  local task=$1 W=$2 file=$3 src tgt
+  read -r src tgt <<< "$(rigs_of "$task")"
+  local roots=("data.source.root=$DATA/$src" "data.target.root=$DATA/$tgt") cfg=configs/synthetic/${task}_dt.yaml dir=$W/dt_recal
+  if [ ! -f "$dir/metrics_target.json" ]; then
+    say "$task: DT + recal (python tools/recalibrate.py --config $cfg --base $W/dt/latest.pt --frames $RECAL_FRAMES)"
+    "$PY" tools/recalibrate.py --config "$cfg" --base "$W/dt/latest.pt" --frames "$RECAL_FRAMES" --out "$dir/bnstats.pt" \
+      "${roots[@]}" "${EXTRA[@]}" > /dev/null
+    "$PY" tools/eval.py --config "$cfg" --checkpoint "$dir/bnstats.pt" --base "$W/dt/latest.pt" --out-dir "$dir" \
+      "${roots[@]}" "${EXTRA[@]}" > /dev/null
+  fi
+  "$PY" tools/make_results.py add "$file" --row "DT + recal" --run "$W/dt" --metrics "$dir" --wall "$(wall "$W/dt")"
+  ROW_TAG=_recal ROW_FILE=$file adapt_row "$task" "$W" udga 5pct "UDGA 5% + recal" "adapters.recalibrate_frames=$RECAL_FRAMES" "train.seed=$4"
+}
+
 main_task() {  # main_task <task>
   local task=$1 src tgt
   read -r src tgt <<< "$(rigs_of "$task")"
@@ -94,6 +110,7 @@ main_task() {  # main_task <task>
     "$PY" tools/make_results.py add "$file" --row "DG" --run "$W/dg" --wall "$(wall "$W/dg")"
     "$PY" tools/make_results.py add "$file" --row "UDGA 5%" --run "$W/udga_5pct" --wall "$(wall "$W/udga_5pct")" \
       --no-adapters "$W/udga_5pct/eval_val_no_adapters"
+    recal_rows "$task" "$W" "$file" "$seed"
     [ "$seed" = "$FIRST" ] && [ "${ROWS:-all}" = all ] || continue  # ROWS=headline: DT, Oracle, DG and UDGA 5 % only
     adapt_row "$task" "$W" udga 1pct "UDGA 1%" data.batch_size=1  # 1 % of 144 frames is 1 frame
     adapt_row "$task" "$W" fullft 5pct "Full FT 5%"

@@ -1,5 +1,5 @@
-# Lyft -> nuScenes Direct Transfer: BEVDepth with LiDAR depth supervision L_d, no L_ov / L_p and no
-# extrinsic augmentation, trained on Lyft.   python tools/train.py configs/lyft2nusc_dt.yaml
+# Lyft -> nuScenes Direct Transfer: BEVDepth with LiDAR depth supervision L_d, no L_ov / L_p; stock BEVDepth
+# augmentation (BEV rotation +-22.5 deg, scale, flips, as in the DG config), trained on Lyft.   python tools/train.py configs/lyft2nusc_dt.yaml
 base: lyft2nusc_dg.yaml
 model:
   prev_depth: false
@@ -9,5 +9,3 @@ loss:
   photometric_weight: 0.0
 data:
   load_prev: false
-  augment:
-    bev_rotation: [0.0, 0.0]

@@ -1,5 +1,5 @@
-# nuScenes -> Lyft Direct Transfer: BEVDepth with LiDAR depth supervision L_d, no L_ov / L_p and no
-# extrinsic augmentation, trained on nuScenes.   python tools/train.py configs/nusc2lyft_dt.yaml
+# nuScenes -> Lyft Direct Transfer: BEVDepth with LiDAR depth supervision L_d, no L_ov / L_p; stock BEVDepth
+# augmentation (BEV rotation +-22.5 deg, scale, flips, as in the DG config), trained on nuScenes.   python tools/train.py configs/nusc2lyft_dt.yaml
 base: nusc2lyft_dg.yaml
 model:
   prev_depth: false
@@ -9,5 +9,3 @@ loss:
   photometric_weight: 0.0
 data:
   load_prev: false
-  augment:
-    bev_rotation: [0.0, 0.0]

@@ -159,7 +159,7 @@ def check_task_configs(folder: Path, task: str) -> dict:
     assert dg.loss.depth_weight == 0 and dg.loss.overlap_weight > 0 and dg.loss.photometric_weight > 0
     assert max(abs(a) for a in dg.data.augment.bev_rotation) > 0  # ext aug on
     assert dt.loss.depth_weight > 0 and dt.loss.overlap_weight == 0 and dt.loss.photometric_weight == 0
-    assert max(abs(a) for a in dt.data.augment.bev_rotation) == 0
+    assert dt.data.augment == dg.data.augment  # DT is stock BEVDepth: the same augmentation, BEV rotation included
     assert cfgs["oracle"].data.train_domain == "target" and cfgs["dg"].data.train_domain == "source"
     methods = {v: cfgs[v].adapters.method for v in ("udga", "fullft", "adapter", "ssf")}
     assert methods == {"udga": "adapter", "fullft": "full_ft", "adapter": "adapter", "ssf": "ssf"}

@@ -35,6 +35,7 @@ def random_batch(cfg: ModelConfig, batch_size: int = 1, seed: int = 0, device: s
         "intrinsics": K.expand(B, N, 3, 3).clone(),
         "cam2ego": c2e.expand(B, N, 4, 4).clone(),
         "img_aug": torch.eye(3).expand(B, N, 3, 3).clone(),
+        "img_valid": torch.ones(B, N, H, W, dtype=torch.bool),
         "bev_aug": torch.eye(4).expand(B, 4, 4).clone(),
         "lidar_depth": torch.rand(B, N, H // s, W // s, generator=gen) * 60,
         "labelled": torch.ones(B, dtype=torch.bool),

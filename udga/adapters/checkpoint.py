@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import re
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +35,7 @@ from torch import nn
 from udga.adapters.config import AdapterConfig
 from udga.adapters.inject import CONFIG_ATTR, adapter_config_of, config_from_dict, config_to_dict, inject_adapters, wrapper_modules
 from udga.adapters.layer import AdapterLayer
-from udga.adapters.recal import bn_statistics, install_statistics, source_statistics
+from udga.adapters.recal import BASE_LAYER, bn_statistics, install_statistics, source_statistics
 from udga.adapters.ssf import SSFLayer, fold_ssf
 from udga.utils import get_logger
 
@@ -59,7 +58,6 @@ log = get_logger(__name__)
 
 FORMAT = "udga-adapters-v1"
 MERGED_FORMAT = "udga-merged-v1"
-_BASE_LAYER = re.compile(r"(^|\.)base_layer(?=\.|$)")
 
 
 class BaseMismatchError(ValueError):
@@ -100,7 +98,7 @@ def _learned_base_state(model: nn.Module) -> dict[str, torch.Tensor]:
                 key = f"{name}.{buf}" if name else buf
                 if getattr(module, buf, None) is not None and key not in skip:
                     state[key] = getattr(module, buf)
-    state = {_BASE_LAYER.sub("", k).lstrip("."): v for k, v in state.items()}
+    state = {BASE_LAYER.sub("", k).lstrip("."): v for k, v in state.items()}
     source = source_statistics(model)  # a recalibrated base is still the same base: fingerprint its own statistics
     if source is not None:
         state.update({k: v for k, v in source.items() if k in state})

@@ -22,6 +22,7 @@ from typing import Any, Callable, Iterable, Optional
 import torch
 from torch import nn
 
+from udga.adapters.freeze import _FROZEN_FLAG, _adapter_branch_modules, set_frozen_bn_eval
 from udga.utils import get_logger
 
 __all__ = ["FORMAT", "SOURCE_ATTR", "base_batchnorms", "bn_statistics", "load_bn_statistics", "recalibrate_batchnorm",
@@ -32,20 +33,13 @@ log = get_logger(__name__)
 FORMAT = "udga-bnstats-v1"
 SOURCE_ATTR = "_udga_source_bn"  # plain dict attribute of the root module: {name: tensor} of the base's own statistics
 _BUFFERS = ("running_mean", "running_var", "num_batches_tracked")
-_BASE_LAYER = re.compile(r"(^|\.)base_layer(?=\.|$)")
-
-
-def _in_adapter_branches(model: nn.Module) -> set[int]:
-    from udga.adapters.inject import wrapper_modules
-    from udga.adapters.layer import AdapterLayer
-
-    return {id(m) for _, w in wrapper_modules(model) if isinstance(w, AdapterLayer) for m in w.adapter.modules()}
+BASE_LAYER = re.compile(r"(^|\.)base_layer(?=\.|$)")  # the wrapper's part of a module name (udga.adapters.wrapper)
 
 
 def base_batchnorms(model: nn.Module) -> list[tuple[str, nn.modules.batchnorm._BatchNorm]]:
     """The BatchNorms of the base (outside adapter branches), by wrapper-free name (the same before and after injection)."""
-    skip = _in_adapter_branches(model)
-    return [(_BASE_LAYER.sub("", n).lstrip("."), m) for n, m in model.named_modules()
+    skip = _adapter_branch_modules(model)
+    return [(BASE_LAYER.sub("", n).lstrip("."), m) for n, m in model.named_modules()
             if isinstance(m, nn.modules.batchnorm._BatchNorm) and id(m) not in skip and m.track_running_stats]
 
 
@@ -86,8 +80,6 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Any], forward: Cal
     untouched: parameters, adapter branches (kept in eval mode), and the model's training mode.
     Returns the number of batches used; zero batches is an error (the statistics would be empty).
     """
-    from udga.adapters.freeze import _FROZEN_FLAG, set_frozen_bn_eval
-
     bns = base_batchnorms(model)
     _keep_source(model)
     was_training = model.training

@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
+from udga.evaluation.metrics import closed_gap
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -191,7 +192,7 @@ def closed_gap_intervals(groups: Sequence[Mapping[str, Any]]) -> dict[str, Optio
         if m is None or dt is None or oracle is None or len(m) != len(dt) or len(m) != len(oracle):
             out[g["row"]] = None
             continue
-        gaps = [(a - b) / (c - b) * 100.0 for a, b, c in zip(m, dt, oracle) if c != b]
+        gaps = [closed_gap(a, b, c) for a, b, c in zip(m, dt, oracle) if c != b]
         out[g["row"]] = percentile_interval(gaps)
     return out
 

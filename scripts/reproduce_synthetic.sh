@@ -6,7 +6,7 @@
 #   UDGA 5 % for every seed of SEEDS, the other rows for the first seed);
 # - the CARLA-study table (Tab. "carla_exp"): one model trained on `nusc` (the lyft2nusc Oracle run,
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
-# - the DG ablation (Tab. "ab_depth") on lyft -> nusc: L_d; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
+# - the DG ablation (Tab. "ab_depth") on lyft -> nusc, every seed: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
@@ -143,19 +143,21 @@ carla() {  # one model trained on nusc (the lyft2nusc Oracle: the DT recipe on n
   done
 }
 
-ablation() {  # Tab. "ab_depth" on lyft2nusc seed FIRST
-  local W; W=$(work_of lyft2nusc "$FIRST")
+ablation() {  # Tab. "ab_depth" on lyft2nusc, every seed of SEEDS (rows L_d and "+ ext aug" are the main table's DT and DG runs)
   local file=$OUT/ablation_lyft2nusc.json roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc")
   local meta=(--kind ablation --task lyft2nusc --title "DG ablation: synthetic lyft -> nusc")
-  for pair in "dt:L_d" "dg_ov:L_ov" "dg_ovp:L_ov + L_p" "dg:L_ov + L_p + ext aug"; do
-    local name=${pair%%:*} row=${pair#*:} dir=$W/${pair%%:*}
-    if ! finished "$dir"; then
-      say "ablation: $row (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml)"
-      timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "${roots[@]}" \
-        "train.seed=$FIRST" "${EXTRA[@]}" --auto-resume
-    fi
-    "$PY" tools/make_results.py add "$file" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${meta[@]}"
-    meta=()
+  for seed in "${SEED_LIST[@]}"; do
+    local W; W=$(work_of lyft2nusc "$seed")
+    for pair in "dt:L_d" "dg_dovp:L_d + L_ov + L_p" "dg_ov:L_ov" "dg_ovp:L_ov + L_p" "dg:L_ov + L_p + ext aug"; do
+      local name=${pair%%:*} row=${pair#*:} dir=$W/${pair%%:*}
+      if ! finished "$dir"; then
+        say "ablation seed $seed: $row (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml)"
+        timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "${roots[@]}" \
+          "train.seed=$seed" "${EXTRA[@]}" --auto-resume
+      fi
+      "$PY" tools/make_results.py add "$file" --row "$row" --run "$dir" --wall "$(wall "$dir")" "${meta[@]}"
+      meta=()
+    done
   done
 }
 

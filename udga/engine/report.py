@@ -34,7 +34,7 @@ METRIC_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames")
 OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy")  # newer metrics files only
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "DT + recal", "UDGA 1%", "UDGA 5%", "UDGA 5% + recal", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
-             "L_d", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
+             "L_d", "L_d + L_ov + L_p", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
 KIND_ORDER = ("main", "carla", "ablation", "study", "selection")
 
 

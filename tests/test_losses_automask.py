@@ -117,3 +117,15 @@ def test_valid_region_matches_the_warped_image():
     mask = valid_region((198, 352), (64, 160), p)
     assert mask.mean() < 1.0 and math.isclose(float((white[..., 0] == 255)[mask].mean()), 1.0)
     assert (white[..., 0][~mask] < 255).mean() > 0.9  # (a pixel 99.9 % inside still rounds to 255 in uint8)
+
+
+def test_pair_identity_residuals_equal_the_per_pair_ones_bit_for_bit():
+    from udga.losses.photometric import pair_identity_residuals
+
+    g = torch.Generator().manual_seed(0)
+    imgs = torch.rand(2, 5, 3, 6, 9, generator=g)
+    src, dst = [0, 1, 1, 2, 3, 0, 4], [1, 0, 2, 1, 4, 3, 3]  # symmetric pairs, one-way pairs and a repeated view
+    ref = identity_residuals(imgs[:, src], imgs[:, dst])
+    assert torch.equal(pair_identity_residuals(imgs, src, dst), ref)
+    with pytest.raises(ValueError, match="pair up"):
+        pair_identity_residuals(imgs, [0, 1], [1])

@@ -275,3 +275,21 @@ def test_scaled_camera_vector_is_resolution_free_and_has_no_batch_statistics():
     batch = tiny_batch(cfg)
     losses = model.loss(model(batch), batch)
     assert all(torch.isfinite(v) for v in losses.values())
+
+
+def test_trunk_stem_equals_the_nchw_reference_bit_for_bit():
+    """The stem pools in channels-last memory (a CPU speed-up): values and input gradients must be
+    exactly those of torchvision's NCHW stem."""
+    enc = ImageEncoder(18, 8, 8, num_stages=2)
+    t = enc.trunk
+    x = torch.randn(3, 3, 32, 64, requires_grad=True)
+    out = t(x)
+    ref_x = x.detach().clone().requires_grad_()
+    stem = t.maxpool(t.relu(t.bn1(t.conv1(ref_x))))  # NCHW throughout
+    c1 = t.layer1(stem)
+    ref = [c1, t.layer2(c1)]
+    assert all(torch.equal(a, b) for a, b in zip(out, ref))
+    g = [torch.randn_like(o) for o in out]
+    torch.autograd.backward(out, g)
+    torch.autograd.backward(ref, g)
+    assert torch.equal(x.grad, ref_x.grad)

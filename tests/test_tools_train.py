@@ -430,3 +430,16 @@ def test_recalibration_tool_and_adaptation_option(world, base_run, tmp_path):
              f"train.work_dir={tmp_path / 'ar'}", "train.max_iters=1", "train.eval_domains=[]", "adapters.recalibrate_frames=2")
     adapter = torch.load(tmp_path / "ar_5pct" / "adapter.pt", weights_only=True)
     assert set(adapter["bn_statistics"]) == set(stats["statistics"])
+
+
+def test_profile_step_reports_the_phases_of_real_training_steps(world, tmp_path):
+    out = tmp_path / "profile.json"
+    proc = run_tool("profile_step.py", str(world / "dg.yaml"), *SMALL, "--steps", "2", "--warmup", "1", "--top", "5",
+                    "--out", str(out))
+    report = json.loads(out.read_text())
+    assert report["steps"] == 2 and len(report["top_ops"]) == 5
+    phases = report["phases_ms"]
+    assert {"udga.data", "udga.forward_loss", "udga.dg_losses", "udga.backward", "udga.optimizer"} <= set(phases)
+    assert phases["udga.dg_losses"] <= phases["udga.forward_loss"] <= report["ms_per_step"]  # nested inside the step
+    assert {"model.image_encoder", "model.depthnet", "model.head"} <= set(report["forward_ms"])
+    assert "ms per step" in proc.stdout and "udga.backward" in proc.stdout

@@ -66,7 +66,8 @@ def make_detector_loss_fn(dg_losses: Optional[Callable[..., Mapping[str, torch.T
     """
     def loss_fn(model: nn.Module, batch: dict) -> dict[str, Any]:
         preds = model(batch)
-        det = unwrap_model(model).loss(preds, batch)
+        with torch.profiler.record_function("udga.det_loss"):
+            det = unwrap_model(model).loss(preds, batch)
         dg: Mapping[str, torch.Tensor] = {}
         if dg_losses is not None and getattr(dg_losses, "active", True):
             prev = batch.get("prev")
@@ -74,10 +75,11 @@ def make_detector_loss_fn(dg_losses: Optional[Callable[..., Mapping[str, torch.T
                 prev = {**prev, "images": denormalize(prev["imgs"], img_mean, img_std), "image_valid": prev.get("img_valid")}
                 if "prev_depth" in preds:
                     prev["depth"] = preds["prev_depth"]
-            dg = dg_losses(preds["depth"], batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"],
-                           images=denormalize(batch["imgs"], img_mean, img_std), depth_logits=preds.get("depth_logits"),
-                           prev=prev, labelled=batch.get("labelled"), input_hw=tuple(batch["imgs"].shape[-2:]),
-                           image_valid=batch.get("img_valid"))
+            with torch.profiler.record_function("udga.dg_losses"):
+                dg = dg_losses(preds["depth"], batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"],
+                               images=denormalize(batch["imgs"], img_mean, img_std), depth_logits=preds.get("depth_logits"),
+                               prev=prev, labelled=batch.get("labelled"), input_hw=tuple(batch["imgs"].shape[-2:]),
+                               image_valid=batch.get("img_valid"))
         terms = compose_terms(det, dg, det_weight)
         if "depth_probs" in preds:
             terms["depth_entropy_frac"] = depth_entropy_frac(preds["depth_probs"].detach())

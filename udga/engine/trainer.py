@@ -297,7 +297,7 @@ class Trainer:
             if len(group) < self.accum:
                 break
             t0 = time.perf_counter()
-            record = self._optimizer_step(group)
+            record = self.optimizer_step(group)
             st.step += 1
             st.batches_in_epoch += self.accum
             record["samples_per_s"] = self.samples_per_step / max(time.perf_counter() - t0, 1e-9)
@@ -347,8 +347,10 @@ class Trainer:
         log.log_metrics(self.state.step, metrics)
         return metrics
 
-    def _optimizer_step(self, group: list[dict]) -> dict[str, float]:
-        """One optimizer step over the micro-batches of ``group``; returns the logged record."""
+    def optimizer_step(self, group: list[dict]) -> dict[str, float]:
+        """One optimizer step over the micro-batches of ``group`` (collated batches); returns the
+        logged record. The phases carry ``torch.profiler`` labels (``udga.forward_loss``,
+        ``udga.backward``, ``udga.optimizer``) for ``tools/profile_step.py``."""
         self.model.train()
         sums: dict[str, float] = {}
         skip = False
@@ -356,7 +358,7 @@ class Trainer:
             batch = move_to_device(batch, self.ctx.device)
             sync = i == len(group) - 1 or not self.ctx.distributed
             with (contextlib.nullcontext() if sync else self.model.no_sync()):
-                with self._autocast():
+                with self._autocast(), torch.profiler.record_function("udga.forward_loss"):
                     out = dict(self.loss_fn(self.model, batch))
                 terms = {k: v for k, v in out.items() if k.startswith("loss")}  # summed; the rest is logged
                 total = sum(terms.values())
@@ -366,8 +368,10 @@ class Trainer:
                     break
                 if i == 0 and self._share_module is not None and log_steps(self.state.step + 1, self.total_iters,
                                                                            self.cfg.log_interval):
-                    out.update({k: torch.tensor(v) for k, v in grad_shares(terms, self._share_module).items()})
-                self.scaler.scale(total / len(group)).backward()
+                    with torch.profiler.record_function("udga.grad_shares"):
+                        out.update({k: torch.tensor(v) for k, v in grad_shares(terms, self._share_module).items()})
+                with torch.profiler.record_function("udga.backward"):
+                    self.scaler.scale(total / len(group)).backward()
             names = [*out, "loss"]
             values = torch.stack([torch.as_tensor(v).detach().float().mean().to(self.ctx.device)
                                   for v in [*out.values(), total]]).tolist()  # one device sync
@@ -375,7 +379,8 @@ class Trainer:
                 sums[name] = sums.get(name, 0.0) + value / len(group)
         record = {"lr": self.optimizer.param_groups[0]["lr"], **sums}
         if not skip:
-            record.update(self._apply_gradients())
+            with torch.profiler.record_function("udga.optimizer"):
+                record.update(self._apply_gradients())
         else:
             self.optimizer.zero_grad(set_to_none=True)
             self.skipped_steps += 1

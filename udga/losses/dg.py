@@ -25,7 +25,7 @@ from torch import Tensor
 from udga.losses.config import LossConfig
 from udga.losses.overlap import PairBatch, distribution_residuals, expected_residuals
 from udga.losses.pairs import NoOverlapError, camera_label, frustum_overlap, spatial_pairs, temporal_pairs
-from udga.losses.photometric import auto_mask, identity_residuals, photometric_residuals, resize_images, resize_masks, upsample_depth
+from udga.losses.photometric import auto_mask, pair_identity_residuals, photometric_residuals, resize_images, resize_masks, upsample_depth
 from udga.losses.reduce import masked_mean, min_over_sources
 from udga.losses.views import Views, build_views
 from udga.losses.warp import input_to_scaled_pixels, relative_transforms
@@ -238,15 +238,16 @@ class DGLosses:
         if not self.photometric_auto_mask:
             loss, frac = self._reduce(res, mask, pairs, v, self.photometric_min_over_sources)
             return loss, frac, zero
-        return self._auto_masked(res, mask, imgs[:, src], imgs[:, dst], ok, img_ok, pairs, v)
+        return self._auto_masked(res, mask, imgs, ok, img_ok, pairs, v)
 
-    def _auto_masked(self, res: Tensor, mask: Tensor, img_src: Tensor, img_dst: Tensor, ok: Tensor,
+    def _auto_masked(self, res: Tensor, mask: Tensor, imgs: Tensor, ok: Tensor,
                      img_ok: Optional[tuple[Tensor, Tensor]], pairs: list[tuple[int, int]], v: Views) -> tuple[Tensor, Tensor, Tensor]:
         """monodepth2's auto-mask: keep a pixel of i only where its (min over sources) warped error is
-        below its (min over sources) unwarped error; per pair when min over sources is off."""
+        below its (min over sources) unwarped error; per pair when min over sources is off.
+        ``imgs`` [B, V, 3, h', w']: every view at the loss resolution."""
         B, P, M = res.shape
         with torch.no_grad():
-            ident = identity_residuals(img_src, img_dst, self.ssim_weight)  # [B, P, M]
+            ident = pair_identity_residuals(imgs, [p[0] for p in pairs], [p[1] for p in pairs], self.ssim_weight)  # [B, P, M]
             id_mask = ok[..., None].expand(B, P, M)
             if img_ok is not None:
                 id_mask = id_mask & img_ok[0].reshape(B, P, M) & img_ok[1].reshape(B, P, M)

@@ -17,7 +17,7 @@ better than not moving at all.
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -26,7 +26,7 @@ from torch import Tensor
 from udga.losses.warp import cell_centres, inside, reproject, sample_at
 
 __all__ = ["SSIM_C1", "SSIM_C2", "ssim_dissimilarity", "resize_images", "resize_masks", "upsample_depth", "photometric_error",
-           "photometric_residuals", "identity_residuals", "auto_mask"]
+           "photometric_residuals", "identity_residuals", "pair_identity_residuals", "auto_mask"]
 
 SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
@@ -82,6 +82,25 @@ def identity_residuals(img_src: Tensor, img_dst: Tensor, alpha: float = 0.85) ->
     """The error [B, P, M] of pixel p of i against pixel p of j, unwarped (monodepth2's identity reprojection)."""
     B, P = img_src.shape[:2]
     return photometric_error(img_src.float(), img_dst.float(), alpha).reshape(B, P, -1)
+
+
+def pair_identity_residuals(images: Tensor, src: Sequence[int], dst: Sequence[int], alpha: float = 0.85) -> Tensor:
+    """``identity_residuals(images[:, src], images[:, dst])`` [B, P, M], computed once per unordered pair.
+
+    The unwarped error is symmetric bit for bit (SSIM's and L1's arithmetic is commutative), so the
+    ordered pairs i -> j and j -> i share one evaluation: half the work for the symmetric pair sets of L_p.
+    ``images`` [B, V, 3, h, w]; ``src``, ``dst``: view indices of the P ordered pairs.
+    """
+    if len(src) != len(dst):
+        raise ValueError(f"src and dst must pair up, got {len(src)} and {len(dst)} views")
+    keys = sorted({(min(a, b), max(a, b)) for a, b in zip(src, dst)})
+    slot = {k: n for n, k in enumerate(keys)}
+    dev = images.device
+    first = torch.tensor([k[0] for k in keys], device=dev)
+    second = torch.tensor([k[1] for k in keys], device=dev)
+    unique = identity_residuals(images[:, first], images[:, second], alpha)  # [B, U, M]
+    pick = torch.tensor([slot[(min(a, b), max(a, b))] for a, b in zip(src, dst)], device=dev)
+    return unique[:, pick]
 
 
 def auto_mask(warped: Tensor, warped_ok: Tensor, identity: Tensor, identity_ok: Tensor) -> Tensor:

@@ -73,7 +73,10 @@ class _Trunk(nn.Module):
             setattr(self, f"layer{i}", getattr(net, f"layer{i}"))
 
     def forward(self, x: torch.Tensor) -> list[torch.Tensor]:
-        x = self.maxpool(self.relu(self.bn1(self.conv1(x))))  # [B*N, 64, H/4, W/4]
+        x = self.relu(self.bn1(self.conv1(x)))  # [B*N, 64, H/2, W/2]
+        # the pooling in channels-last memory: the same values and gradients, 8x faster on the CPU than NCHW
+        # (torch 2.x's NCHW max_pool2d is not vectorised; tools/profile_step.py, docs/benchmarks.md)
+        x = self.maxpool(x.contiguous(memory_format=torch.channels_last)).contiguous()  # [B*N, 64, H/4, W/4]
         outs = []
         for i in range(1, self.num_stages + 1):
             x = getattr(self, f"layer{i}")(x)  # [B*N, C_i, H/2^(i+1), W/2^(i+1)]

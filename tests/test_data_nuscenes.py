@@ -194,3 +194,52 @@ def test_camera_selection(nusc):
 def test_unknown_format():
     with pytest.raises(ValueError, match="available"):
         read_frames("kitti", "/nonexistent", "v", None)
+
+
+@pytest.mark.parametrize("layout, version, tables, files", [
+    ("kaggle", "v1.01-train", "v1.01-train", ("train_images", "train_lidar")),
+    ("kaggle_data", "v1.01-train", "train_data", ("train_images", "train_lidar")),
+    ("mmdet3d", "v1.01-train", "v1.01-train/v1.01-train", ("v1.01-train/images", "v1.01-train/lidar")),
+])
+def test_lyft_layouts_resolve_tables_and_files(tmp_path, layout, version, tables, files):
+    """mmdetection3d's data/lyft/v1.01-train/{v1.01-train, images, lidar, maps} and Kaggle's folder names."""
+    root = str(tmp_path / layout)
+    write_nusc_tiny(root, version=version, lyft=True, layout=layout)
+    r = NuScenesSchemaReader(root, version, lyft=True)
+    assert r.table_dir == tmp_path / layout / tables
+    frames = r.frames()
+    assert len(frames) == 6 and frames[0].num_boxes == 2
+    for f in frames:
+        assert f.lidar_path.startswith(os.path.join(root, files[1], "")) and os.path.isfile(f.lidar_path)
+        for c in f.cameras:
+            assert c.image_path.startswith(os.path.join(root, files[0], "")) and os.path.isfile(c.image_path)
+    # the layout changes where files are, nothing else
+    ref = str(tmp_path / "ref")
+    write_nusc_tiny(ref, version=version, lyft=True)
+    for f, g in zip(frames, read_frames("lyft", ref, version, None)):
+        np.testing.assert_array_equal(f.boxes, g.boxes)
+        np.testing.assert_array_equal(f.cameras[0].cam2ego, g.cameras[0].cam2ego)
+
+
+@pytest.mark.parametrize("layout", ["mmdet3d", "kaggle_data"])
+def test_lyft_test_set_without_annotation_tables(tmp_path, layout):
+    root = str(tmp_path)
+    write_nusc_tiny(root, version="v1.01-test", lyft=True, layout=layout, labels=False)
+    frames = read_frames("lyft", root, "v1.01-test", None)
+    assert len(frames) == 6
+    for f in frames:
+        assert f.boxes.shape == (0, 7) and f.velocities.shape == (0, 2) and f.categories == [] and f.num_lidar_pts.shape == (0,)
+        assert os.path.isfile(f.lidar_path) and all(os.path.isfile(c.image_path) for c in f.cameras)
+    assert all(os.path.relpath(c.image_path, root).split(os.sep)[0] in ("v1.01-test", "test_images") for c in frames[0].cameras)
+    with pytest.raises(FileNotFoundError, match="sample_annotation.json"):
+        NuScenesSchemaReader(root, "v1.01-test", lyft=True, require_labels=True)
+
+
+@pytest.mark.parametrize("table", ["instance", "sample_annotation"])
+@pytest.mark.parametrize("lyft", [False, True])
+def test_trainval_without_an_annotation_table_is_an_error(tmp_path, table, lyft):
+    version = "v1.01-train" if lyft else "v1.0-trainval"
+    write_nusc_tiny(str(tmp_path), version=version, lyft=lyft)
+    os.remove(tmp_path / version / f"{table}.json")
+    with pytest.raises(FileNotFoundError, match=rf"{version}/{table}\.json \(only a test set"):
+        read_frames("lyft" if lyft else "nuscenes", str(tmp_path), version, None)

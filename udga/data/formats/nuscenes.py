@@ -26,7 +26,7 @@ from udga.data.records import CameraRecord, FrameRecord
 from udga.geometry import invert_transform, make_transform, normalize_quaternion, quat_to_rotmat, rotmat_to_yaw
 from udga.utils import get_logger
 
-__all__ = ["NuScenesSchemaReader", "CAMERA_ORDER", "IGNORED_CHANNELS", "REQUIRED_TABLES", "official_splits"]
+__all__ = ["NuScenesSchemaReader", "CAMERA_ORDER", "IGNORED_CHANNELS", "REQUIRED_TABLES", "LABEL_TABLES", "official_splits"]
 
 _LOG = get_logger(__name__)
 
@@ -34,14 +34,16 @@ REQUIRED_TABLES = (
     "scene", "sample", "sample_data", "sample_annotation", "ego_pose",
     "calibrated_sensor", "sensor", "instance", "category", "attribute",
 )
+# the annotation tables a test set (Lyft v1.01-test) does not ship; read as empty there (frames without boxes)
+LABEL_TABLES = ("instance", "sample_annotation")
 # canonical camera order (BEVDepth / nuScenes surround order); unknown channels follow, sorted
 CAMERA_ORDER = (
     "CAM_FRONT_LEFT", "CAM_FRONT", "CAM_FRONT_RIGHT", "CAM_SIDE_LEFT", "CAM_SIDE_RIGHT",
     "CAM_BACK_LEFT", "CAM_BACK", "CAM_BACK_RIGHT",
 )
 IGNORED_CHANNELS = ("CAM_FRONT_ZOOMED",)  # Lyft's narrow front camera: not part of the surround rig
-# Lyft Kaggle layout: data folders carry a "train_" prefix that sample_data filenames omit
-_LYFT_FOLDERS = {"images": "train_images", "lidar": "train_lidar", "maps": "train_maps"}
+# Lyft Kaggle layout: data folders carry a "train_" / "test_" prefix that sample_data filenames omit
+_LYFT_FOLDERS = ("images", "lidar", "maps")
 _MAX_VEL_DT = 1.5  # s; like the devkit, no velocity from annotations further apart than this
 _SPLITS_FILE = Path(__file__).with_name("nuscenes_splits.json")
 
@@ -100,16 +102,29 @@ def _timestamp(value: Any) -> int:
 class NuScenesSchemaReader:
     """Frame records from a nuScenes-schema root.
 
+    Layouts (the first whose ``sample.json`` exists is used; ``sample_data.filename`` is resolved
+    under the data folder beside the tables):
+
+    - ``{root}/{version}/*.json``, files under ``{root}`` (nuScenes; Lyft Kaggle layout with the
+      tables renamed; Lyft files may also be in ``{root}/train_images`` etc., see ``_path``);
+    - Lyft only: ``{root}/{version}/{version}/*.json``, files under ``{root}/{version}``
+      (mmdetection3d's layout: ``data/lyft/v1.01-train/{v1.01-train, images, lidar, maps}``);
+    - Lyft only: ``{root}/train_data/*.json`` (``test_data`` for a test version), files under
+      ``{root}`` (Kaggle's folder names, ``train_images`` / ``test_images`` ...).
+
     Args:
-        root: dataset root; tables in ``{root}/{version}/`` (Lyft also: ``{root}/train_data``).
-        version: table folder name, e.g. ``v1.0-trainval``, ``v1.01-train``.
-        lyft: Lyft quirks (folder names, float timestamps, CAM_FRONT_ZOOMED ignored).
+        root: dataset root (see the layouts above).
+        version: table folder name, e.g. ``v1.0-trainval``, ``v1.01-train``, ``v1.01-test``.
+        lyft: Lyft quirks (layouts, folder names, float timestamps, CAM_FRONT_ZOOMED ignored).
         repair_lidar: mark records so a LiDAR file with a float count that is not a multiple
             of 5 is padded instead of failing (opt-in, for Lyft).
         ego_z_offset: metres added to every ego-frame z (boxes, sensors) so z = 0 is the road.
         cameras: camera channels in output order; None = every camera channel of the dataset
             (minus ignored ones) in canonical order.
         lidar_channel: the LiDAR channel whose key-frame sample_data defines the ego frame.
+        require_labels: whether the annotation tables (:data:`LABEL_TABLES`) must exist. None:
+            required unless this is a test set (``test`` in ``version``, e.g. ``v1.01-test``); a test
+            set without them gives frames without boxes, for inference.
     """
 
     def __init__(
@@ -122,6 +137,7 @@ class NuScenesSchemaReader:
         ego_z_offset: float = 0.0,
         cameras: Optional[Sequence[str]] = None,
         lidar_channel: str = "LIDAR_TOP",
+        require_labels: Optional[bool] = None,
     ) -> None:
         self.root = str(root)
         self.version = version
@@ -129,8 +145,15 @@ class NuScenesSchemaReader:
         self.repair_lidar = repair_lidar
         self.ego_z_offset = float(ego_z_offset)
         self.lidar_channel = lidar_channel
-        self.table_dir = self._find_table_dir()
+        test_set = "test" in version.lower()
+        self._kaggle = "test" if test_set else "train"  # Kaggle folder prefix: train_data, train_images, ...
+        self.table_dir, self.data_root = self._find_table_dir()
+        if require_labels is None:
+            require_labels = not test_set
+        self.require_labels = bool(require_labels)
         self.tables = {name: self._load_table(name) for name in REQUIRED_TABLES}
+        if self.tables["sample_annotation"] and not self.tables["instance"]:
+            raise FileNotFoundError(f"{self.table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
         self._index()
         self.cameras = list(cameras) if cameras else self._default_cameras()
         unknown = [c for c in self.cameras if self._modality.get(c) != "camera"]
@@ -138,20 +161,28 @@ class NuScenesSchemaReader:
             raise ValueError(f"unknown camera channel(s) {unknown} in {self.table_dir}; available: {self._default_cameras()}")
 
     # ------------------------------------------------------------------ loading
-    def _find_table_dir(self) -> Path:
-        candidates = [Path(self.root) / self.version]
+    def _find_table_dir(self) -> tuple[Path, Path]:
+        """(table folder, data folder that ``sample_data.filename`` is relative to) of the first layout found."""
+        root = Path(self.root)
+        candidates = [(root / self.version, root)]
         if self.lyft:
-            candidates += [Path(self.root) / "train_data", Path(self.root) / self.version / self.version]
-        for cand in candidates:
-            if (cand / "sample.json").is_file():
-                return cand
-        tried = ", ".join(str(c / "sample.json") for c in candidates)
+            candidates += [(root / self.version / self.version, root / self.version),  # mmdetection3d
+                           (root / f"{self._kaggle}_data", root)]  # Kaggle's train_data / test_data
+        for tables, data in candidates:
+            if (tables / "sample.json").is_file():
+                return tables, data
+        tried = ", ".join(str(t / "sample.json") for t, _ in candidates)
         raise FileNotFoundError(f"nuScenes-schema tables not found: no {tried}")
 
     def _load_table(self, name: str) -> dict[str, dict]:
         path = self.table_dir / f"{name}.json"
         if not path.is_file():
-            raise FileNotFoundError(f"nuScenes-schema table missing: {path}")
+            if name in LABEL_TABLES and not self.require_labels:
+                _LOG.info("%s: no %s table (test set): frames without boxes", self.table_dir, name)
+                return {}
+            hint = (f" (only a test set, a version named *test*, may lack the annotation tables {list(LABEL_TABLES)})"
+                    if name in LABEL_TABLES else "")
+            raise FileNotFoundError(f"nuScenes-schema table missing: {path}{hint}")
         try:
             rows = _json_loads(path.read_bytes())
         except ValueError as err:  # json.JSONDecodeError and orjson.JSONDecodeError are ValueErrors
@@ -296,11 +327,12 @@ class NuScenesSchemaReader:
         return self._cs_pose[cs["token"]], cs
 
     def _path(self, filename: str) -> str:
-        path = os.path.join(self.root, filename)
+        """``filename`` under the data folder; for Lyft, when absent there, under Kaggle's ``train_*`` (``test_*``)."""
+        path = os.path.join(self.data_root, filename)
         if self.lyft and not os.path.exists(path):
             head, _, rest = filename.replace("\\", "/").partition("/")
             if head in _LYFT_FOLDERS:
-                alt = os.path.join(self.root, _LYFT_FOLDERS[head], rest)
+                alt = os.path.join(self.data_root, f"{self._kaggle}_{head}", rest)
                 if os.path.exists(alt):
                     return alt
         return path

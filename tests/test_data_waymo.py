@@ -1,8 +1,9 @@
-"""The Waymo v2 reader on a tiny parquet fixture with the real column names."""
+"""The Waymo v2 reader on a tiny parquet fixture with the official v2 column names and Arrow types."""
 
 from __future__ import annotations
 
 import os
+import re
 import sys
 
 import cv2
@@ -12,10 +13,11 @@ import pytest
 
 pytest.importorskip("pyarrow")
 
-from fixtures.waymo_tiny import CAM_YAWS, DIST, IMG_H, IMG_W, SEGMENT, TIMESTAMPS, rz, vehicle_pose, write_waymo_tiny
+from fixtures.waymo_tiny import (CAM_YAWS, DIST, IMG_H, IMG_W, SEGMENT, SPEED, TIMESTAMPS, YAW0, official_schemas, rz,
+                                 vehicle_pose, write_waymo_tiny)
 from udga.data.formats import read_frames
 from udga.data.formats.io import load_image
-from udga.data.formats.waymo import WaymoV2Reader
+from udga.data.formats.waymo import COLUMN_TYPES, WaymoV2Reader
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +52,8 @@ def test_boxes_lidar_and_synced(root):
     f = read_frames("waymo", root, "training", None)[0]
     np.testing.assert_allclose(f.boxes, [[10, 2, 0.9, 4.6, 1.9, 1.7, 0.25], [11, 2, 0.9, 4.6, 1.9, 1.7, 0.25]])
     assert f.categories == ["TYPE_VEHICLE", "TYPE_PEDESTRIAN"] and f.num_lidar_pts.tolist() == [30, 31]
-    np.testing.assert_allclose(f.velocities, [[1.0, 0.5]] * 2)
+    # the world-frame speed rotated into the vehicle frame of frame 0 (heading YAW0)
+    np.testing.assert_allclose(f.velocities, [(rz(-YAW0) @ SPEED)[:2]] * 2, atol=1e-12)
     s = WaymoV2Reader(root, "training", box_component="lidar_camera_synced_box", ego_z_offset=0.1).frames()[0]
     np.testing.assert_allclose(s.boxes, [[20, 2.5, 1.0, 4.6, 1.9, 1.7, 0.3]])  # obj1 has no camera-synced box
     assert s.categories == ["TYPE_VEHICLE"] and s.num_lidar_pts.tolist() == [30]
@@ -119,3 +122,110 @@ def test_split_folder_names_select_the_folder(root):
     """train_split: training / val_split: validation read that folder's segments (DatasetConfig has one version)."""
     by_name = read_frames("waymo", root, "validation", "training")
     assert [f.frame_id for f in by_name] == [f.frame_id for f in read_frames("waymo", root, "training", None)]
+
+
+@pytest.mark.parametrize("speed, expected", [((1.0, 0.0, 0.0), (0.0, -1.0)), ((0.0, 2.0, 0.0), (2.0, 0.0))])
+def test_world_frame_speed_is_rotated_into_the_ego_frame(tmp_path, speed, expected):
+    """Vehicle heading 90 deg (ego +x = world +y): world +x is the ego's right (-y), world +y its front (+x)."""
+    write_waymo_tiny(str(tmp_path), yaw0=90.0, speed=speed)
+    f = read_frames("waymo", str(tmp_path), "training", None)[0]
+    np.testing.assert_allclose(f.velocities, [expected] * 2, atol=1e-12)
+    s = WaymoV2Reader(str(tmp_path), "training", box_component="lidar_camera_synced_box", ego_z_offset=0.3).frames()[0]
+    np.testing.assert_allclose(s.velocities, [expected], atol=1e-12)  # same speed for the camera-synced box
+
+
+def test_testing_split_without_labels_gives_frames_without_boxes(tmp_path):
+    root = str(tmp_path)
+    write_waymo_tiny(root, "testing", labels=False)
+    for component in ("lidar_box", "lidar_camera_synced_box"):
+        frames = read_frames("waymo", root, "training", "testing", box_component=component)
+        assert [f.frame_id for f in frames] == [f"{SEGMENT}_{t}" for t in TIMESTAMPS]
+        for f in frames:
+            assert f.boxes.shape == (0, 7) and f.velocities.shape == (0, 2) and f.categories == []
+            assert len(f.cameras) == 5 and all(os.path.isfile(c.image_path) for c in f.cameras)
+    with pytest.raises(FileNotFoundError, match=r"testing/lidar_box/.*needs box labels"):
+        WaymoV2Reader(root, "testing", require_labels=True).frames()
+    os.makedirs(tmp_path / "testing" / "lidar_box")  # a lidar_box folder without this segment's file
+    with pytest.raises(FileNotFoundError, match="every segment needs its file"):
+        WaymoV2Reader(root, "testing").frames()
+
+
+@pytest.mark.parametrize("split_dir", ["training", "validation"])
+def test_labelled_split_without_lidar_box_is_an_error(tmp_path, split_dir):
+    root = str(tmp_path)
+    write_waymo_tiny(root, split_dir, labels=False)
+    want = rf"{split_dir}/lidar_box/{SEGMENT}\.parquet \(split '{split_dir}' needs box labels"
+    with pytest.raises(FileNotFoundError, match=want):
+        read_frames("waymo", root, split_dir, None)
+    assert all(f.num_boxes == 0 for f in WaymoV2Reader(root, split_dir, require_labels=False).frames())
+
+
+def test_fixture_files_have_the_official_schema_and_the_reader_agrees(root):
+    import pyarrow.parquet as pq
+
+    schemas = official_schemas()
+    for component, schema in schemas.items():
+        got = pq.read_schema(f"{root}/training/{component}/{SEGMENT}.parquet")
+        assert got.equals(schema), component  # every official column, in order, with its official type
+    official = {n: re.sub(r"<\w+: ", "<", str(t)) for sch in schemas.values() for n, t in zip(sch.names, sch.types)}
+    assert {c: official[c] for c in COLUMN_TYPES} == COLUMN_TYPES  # the reader's expectations match the fixture's
+
+
+def _retype(path: str, column: str, arrow_type, fn=lambda v: v) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    tab = pq.read_table(path)
+    values = [fn(v) for v in tab.column(column).to_pylist()]
+    pq.write_table(tab.set_column(tab.schema.get_field_index(column), column, pa.array(values, type=arrow_type)), path)
+
+
+_T16 = "fixed_size_list<double>[16]"
+
+
+@pytest.mark.parametrize("component, column, kind, fn, official", [
+    ("camera_calibration", "[CameraCalibrationComponent].extrinsic.transform", "list<float32>", None, _T16),
+    ("vehicle_pose", "[VehiclePoseComponent].world_from_vehicle.transform", "list<float32>", None, _T16),
+    ("camera_image", "key.camera_name", "string", str, "int8"),
+    ("camera_calibration", "[CameraCalibrationComponent].width", "float64", float, "int32"),
+    ("lidar_box", "[LiDARBoxComponent].type", "string", str, "int8"),
+    ("lidar_box", "[LiDARBoxComponent].box.center.x", "float32", None, "double"),
+])
+def test_wrong_arrow_type_is_an_error_naming_the_column(tmp_path, component, column, kind, fn, official):
+    import pyarrow as pa
+
+    types = {"list<float32>": pa.list_(pa.float32()), "string": pa.string(), "float64": pa.float64(), "float32": pa.float32()}
+    write_waymo_tiny(str(tmp_path))
+    path = f"{tmp_path}/training/{component}/{SEGMENT}.parquet"
+    _retype(path, column, types[kind], fn or (lambda v: v))
+    with pytest.raises(ValueError, match=re.escape(f"{path}: column '{column}' has Arrow type")) as err:
+        read_frames("waymo", str(tmp_path), "training", None)
+    assert f"the Waymo v2 schema has {official}" in str(err.value)
+
+
+def test_equivalent_arrow_types_read_the_same_frames(tmp_path, root):
+    """A variable-size list<double> transform and other integer widths hold the same values: accepted."""
+    import pyarrow as pa
+
+    write_waymo_tiny(str(tmp_path))
+    base = f"{tmp_path}/training"
+    _retype(f"{base}/camera_calibration/{SEGMENT}.parquet", "[CameraCalibrationComponent].extrinsic.transform",
+            pa.list_(pa.float64()))
+    _retype(f"{base}/camera_image/{SEGMENT}.parquet", "key.camera_name", pa.int64())
+    _retype(f"{base}/lidar_box/{SEGMENT}.parquet", "[LiDARBoxComponent].type", pa.int32())
+    got, want = read_frames("waymo", str(tmp_path), "training", None), read_frames("waymo", root, "training", None)
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g.boxes, w.boxes)
+        assert g.categories == w.categories
+        for cg, cw in zip(g.cameras, w.cameras):
+            np.testing.assert_array_equal(cg.cam2ego, cw.cam2ego)
+
+
+def test_null_speed_is_an_unknown_velocity(tmp_path):
+    """speed is optional in v2 (box.py): a null x or y is NaN, never a number."""
+    import pyarrow as pa
+
+    write_waymo_tiny(str(tmp_path))
+    _retype(f"{tmp_path}/training/lidar_box/{SEGMENT}.parquet", "[LiDARBoxComponent].speed.x", pa.float64(), lambda v: None)
+    f = read_frames("waymo", str(tmp_path), "training", None)[0]
+    assert f.velocities.shape == (2, 2) and np.isnan(f.velocities).all()

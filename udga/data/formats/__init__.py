@@ -31,10 +31,12 @@ def read_frames(fmt: str, root: str, version: str, split: Optional[str], **optio
         root: dataset root folder.
         version: nuScenes-schema table folder (``v1.0-trainval``), or Waymo split folder.
         split: split name / scene-list file (nuScenes schema); for Waymo a segment-list file, the
-            name of a split folder under ``root`` (``training``, ``validation``: all its segments,
-            read from that folder instead of ``version``), or None for all segments of ``version``.
-        options: reader keyword arguments (``repair_lidar``, ``ego_z_offset``, ``cameras``, ...;
-            Waymo: ``box_component``, ``cache_dir``, ``frame_step``).
+            name of a split folder under ``root`` (``training``, ``validation``, ``testing``: all its
+            segments, read from that folder instead of ``version``; ``testing*`` has no labels, its
+            frames have no boxes), or None for all segments of ``version``.
+        options: reader keyword arguments (``repair_lidar``, ``ego_z_offset``, ``cameras``,
+            ``require_labels``, ...; Waymo: ``box_component``, ``cache_dir``, ``frame_step``,
+            ``require_labels``).
     """
     if fmt in ("nuscenes", "lyft"):
         return NuScenesSchemaReader(root, version, lyft=fmt == "lyft", **options).frames(split)

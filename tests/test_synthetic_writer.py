@@ -215,3 +215,24 @@ def test_val_scenes_are_the_last_scenes_and_leave_train_unchanged(tmp_path):
 
     demo = get_preset("demo")
     assert demo.val_scenes * demo.frames >= 144 and (demo.scenes - demo.val_scenes) * demo.frames == 144
+
+
+def test_extra_train_scenes_grow_train_and_keep_val_frame_for_frame(tmp_path):
+    from udga.data.formats import read_frames
+
+    a = generate(tmp_path / "base", ["nusc"], 3, 2, 9, 96, 54, val_scenes=1)
+    b = generate(tmp_path / "big", ["nusc"], 3, 2, 9, 96, 54, val_scenes=1, extra_train_scenes=2)
+    ra, rb = Path(a["roots"]["nusc"]), Path(b["roots"]["nusc"])
+    split_a = json.loads((ra / VERSION / "splits.json").read_text())
+    split_b = json.loads((rb / VERSION / "splits.json").read_text())
+    assert split_b["val"] == split_a["val"] and len(split_a["train"]) == 2 and len(split_b["train"]) == 4
+    assert split_b["train"][:2] == split_a["train"] and b["scenes"] == 5
+    va, vb = (read_frames("nuscenes", str(r), VERSION, "val") for r in (ra, rb))
+    assert [f.frame_id for f in va] == [f.frame_id for f in vb] and len(va) == 2
+    for fa, fb in zip(va, vb):
+        assert np.array_equal(fa.boxes, fb.boxes) and np.array_equal(fa.ego2global, fb.ego2global)
+        for ca, cb in zip(fa.cameras, fb.cameras):
+            assert Path(ca.image_path).read_bytes() == Path(cb.image_path).read_bytes()
+    assert len(read_frames("nuscenes", str(rb), VERSION, "train")) == 8
+    with pytest.raises(ValueError, match="extra_train_scenes"):
+        generate(tmp_path / "x", ["nusc"], 2, 1, 9, 96, 54, extra_train_scenes=-1)

@@ -9,10 +9,13 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from pathlib import Path
 
-from udga.data.synthetic import available_rigs, generate, get_preset
-from udga.data.synthetic.presets import PRESETS, Preset
-from udga.utils import get_logger, setup_logging
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
+
+from udga.data.synthetic import available_rigs, generate, get_preset  # noqa: E402
+from udga.data.synthetic.presets import PRESETS, Preset  # noqa: E402
+from udga.utils import get_logger, setup_logging  # noqa: E402
 
 NO_PRESET = Preset(scenes=0, frames=0, width=400, height=225, rigs=("nusc",))  # defaults without --preset
 
@@ -24,6 +27,8 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--preset", default=None, help=f"named sizes ({', '.join(sorted(PRESETS))}); explicit flags override it")
     p.add_argument("--scenes", type=int, default=None, help="number of scenes")
     p.add_argument("--val-scenes", type=int, default=None, help="scenes held out for val, the last ones (default: the preset's, or a quarter)")
+    p.add_argument("--extra-train-scenes", type=int, default=0,
+                   help="render this many more scenes into train only; val stays that of --scenes (training-budget studies)")
     p.add_argument("--frames", type=int, default=None, help="key frames per scene (2 Hz)")
     p.add_argument("--seed", type=int, default=0, help="world seed")
     p.add_argument("--width", type=int, default=None, help="image width, pixels (intrinsics scale with it; default 400 or the preset's)")
@@ -47,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     summary = generate(
         args.out, [r.strip() for r in rigs if r.strip()], pick(args.scenes, preset.scenes), pick(args.frames, preset.frames),
         args.seed, pick(args.width, preset.width), pick(args.height, preset.height), save_depth=args.save_depth, workers=args.workers,
-        val_scenes=pick(args.val_scenes, preset.val_scenes), turn_cars=args.turn_cars,
+        val_scenes=pick(args.val_scenes, preset.val_scenes), turn_cars=args.turn_cars, extra_train_scenes=args.extra_train_scenes,
     )
     for rig, root in summary["roots"].items():
         log.info("%s: %s (%d samples, %d annotations)", rig, root, summary["tables"][rig]["sample"], summary["tables"][rig]["sample_annotation"])

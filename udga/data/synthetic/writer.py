@@ -245,13 +245,17 @@ def val_scene_count(num_scenes: int, val_scenes: Optional[int] = None) -> int:
 
 
 def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], scenes: int, frames: int, seed: int,
-             width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None, turn_cars: bool = False) -> dict:
+             width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None, turn_cars: bool = False,
+             extra_train_scenes: int = 0) -> dict:
     """Render ``scenes`` scenes x ``frames`` key frames (2 Hz) of the seeded world through every rig.
 
     Writes ``<out_dir>/<rig>/`` nuScenes roots (see the module docstring). ``workers`` > 1
     renders scenes in parallel processes; ``val_scenes`` (default: a quarter) of the last scenes
     form the ``val`` split, so the train scenes do not depend on it. ``turn_cars`` (a diagnostic
-    world) turns every car by pi (``heading_cue.turned_cars``). Returns ``{"roots": {rig: path}, "tables": {rig:
+    world) turns every car by pi (``heading_cue.turned_cars``). ``extra_train_scenes`` renders that many
+    more scenes (the worlds numbered ``scenes``, ``scenes + 1``, ...) into ``train`` only: the val split
+    stays the last ``val_scenes`` of the first ``scenes``, frame for frame, so a bigger training budget is
+    scored on the same val frames (the budget curve of docs/results.md). Returns ``{"roots": {rig: path}, "tables": {rig:
     {table: rows}}, "scenes", "frames", "width", "height", "scene_seconds"}`` (the wall time
     each scene took inside its worker, all rigs).
     """
@@ -259,13 +263,15 @@ def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], 
         raise ValueError(f"need at least one scene and one frame, got scenes={scenes} frames={frames}")
     if width < 8 or height < 8:
         raise ValueError(f"image size {width}x{height} is too small")
+    if extra_train_scenes < 0:
+        raise ValueError(f"extra_train_scenes must be >= 0, got {extra_train_scenes}")
     n_val = val_scene_count(scenes, val_scenes)
     rig_objs = [(r if isinstance(r, Rig) else load_rig(r)).scaled(width, height) for r in rigs]
     if len({r.name for r in rig_objs}) != len(rig_objs):
         raise ValueError(f"duplicate rig names in {[r.name for r in rig_objs]}")
     out = Path(out_dir)
     _prepare_dirs(out, rig_objs, save_depth)
-    jobs = [(seed, i, frames, rig_objs, str(out), save_depth, turn_cars) for i in range(scenes)]
+    jobs = [(seed, i, frames, rig_objs, str(out), save_depth, turn_cars) for i in range(scenes + extra_train_scenes)]
     if workers > 1:
         # spawn, not fork: a forked child deadlocks on thread pools (OpenCV, OpenMP) the parent already used
         ctx = multiprocessing.get_context("spawn")
@@ -273,12 +279,12 @@ def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], 
             results = list(pool.map(_scene_job, jobs))
     else:
         results = [_scene_job(j) for j in jobs]
-    val_names = [r["name"] for r in results[len(results) - n_val:]] if n_val else []
-    summary = {"roots": {}, "tables": {}, "scenes": scenes, "frames": frames, "width": width, "height": height,
+    val_names = [r["name"] for r in results[scenes - n_val:scenes]] if n_val else []
+    summary = {"roots": {}, "tables": {}, "scenes": scenes + extra_train_scenes, "frames": frames, "width": width, "height": height,
                "scene_seconds": [r["seconds"] for r in results]}
     for rig in rig_objs:
         root = out / rig.name
         summary["roots"][rig.name] = str(root)
         summary["tables"][rig.name] = _write_root(root, rig, seed, results, val_names, width, height)
-        log.info("wrote %s: %d scenes x %d frames, %d cameras at %dx%d", root, scenes, frames, len(rig.cameras), width, height)
+        log.info("wrote %s: %d scenes x %d frames, %d cameras at %dx%d", root, scenes + extra_train_scenes, frames, len(rig.cameras), width, height)
     return summary

@@ -7,6 +7,8 @@
 # - the CARLA-study table (Tab. "carla_exp"): one model trained on `nusc` (the lyft2nusc Oracle run,
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc, every seed: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
+# - stage budget: DT, DG and L_ov at BUDGETS (1 2 4) x the main table's training frames, same val frames (first seed);
+# - stage resolution (not in the default STAGES): DT and DG with 16x44 depth cells (128x352 input), first seed;
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
@@ -19,7 +21,7 @@
 #   qualitative multi-view PNG (tools/visualize.py).
 # Every finished run is reused. Rows not yet run stay listed as pending with this command.
 # Environment: PYTHON, DATA (data/synthetic), SEEDS ("0 1"), TASKS ("lyft2nusc nusc2nusc_height"),
-# STAGES ("main carla ablation camnorm ship render"), ROWS (all; headline: only DT, Oracle, DG, UDGA 5 %), EXTRA (overrides for every run), PRESET (demo), and the
+# STAGES ("main carla ablation budget camnorm ship render"), ROWS (all; headline: only DT, Oracle, DG, UDGA 5 %), EXTRA (overrides for every run), PRESET (demo), and the
 # output places OUT (results/synthetic), MD (docs/results.md), IMG (docs/img), WORKS (work_dirs/synthetic), QS_WORK.
 # The runs of lyft2nusc seed 0 live in work_dirs/quickstart (the quickstart makes the same four).
 set -euo pipefail
@@ -28,9 +30,11 @@ PY=${PYTHON:-python3}
 DATA=${DATA:-data/synthetic}
 SEEDS=${SEEDS:-0 1}
 TASKS=${TASKS:-lyft2nusc nusc2nusc_height}
-STAGES=${STAGES:-main carla ablation camnorm ship render}
+STAGES=${STAGES:-main carla ablation budget camnorm ship render}
 PRESET=${PRESET:-demo}
 RECAL_FRAMES=${RECAL_FRAMES:-36}  # unlabelled target frames of the "+ recal" rows
+BUDGETS=${BUDGETS:-1 2 4}  # stage budget: training-frame multiples of the main table's
+TRAIN_SCENES=${TRAIN_SCENES:-18}  # train scenes of the PRESET (demo: 18); a budget of m adds (m - 1) x this many
 OUT=${OUT:-results/synthetic}
 MD=${MD:-docs/results.md}
 IMG=${IMG:-docs/img}
@@ -161,6 +165,52 @@ ablation() {  # Tab. "ab_depth" on lyft2nusc, every seed of SEEDS (rows L_d and 
   done
 }
 
+budget() {  # DT, DG and L_ov at BUDGETS x the main table's training frames (first seed): the same schedule
+  # (train.epochs), more generated train scenes (tools/make_synthetic.py --extra-train-scenes), the same val frames
+  local file=$OUT/budget_lyft2nusc.json first=1 mult
+  for mult in $BUDGETS; do
+    local W lyft=$DATA/lyft
+    if [ "$mult" = 1 ]; then W=$(work_of lyft2nusc "$FIRST"); else
+      W=$WORKS/budget${mult}x_seed$FIRST lyft=${DATA}_b$mult/lyft
+      [ -f "$lyft/v1.0-trainval/sample.json" ] || "$PY" tools/make_synthetic.py --out "${DATA}_b$mult" --preset "$PRESET" \
+        --rigs lyft --extra-train-scenes "$(( (mult - 1) * TRAIN_SCENES ))" --workers 2
+    fi
+    for pair in "dt:DT (L_d)" "dg:DG (L_ov + L_p + ext aug)" "dg_ov:L_ov"; do
+      local name=${pair%%:*} series=${pair#*:} dir=$W/${pair%%:*}
+      if ! finished "$dir"; then
+        say "budget ${mult}x: $series (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml data.source.root=$lyft)"
+        timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "data.source.root=$lyft" \
+          "data.target.root=$DATA/nusc" "train.seed=$FIRST" "${EXTRA[@]}" --auto-resume
+      fi
+      local meta=()
+      [ $first = 1 ] && meta=(--kind budget --task lyft2nusc --title "Budget curve: synthetic lyft -> nusc, training frames x 1, 2, 4 (cpu_tiny, CPU)"
+        --note "Budget = training frames x epochs, as a multiple of the main table's (144 lyft train frames x 10 epochs): the same configs and schedule on worlds with more train scenes (python tools/make_synthetic.py --preset demo --rigs lyft --extra-train-scenes N), scored on the same val frames. One seed per point; [lo, hi] is the 95 % scene-bootstrap interval.")
+      "$PY" tools/make_results.py add "$file" --row "$series ${mult}x" --series "$series" --x "$mult" --run "$dir" \
+        --wall "$(wall "$dir")" "${meta[@]}"
+      first=0
+    done
+  done
+}
+
+resolution() {  # DT and DG with a 16x44 depth map (128x352 input at stride 8, BEVDepth's feature resolution), first seed
+  local W size="data.input_size=[128,352] model.input_size=[128,352]"; W=$(work_of lyft2nusc "$FIRST")
+  local file=$OUT/resolution_lyft2nusc.json roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc")
+  local meta=(--kind study --task lyft2nusc --title "Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)"
+              --note "The 8x20 rows are the main table's first-seed runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input ($size), BEVDepth's feature resolution at stride 8.")
+  "$PY" tools/make_results.py add "$file" --row "DT, 8x20 depth cells" --run "$W/dt" --wall "$(wall "$W/dt")" "${meta[@]}"
+  "$PY" tools/make_results.py add "$file" --row "DG, 8x20 depth cells" --run "$W/dg" --wall "$(wall "$W/dg")"
+  for name in dt dg; do
+    local dir=$W/${name}_128x352
+    if ! finished "$dir"; then
+      say "resolution: $name at 128x352"
+      # shellcheck disable=SC2086
+      timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "${roots[@]}" \
+        "train.seed=$FIRST" $size "${EXTRA[@]}" --auto-resume
+    fi
+    "$PY" tools/make_results.py add "$file" --row "$(echo "$name" | tr a-z A-Z), 16x44 depth cells" --run "$dir" --wall "$(wall "$dir")"
+  done
+}
+
 ship() {  # release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart
   local W; W=$(work_of lyft2nusc "$FIRST")
   for name in dt oracle dg; do
@@ -260,6 +310,8 @@ mkdir -p "$OUT"
 if has main; then for task in $TASKS; do main_task "$task"; done; fi
 if has carla; then carla; fi
 if has ablation; then ablation; fi
+if has budget; then budget; fi
+if has resolution; then resolution; fi
 if has camnorm; then camnorm; fi
 if has orientation; then orientation; fi
 if has dgselect; then dgselect; fi

@@ -86,3 +86,27 @@ def test_selection_table_puts_the_source_columns_first() -> None:
     head = text.splitlines()[0]
     assert head.index("Source NDS*") < head.index("Source depth AbsRel") < head.index("Target NDS*")
     assert "1.500" in text and "0.400" in text and "candidate b" in text
+
+
+def test_budget_table_and_curves_by_hand(tmp_path: Path) -> None:
+    from udga.engine.report import curve_points, write_plots
+
+    recs = []
+    for series, x, tgt in (("DT", 1, 0.20), ("DT", 2, 0.22), ("DG", 1, 0.10), ("DG", 2, 0.18), ("DG", 4, 0.30)):
+        r = _rec(f"{series} {x}x", 0, 0.4, tgt)
+        r.update(series=series, x=x, wall_s=120.0 * x)
+        r["target"].update(_boot([tgt - 0.01, tgt, tgt + 0.02, tgt]))
+        recs.append(r)
+    table = {"table": "budget_t", "kind": "budget", "title": "budget", "rows": recs}
+    curves = curve_points(aggregate(recs), "target", "nds_star")
+    assert [p[0] for p in curves["DG"]] == [1.0, 2.0, 4.0] and curves["DT"][1][1] == pytest.approx(0.22)
+    lo, hi = curves["DG"][2][2:]
+    assert lo == pytest.approx(np.quantile([0.29, 0.30, 0.32, 0.30], 0.025)) and hi == pytest.approx(np.quantile([0.29, 0.30, 0.32, 0.30], 0.975))
+    lines = format_text_table(table).splitlines()
+    assert lines[0].split()[:2] == ["Method", "Budget"] and any(ln.startswith("DG") and " 4x " in ln and "0.300" in ln for ln in lines)
+    files = write_plots([table], tmp_path)
+    assert [f.name for f in files] == ["budget_t_fig_budget_nds_star.png"]  # no depth metrics in these records
+    import cv2
+
+    img = cv2.imread(str(files[0]))
+    assert img.shape == (480, 640, 3) and (img < 250).any()

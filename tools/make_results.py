@@ -2,7 +2,7 @@
 
     python tools/make_results.py add results/synthetic/quickstart_lyft2nusc.json --row "UDGA 5%" \
         --run work_dirs/quickstart/udga_5pct [--metrics DIR] [--no-adapters DIR] [--wall 63.2] \
-        [--kind main --task lyft2nusc --title "..."] [--domains source target]
+        [--kind main --task lyft2nusc --title "..."] [--domains source target] [--series DG --x 2]
     python tools/make_results.py pending results/synthetic/main_lyft2nusc.json --row "SSF 5%" --command "..."
     python tools/make_results.py print results/synthetic/quickstart_lyft2nusc.json
     python tools/make_results.py render [--results results/synthetic] [--md docs/results.md] [--img docs/img] [--check]
@@ -47,7 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--no-adapters", default=None, help="folder with the --no-adapters evaluation (source column)")
     a.add_argument("--wall", type=float, default=None, help="wall time of the run, seconds")
     a.add_argument("--domains", nargs="+", default=["source", "target"], help="domains to read")
-    a.add_argument("--kind", choices=["main", "carla", "ablation", "study", "selection"], help="table kind (new files)")
+    a.add_argument("--kind", choices=["main", "carla", "ablation", "budget", "study", "selection"], help="table kind (new files)")
+    a.add_argument("--series", default=None, help="curve tables (kind budget): the method this row belongs to, e.g. DG")
+    a.add_argument("--x", type=float, default=None, help="curve tables: the row's position on the x axis (budget multiple)")
     a.add_argument("--task", help="task name, e.g. lyft2nusc")
     a.add_argument("--title", help="table title")
     a.add_argument("--note", help="a sentence printed under the title")
@@ -87,6 +89,10 @@ def cmd_unpack(args: argparse.Namespace) -> int:
 
 def cmd_add(args: argparse.Namespace) -> int:
     rec = run_record(args.row, args.run, args.metrics, args.no_adapters, args.wall, args.domains)
+    if (args.series is None) != (args.x is None):
+        raise SystemExit("make_results add: --series and --x go together (a point of a curve table)")
+    if args.series is not None:
+        rec.update(series=args.series, x=args.x)
     meta = {k: v for k, v in (("kind", args.kind), ("task", args.task), ("title", args.title), ("note", args.note)) if v}
     add_record(args.file, rec, meta)
     print(f"[results] {args.file}: row '{args.row}' seed {rec['seed']} added")

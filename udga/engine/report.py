@@ -28,14 +28,15 @@ from udga.utils import get_logger
 logger = get_logger(__name__)
 
 __all__ = ["METRIC_KEYS", "read_metrics", "run_record", "add_record", "load_tables", "aggregate",
-           "closed_gaps", "closed_gap_intervals", "format_text_table", "releases_markdown", "render_markdown", "draw_scatter", "write_plots"]
+           "closed_gaps", "closed_gap_intervals", "format_text_table", "releases_markdown", "render_markdown", "draw_scatter", "write_plots",
+           "budget_columns", "curve_points", "draw_curves"]
 
 METRIC_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames")
 OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy")  # newer metrics files only
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "DT + recal", "UDGA 1%", "UDGA 5%", "UDGA 5% + recal", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_d + L_ov + L_p", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
-KIND_ORDER = ("main", "carla", "ablation", "study", "selection")
+KIND_ORDER = ("main", "carla", "ablation", "budget", "study", "selection")
 
 
 def _read_json(path: Path, what: str) -> dict:
@@ -153,7 +154,8 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         recs = groups[name]
         agg: dict[str, Any] = {"row": name, "seeds": sorted(r.get("seed") for r in recs if r.get("seed") is not None),
                                "params": (recs[0].get("params") or {}).get("trainable"),
-                               "wall_s": sum(r.get("wall_s") or 0.0 for r in recs) / len(recs)}
+                               "wall_s": sum(r.get("wall_s") or 0.0 for r in recs) / len(recs),
+                               "series": recs[0].get("series"), "x": recs[0].get("x")}
         for domain in ("source", "target", "source_no_adapters"):
             have = [r[domain] for r in recs if domain in r]
             if not have:
@@ -271,10 +273,41 @@ def selection_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], l
     return head, cells
 
 
+def budget_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """A curve table (kind ``budget``): each method (``series``) at each training budget (``x``, times the
+    main table's), target then source detection and depth, with intervals."""
+    head = ["Method", "Budget", "Target NDS*", "Target depth AbsRel", "Target mAOE", "Source NDS*",
+            "Source depth AbsRel", "Wall (min)", "seeds"]
+    cells = []
+    for g in groups:
+        src, tgt = g.get("source", {}), g.get("target", {})
+        sci, tci = src.get("ci", {}), tgt.get("ci", {})
+        cells.append([g.get("series") or g["row"], "-" if g.get("x") is None else f"{g['x']:g}x",
+                      _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")), _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
+                      _fmt(tgt.get("mAOE")), _fmt(src.get("nds_star"), ci=sci.get("nds_star")),
+                      _fmt(src.get("depth_abs_rel"), ci=sci.get("depth_abs_rel")), f"{g['wall_s'] / 60:.0f}",
+                      str(len(g["seeds"]) or 1)])
+    return head, cells
+
+
+def curve_points(groups: Sequence[Mapping[str, Any]], domain: str, metric: str) -> dict[str, list[tuple[float, float, float, float]]]:
+    """``{series: [(x, mean, lo, hi), ...]}`` sorted by x, from groups with ``series`` and ``x`` (lo = hi =
+    mean where a row has no interval)."""
+    out: dict[str, list[tuple[float, float, float, float]]] = {}
+    for g in groups:
+        m = g.get(domain, {}).get(metric)
+        if g.get("series") is None or g.get("x") is None or m is None:
+            continue
+        lo, hi = g[domain].get("ci", {}).get(metric) or (m[0], m[0])
+        out.setdefault(g["series"], []).append((float(g["x"]), m[0], lo, hi))
+    return {k: sorted(v) for k, v in out.items()}
+
+
 def table_cells(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of a results file by its ``kind``."""
     groups = aggregate(table["rows"])
-    columns = {"carla": carla_columns, "study": study_columns, "selection": selection_columns}.get(table.get("kind"), main_columns)
+    columns = {"carla": carla_columns, "study": study_columns, "selection": selection_columns,
+               "budget": budget_columns}.get(table.get("kind"), main_columns)
     return columns(groups)
 
 
@@ -378,15 +411,59 @@ def draw_scatter(points: Sequence[tuple[str, float, float]], xlabel: str, ylabel
     return img
 
 
+def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]], xlabel: str, ylabel: str, title: str,
+                log2_x: bool = True, size: tuple[int, int] = (640, 480)) -> Any:
+    """Lines with interval bars, ``{name: [(x, y, lo, hi), ...]}``, as a ``[H, W, 3]`` uint8 BGR image (OpenCV)."""
+    import cv2
+    import numpy as np
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    x0, y0, x1, y1 = 70, 40, w - 110, h - 50  # plot area (pixels); the legend sits to the right
+    tx = (lambda v: math.log2(v)) if log2_x else (lambda v: v)  # noqa: E731
+    pts = [p for v in series.values() for p in v]
+    if not pts:
+        raise ValueError("draw_curves: no points")
+    lo_x, hi_x = min(tx(p[0]) for p in pts), max(tx(p[0]) for p in pts)
+    lo_y, hi_y = min(p[2] for p in pts), max(p[3] for p in pts)
+    pad_x, pad_y = (hi_x - lo_x) * 0.08 or 0.5, (hi_y - lo_y) * 0.1 or 0.05
+    lo_x, hi_x, lo_y, hi_y = lo_x - pad_x, hi_x + pad_x, lo_y - pad_y, hi_y + pad_y
+    px = lambda v: int(x0 + (tx(v) - lo_x) / (hi_x - lo_x) * (x1 - x0))  # noqa: E731
+    py = lambda v: int(y1 - (v - lo_y) / (hi_y - lo_y) * (y1 - y0))  # noqa: E731
+    cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for xv in sorted({p[0] for p in pts}):
+        cv2.putText(img, f"{xv:g}x", (px(xv) - 8, y1 + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for k in range(5):
+        vy = lo_y + (hi_y - lo_y) * k / 4
+        cv2.putText(img, f"{vy:.3f}", (x0 - 50, py(vy) + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, title, (x0, y0 - 15), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, ((x0 + x1) // 2 - 80, h - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, 25), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    palette = [(200, 60, 0), (0, 140, 255), (40, 160, 40), (0, 0, 220), (160, 40, 160), (120, 120, 0)]
+    for k, (name, line) in enumerate(series.items()):
+        c = palette[k % len(palette)]
+        for (xa, ya, _, _), (xb, yb, _, _) in zip(line, line[1:]):
+            cv2.line(img, (px(xa), py(ya)), (px(xb), py(yb)), c, 2, cv2.LINE_AA)
+        for xv, yv, lo, hi in line:
+            cv2.line(img, (px(xv) + 3 * k, py(lo)), (px(xv) + 3 * k, py(hi)), c, 1, cv2.LINE_AA)
+            cv2.circle(img, (px(xv), py(yv)), 5, c, -1, cv2.LINE_AA)
+        cv2.putText(img, name, (x1 + 10, y0 + 20 + 20 * k), font, 0.45, c, 1, cv2.LINE_AA)
+    return img
+
+
 def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike) -> list[Path]:
     """Per main table: source vs target NDS* (the paper's Fig. 1) and target NDS* vs trainable
-    parameters (Fig. 5) as PNGs in ``out_dir``; returns the files."""
+    parameters (Fig. 5); per budget table: target NDS* and target depth AbsRel against the budget;
+    PNGs in ``out_dir``; returns the files."""
     import cv2
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     files = []
     for t in tables:
+        if t.get("kind") == "budget" and t["rows"]:
+            files += _write_budget_plots(t, out_dir)
         if t.get("kind") != "main" or not t["rows"]:
             continue
         groups = [g for g in aggregate(t["rows"]) if "source" in g and "target" in g]
@@ -402,4 +479,21 @@ def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike)
             if not cv2.imwrite(str(path), img):
                 raise OSError(f"could not write {path}")
             files.append(path)
+    return files
+
+
+def _write_budget_plots(table: Mapping[str, Any], out_dir: Path) -> list[Path]:
+    import cv2
+
+    groups, files = aggregate(table["rows"]), []
+    for metric, label in (("nds_star", "target NDS*"), ("depth_abs_rel", "target depth AbsRel")):
+        series = curve_points(groups, "target", metric)
+        if not series:
+            continue
+        path = out_dir / f"{table['table']}_fig_budget_{metric}.png"  # *_fig*: the links render --check expects
+        img = draw_curves(series, "training budget (x the main table's frames, log2)", f"{label} [95% interval]",
+                          f"{table.get('title', table['table'])}"[:70])
+        if not cv2.imwrite(str(path), img):
+            raise OSError(f"could not write {path}")
+        files.append(path)
     return files

@@ -7,7 +7,7 @@ import torch
 
 from test_losses_scene import BINS, geometry, render_frame
 from udga.config.loader import from_tree
-from udga.losses import build_dg_losses, loss_weights
+from udga.losses import build_dg_losses, loss_weights, weigh_terms
 from udga.losses.benchmark import benchmark_dg_losses
 from udga.losses.config import LossConfig
 
@@ -27,8 +27,10 @@ def test_config_tree_reaches_the_losses_and_weights_are_applied():
     logits = torch.randn(1, 6, 112, 32, 88)
     out = build_dg_losses(_cfg(overlap_weight=30.0, photometric_weight=2.0), depth_bins=BINS)(
         f["depth"] * 0.9, **geometry(f), images=f["images"], depth_logits=logits)
-    assert float(out["loss_ov"]) == pytest.approx(30.0 * float(out["ov_raw"]))
-    assert float(out["loss_p"]) == pytest.approx(2.0 * float(out["p_raw"]))
+    assert float(out["loss_ov"]) == float(out["ov_raw"]) and float(out["loss_p"]) == float(out["p_raw"])  # unweighted
+    weighted = weigh_terms(out, loss_weights(_cfg(overlap_weight=30.0, photometric_weight=2.0)))
+    assert float(weighted["loss_ov"]) == pytest.approx(30.0 * float(out["ov_raw"]))
+    assert float(weighted["loss_p"]) == pytest.approx(2.0 * float(out["p_raw"]))
     assert {"ov_valid_frac", "p_valid_frac", "nonfinite_depth", "ov_pairs"} <= set(out)
 
 

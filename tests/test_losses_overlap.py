@@ -18,7 +18,7 @@ def _ov(losses, f, depth, **kw) -> float:
 @pytest.mark.parametrize("rig", ["nusc", "waymo"])
 def test_true_depth_is_consistent_and_scaling_one_camera_raises_the_loss(rig):
     f = render_frame(rig)
-    losses = make_losses(photometric_weight=0.0)
+    losses = make_losses(photometric=False)
     values = []
     for scale in (1.0, 0.95, 0.9, 0.8):
         depth = f["depth"].clone()
@@ -44,7 +44,7 @@ def test_gradients_reach_both_cameras_depth_logits(form):
     dmin, _, step = BINS
     centres = dmin + (torch.arange(logits.shape[2]) + 0.5) * step
     depth = (logits.softmax(2) * centres[None, None, :, None, None]).sum(2)  # expected depth [B, N, h, w]
-    losses = make_losses(photometric_weight=0.0, overlap_form=form, temporal=False)
+    losses = make_losses(photometric=False, overlap_form=form, temporal=False)
     out = losses(depth, **geometry(f), images=f["images"], depth_logits=logits)
     out["loss_ov"].backward()
     per_camera = logits.grad.abs().sum(dim=(0, 2, 3, 4))  # [N]
@@ -54,7 +54,7 @@ def test_gradients_reach_both_cameras_depth_logits(form):
 
 def test_distribution_form_prefers_consistent_distributions():
     f = render_frame()
-    losses = make_losses(photometric_weight=0.0, overlap_form="distribution")
+    losses = make_losses(photometric=False, overlap_form="distribution")
     vals = []
     for scale in (1.0, 0.8):
         depth = f["depth"].clone()
@@ -78,7 +78,7 @@ def test_nonfinite_depth_is_masked_and_counted():
 
 def test_occluded_points_are_masked_but_free_space_violations_are_not():
     f = render_frame()
-    losses = make_losses(photometric_weight=0.0)
+    losses = make_losses(photometric=False)
     closer, farther = f["depth"].clone(), f["depth"].clone()
     closer[:, 1] *= 0.5  # camera 1 sees everything much closer: i -> 1 occluded (masked), 1 -> j violations
     farther[:, 1] *= 2.0
@@ -128,10 +128,10 @@ def test_outlier_cut_and_min_over_sources_options():
     f = render_frame()
     depth = f["depth"].clone()
     depth[:, 0] *= 0.8
-    base = make_losses(photometric_weight=0.0)(depth, **geometry(f), input_hw=(128, 352))
-    cut = make_losses(photometric_weight=0.0, max_rel_diff=0.1)(depth, **geometry(f), input_hw=(128, 352))
+    base = make_losses(photometric=False)(depth, **geometry(f), input_hw=(128, 352))
+    cut = make_losses(photometric=False, max_rel_diff=0.1)(depth, **geometry(f), input_hw=(128, 352))
     assert float(cut["ov_valid_frac"]) < float(base["ov_valid_frac"]) and float(cut["ov_raw"]) < float(base["ov_raw"])
-    mos = make_losses(photometric_weight=0.0, overlap_min_over_sources=True)
+    mos = make_losses(photometric=False, overlap_min_over_sources=True)
     true_v = float(mos(f["depth"], **geometry(f), input_hw=(128, 352))["ov_raw"])
     wrong_v = float(mos(depth, **geometry(f), input_hw=(128, 352))["ov_raw"])
     assert true_v < 1e-3 * wrong_v

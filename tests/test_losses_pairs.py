@@ -50,8 +50,8 @@ def test_cameras_facing_apart_have_no_pair_and_the_error_names_them(caplog):
     depth = torch.full((1, 2, 16, 44), 10.0)
     geo = dict(intrinsics=K, cam2ego=A, img_aug=torch.eye(3).expand(1, 2, 3, 3), bev_aug=torch.eye(4)[None], input_hw=(64, 176))
     with pytest.raises(NoOverlapError, match="CAM_FWD.*CAM_REAR"):
-        make_losses(photometric_weight=0.0, camera_names=["CAM_FWD", "CAM_REAR"])(depth, **geo)
-    losses = make_losses(photometric_weight=0.0, no_overlap_policy="warn", camera_names=["CAM_FWD", "CAM_REAR"])
+        make_losses(photometric=False, camera_names=["CAM_FWD", "CAM_REAR"])(depth, **geo)
+    losses = make_losses(photometric=False, no_overlap_policy="warn", camera_names=["CAM_FWD", "CAM_REAR"])
     with caplog.at_level(logging.WARNING, logger="udga"):
         out = losses(depth, **geo)
     assert "CAM_REAR" in caplog.text and "disabled" in caplog.text
@@ -74,7 +74,7 @@ def test_temporal_pair_follows_the_known_ego_motion():
     true_motion = (invert_transform(cur["ego2global"]) @ prev["ego2global"]).float()[None]  # prev ego -> cur ego
     assert float(true_motion[0, :3, 3].norm()) > 2.0  # the ego really moved
     # temporal pairs only: a rig of one camera (no spatial pair) with the policy at warn
-    losses = make_losses(no_overlap_policy="warn", photometric_weight=1.0)
+    losses = make_losses(no_overlap_policy="warn", photometric=True)
     one = lambda f: {k: (f[k][:, :1] if k in ("intrinsics", "cam2ego", "img_aug", "images", "depth", "ids") else f[k]) for k in f}  # noqa: E731
     c1, p1 = one(cur), one(prev)
     ov, pe = {}, {}

@@ -70,7 +70,7 @@ def geometry(f: dict) -> dict:
 
 def make_losses(**kw) -> DGLosses:
     """DGLosses with the default settings of udga.losses.config unless overridden."""
-    args = dict(depth_bins=BINS, overlap_weight=1.0, photometric_weight=1.0)
+    args = dict(depth_bins=BINS, overlap=True, photometric=True)
     args.update(kw)
     return DGLosses(**args)
 

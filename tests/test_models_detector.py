@@ -15,7 +15,6 @@ from udga.models.backbone import ImageEncoder
 from udga.models.config import (
     BackboneConfig,
     BEVEncoderConfig,
-    DepthLossConfig,
     DepthNetConfig,
     HeadConfig,
     ModelConfig,
@@ -34,7 +33,6 @@ def tiny_config(**kw) -> ModelConfig:
         depthnet=DepthNetConfig(mid_channels=16, num_res_blocks=1, aspp_channels=8, aspp_dilations=(1, 2, 3), aspp_dropout=0.0),
         bev_encoder=BEVEncoderConfig(channels=(8, 16), blocks=(1, 1), strides=(1, 2), neck_channels=8),
         head=HeadConfig(shared_channels=8, head_channels=8, tasks=[[0], [1]], nms_radius=[2.0, 1.0]),
-        depth_loss=DepthLossConfig(weight=3.0),
     )
     base.update(kw)
     return ModelConfig(**base)
@@ -100,7 +98,7 @@ def test_golden_loss():
     intended change of the model, its initialisation or the losses: run
     ``pytest tests/test_models_detector.py -k golden -s`` and copy the printed dict into GOLDEN.
     """
-    GOLDEN = {"loss_heatmap": 4.85485, "loss_bbox": 3.28634, "loss_depth": 9.35745}
+    GOLDEN = {"loss_heatmap": 4.85485, "loss_bbox": 3.28634, "loss_depth": 9.35745 / 3.0}  # L_d unweighted (λ_d was 3)
     torch.manual_seed(0)
     cfg = tiny_config()
     model = build_detector(cfg)
@@ -117,11 +115,13 @@ def test_depth_loss_hand_value_and_off_switch(tiny):
     value = lidar_depth_loss(logits, lidar, (2.0, 6.0, 1.0))
     expected = -math.log(0.25) - 3 * math.log(0.75)  # BCE over 4 bins of one valid cell
     assert float(value) == pytest.approx(expected, rel=1e-6)
-    cfg = tiny_config(depth_loss=DepthLossConfig(weight=0.0))
+    cfg = tiny_config()
     model = build_detector(cfg)
     batch = tiny_batch(cfg)
     del batch["lidar_depth"]
-    assert "loss_depth" not in model.loss(model(batch), batch)
+    assert "loss_depth" not in model.loss(model(batch), batch, depth_loss=False)
+    with pytest.raises(KeyError, match="lidar_depth"):
+        model.loss(model(batch), batch)
 
 
 def test_unlabelled_samples_give_no_detection_loss(tiny):

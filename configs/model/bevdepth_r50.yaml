@@ -28,8 +28,6 @@ model:
     shared_channels: 64
     head_channels: 64
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
-  depth_loss:
-    weight: 3.0
 data:
   input_size: [256, 704]
   depth_stride: 16

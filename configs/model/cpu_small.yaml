@@ -25,8 +25,6 @@ model:
     shared_channels: 32
     head_channels: 32
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
-  depth_loss:
-    weight: 3.0
 data:
   input_size: [96, 256]
   depth_stride: 8          # LiDAR depth maps on the stride-8 feature cells

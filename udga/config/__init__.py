@@ -8,6 +8,7 @@ valid keys.
 
 from __future__ import annotations
 
+import logging
 import os
 from typing import Any, Sequence
 
@@ -18,8 +19,11 @@ from udga.config.loader import (
     dump_yaml,
     from_tree,
     read_yaml_tree,
+    retire_keys,
     to_tree,
 )
+
+logger = logging.getLogger(__name__)  # stdlib: config sits below udga.utils
 
 __all__ = [
     "ConfigError",
@@ -31,32 +35,43 @@ __all__ = [
 ]
 
 
-def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None):
+def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None, history: bool = False):
     """Load a YAML config (with its ``base:`` chain) and dotted overrides onto the schema.
 
     Args:
         path: the YAML file.
         overrides: ``["optim.lr=1e-4", "data.source.root=/data/nuscenes"]``.
+        history: the file is an older run's resolved ``config.yaml``: keys retired since
+            (``schema.RETIRED_KEYS``) are dropped with a log line instead of being an error.
     Returns:
         :class:`udga.config.schema.Config`.
     Raises:
         ConfigError: a missing file, a YAML syntax error (file and line), a bad override,
-            an unknown key or a wrong type.
+            an unknown or retired key or a wrong type.
     """
-    from udga.config.schema import Config  # sections import their packages; keep this lazy
+    from udga.config.schema import RETIRED_KEYS, Config  # sections import their packages; keep this lazy
 
     sources: dict[str, str] = {}
     tree = read_yaml_tree(path, sources)
     apply_overrides(tree, list(overrides or []), sources)
+    _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), str(path))
     return from_tree(Config, tree, sources)
 
 
-def config_from_dict(tree: dict[str, Any], origin: str = "<dict>"):
-    """Rebuild a :class:`Config` from :func:`config_to_dict` output (e.g. from a checkpoint)."""
-    from udga.config.schema import Config
+def config_from_dict(tree: dict[str, Any], origin: str = "<dict>", history: bool = True):
+    """Rebuild a :class:`Config` from :func:`config_to_dict` output (e.g. from a checkpoint); a stored
+    config is history by default: keys retired since it was written are dropped (and logged)."""
+    from udga.config.schema import RETIRED_KEYS, Config
 
+    tree = {k: (dict(v) if isinstance(v, dict) else v) for k, v in tree.items()}  # retire_keys edits sections
     sources = {key: origin for key in tree}
+    _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), origin)
     return from_tree(Config, tree, sources)
+
+
+def _log_dropped(keys: Sequence[str], origin: str) -> None:
+    if keys:
+        logger.info("%s: retired config key(s) %s dropped (recorded by an older version)", origin, ", ".join(keys))
 
 
 def config_to_dict(cfg: Any) -> dict[str, Any]:

@@ -17,7 +17,7 @@ import os
 import types
 import typing
 from pathlib import Path
-from typing import Any, Literal, Sequence, TypeVar, get_args, get_origin, get_type_hints
+from typing import Any, Literal, Mapping, Sequence, TypeVar, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -277,6 +277,29 @@ def _build_dataclass(cls: type[T], tree: dict[str, Any], prefix: str, sources: d
     except (TypeError, ValueError) as err:
         raise _fail(prefix.rstrip(".") or "<root>", sources, str(err)) from None
     return obj
+
+
+def retire_keys(tree: dict[str, Any], retired: Mapping[str, str], sources: dict[str, str], history: bool) -> list[str]:
+    """Remove the ``retired`` dotted keys (``{key: what replaces it}``) from ``tree``.
+
+    ``history=False`` (a config a user writes): a retired key is an error that names it, its file and its
+    replacement. ``history=True`` (the resolved config of an older run or checkpoint, which recorded the
+    key when it still existed): it is removed and returned, for the caller to log.
+    """
+    dropped = []
+    for dotted, why in retired.items():
+        *parents, last = dotted.split(".")
+        node = tree
+        for key in parents:
+            node = node.get(key) if isinstance(node, dict) else None
+        if not isinstance(node, dict) or last not in node:
+            continue
+        if not history:
+            raise _fail(dotted, {dotted: next((v for k, v in sources.items() if k.startswith(dotted)), "<unknown>")},
+                        f"this key is retired: {why}; remove it")
+        del node[last]
+        dropped.append(dotted)
+    return dropped
 
 
 def from_tree(cls: type[T], tree: dict[str, Any], sources: dict[str, str] | None = None) -> T:

@@ -17,7 +17,12 @@ from udga.evaluation.config import EvalConfig
 from udga.losses.config import LossConfig
 from udga.models.config import ModelConfig
 
-__all__ = ["Config"]
+__all__ = ["Config", "RETIRED_KEYS"]
+
+# keys that existed once: an error in a user's config, dropped (and logged) from an older run's resolved config
+RETIRED_KEYS = {
+    "model.depth_loss": "λ_d is loss.depth_weight; Eq. 8's four λ are applied in one place (udga.losses.objective)",
+}
 
 
 @dataclass

@@ -84,21 +84,20 @@ def _step_runner(model: torch.nn.Module, opt: torch.optim.Optimizer, dev: torch.
 def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Module, torch.optim.Optimizer, dict]:
     """The detector of ``cfg`` (train mode), its AdamW and a contract batch of ``batch_size`` on ``dev``."""
     from udga.engine.optim import build_optimizer
-    from udga.engine.run import model_config
     from udga.models import build_detector
     from udga.models.benchmark import random_batch
 
-    model = build_detector(model_config(cfg)).to(dev).train()
+    model = build_detector(cfg.model).to(dev).train()
     opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay)
     return model, opt, random_batch(cfg.model, batch_size, device=dev)
 
 
 def _loss_fn(cfg: Any, loss_cfg: Any) -> Callable:
     from udga.engine.losses import make_detector_loss_fn
-    from udga.losses import build_dg_losses
+    from udga.losses import build_dg_losses, loss_weights
 
     dg = build_dg_losses(loss_cfg, depth_bins=tuple(cfg.model.depth_bins))
-    return make_detector_loss_fn(dg, loss_cfg.det_weight, cfg.data.img_mean, cfg.data.img_std)
+    return make_detector_loss_fn(dg, loss_weights(loss_cfg), cfg.data.img_mean, cfg.data.img_std)
 
 
 def _median(values: Sequence[float]) -> float:
@@ -221,11 +220,10 @@ def adapter_parameter_counts(cfg: Any, variants: Sequence[tuple[str, str, int]] 
     from dataclasses import replace
 
     from udga.adapters.report import method_parameter_counts
-    from udga.engine.run import model_config
     from udga.models import build_detector
 
     with torch.device("meta"):
-        model = build_detector(model_config(cfg))
+        model = build_detector(cfg.model)
     out = {}
     for method, preset, reduction in variants:
         counts = method_parameter_counts(model, replace(cfg.adapters, reduction=reduction), [(method, preset)])

@@ -93,7 +93,7 @@ def photometric_scale_probe(rig_name: str = "nusc", input_hw: tuple[int, int] = 
         batch = [torch.tensor(np.stack([v[k] for v in views]), dtype=torch.float32)[None] for k in range(6)]
         images, valid, depth, K, A, c2e = batch
         for s in scales:
-            losses = DGLosses(depth_bins=(2.0, 58.0, 1.0), photometric_weight=1.0, photometric_scale=s,
+            losses = DGLosses(depth_bins=(2.0, 58.0, 1.0), photometric=True, photometric_scale=s,
                               photometric_auto_mask=masks, photometric_mask_padding=masks, temporal=False)
             row = []
             for fac in factors:

@@ -1,13 +1,7 @@
-"""The total objective of Eq. 8: L = λ_det L_det + λ_d L_d + λ_ov L_ov + λ_p L_p.
-
-The detector's ``loss(preds, batch)`` gives the detection terms (``loss_heatmap``,
-``loss_bbox``, ..., labelled samples only) and the LiDAR depth term ``loss_depth``, which
-the detector already multiplies by its ``depth_loss_weight``: the engine builds the detector
-with that weight set to λ_d = ``loss.depth_weight`` (see ``udga.engine.run.build_model``),
-so λ_d is applied exactly once. ``udga.losses.DGLosses`` gives ``loss_ov`` and ``loss_p``
-already multiplied by their λ, plus diagnostics. The engine multiplies the detection terms
-by λ_det, keeps every term under its own name (so each is logged and NaN-checked by name)
-and passes the diagnostics through for logging.
+"""The training loss of the engine: forward, the detector's and the DG losses' unweighted terms,
+then Eq. 8 (L = λ_det L_det + λ_d L_d + λ_ov L_ov + λ_p L_p) through ``udga.losses.objective.weigh_terms``,
+the one place the λ are applied. Every term keeps its own name (so each is logged and NaN-checked by
+name) and the diagnostics pass through for logging.
 """
 
 from __future__ import annotations
@@ -19,35 +13,23 @@ import torch
 from torch import nn
 
 from udga.engine.checkpoint import unwrap_model
+from udga.losses.objective import weigh_terms
 
 __all__ = ["compose_terms", "make_detector_loss_fn", "denormalize", "depth_entropy_frac", "grad_shares"]
 
-DEPTH_TERM = "loss_depth"
-
 
 def compose_terms(det_terms: Mapping[str, torch.Tensor], dg_terms: Mapping[str, torch.Tensor],
-                  det_weight: float) -> dict[str, torch.Tensor]:
-    """Weighted loss terms (``loss_*``, summed by the trainer) and diagnostics (other keys).
+                  weights: Mapping[str, float]) -> dict[str, torch.Tensor]:
+    """Eq. 8's weighted loss terms (``loss_*``, summed by the trainer) and diagnostics (other keys).
 
     Args:
-        det_terms: the detector's loss dict; ``loss_depth`` is kept as it is (already λ_d
-            weighted), every other ``loss_*`` term is multiplied by ``det_weight`` (λ_det) and
-            dropped when it is 0; non-loss keys are diagnostics.
-        dg_terms: ``DGLosses`` output (its ``loss_*`` terms are already weighted).
+        det_terms: the detector's unweighted loss dict (L_det terms, ``loss_depth``; non-loss keys are diagnostics).
+        dg_terms: ``DGLosses`` output (unweighted ``loss_ov`` / ``loss_p`` and diagnostics).
+        weights: ``udga.losses.loss_weights(cfg.loss)``, the four λ.
     """
-    out: dict[str, torch.Tensor] = {}
-    for name, value in det_terms.items():
-        if not name.startswith("loss"):
-            out[name] = value.detach() if isinstance(value, torch.Tensor) else torch.as_tensor(value)
-        elif name == DEPTH_TERM:
-            out[name] = value
-        elif det_weight > 0:
-            out[name] = det_weight * value
-    for name, value in dg_terms.items():
-        if name in out:
-            raise KeyError(f"loss term {name!r} is produced by both the detector and the DG losses")
-        out[name] = value if name.startswith("loss") else value.detach()
-    return out
+    for name in set(det_terms) & set(dg_terms):
+        raise KeyError(f"loss term {name!r} is produced by both the detector and the DG losses")
+    return weigh_terms({**det_terms, **dg_terms}, weights)
 
 
 def denormalize(imgs: torch.Tensor, mean: Sequence[float], std: Sequence[float]) -> torch.Tensor:
@@ -57,30 +39,30 @@ def denormalize(imgs: torch.Tensor, mean: Sequence[float], std: Sequence[float])
     return (imgs * s + m).clamp(0.0, 1.0)
 
 
-def make_detector_loss_fn(dg_losses: Optional[Callable[..., Mapping[str, torch.Tensor]]], det_weight: float,
+def make_detector_loss_fn(dg_losses: Optional[Any], weights: Mapping[str, float],
                           img_mean: Sequence[float], img_std: Sequence[float]
                           ) -> Callable[[nn.Module, dict], dict[str, Any]]:
-    """``(model, batch) -> terms`` for the trainer: forward, detector loss, DG losses, Eq. 8 weights.
+    """``(model, batch) -> terms`` for the trainer: forward, detector loss, DG losses, Eq. 8.
 
     ``model`` may be a DDP wrapper (the forward goes through it; ``loss`` is the inner module's).
+    ``dg_losses``: a ``DGLosses`` (None: no DG terms); ``weights``: the four λ (``loss_weights``).
     """
+    depth_loss = float(weights["depth"]) > 0
+
     def loss_fn(model: nn.Module, batch: dict) -> dict[str, Any]:
         preds = model(batch)
         with torch.profiler.record_function("udga.det_loss"):
-            det = unwrap_model(model).loss(preds, batch)
+            det = unwrap_model(model).loss(preds, batch, depth_loss=depth_loss)
         dg: Mapping[str, torch.Tensor] = {}
-        if dg_losses is not None and getattr(dg_losses, "active", True):
-            prev = batch.get("prev")
-            if prev is not None:
-                prev = {**prev, "images": denormalize(prev["imgs"], img_mean, img_std), "image_valid": prev.get("img_valid")}
-                if "prev_depth" in preds:
-                    prev["depth"] = preds["prev_depth"]
+        if dg_losses is not None and dg_losses.active:
+            prev_images = None
+            if batch.get("prev") is not None:
+                prev_images = denormalize(batch["prev"]["imgs"], img_mean, img_std)
             with torch.profiler.record_function("udga.dg_losses"):
-                dg = dg_losses(preds["depth"], batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"],
-                               images=denormalize(batch["imgs"], img_mean, img_std), depth_logits=preds.get("depth_logits"),
-                               prev=prev, labelled=batch.get("labelled"), input_hw=tuple(batch["imgs"].shape[-2:]),
-                               image_valid=batch.get("img_valid"))
-        terms = compose_terms(det, dg, det_weight)
+                dg = dg_losses.forward_batch(batch, preds["depth"], images=denormalize(batch["imgs"], img_mean, img_std),
+                                             depth_logits=preds.get("depth_logits"), prev_images=prev_images,
+                                             prev_depth=preds.get("prev_depth"))
+        terms = compose_terms(det, dg, weights)
         if "depth_probs" in preds:
             terms["depth_entropy_frac"] = depth_entropy_frac(preds["depth_probs"].detach())
         return terms

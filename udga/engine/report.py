@@ -81,7 +81,7 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
     if (run_dir / "config.yaml").is_file():
         from udga.config import load_config
 
-        seed = load_config(run_dir / "config.yaml").train.seed
+        seed = load_config(run_dir / "config.yaml", history=True).train.seed
     config = next((a for a in env.get("argv", []) if a.endswith(".yaml")), None)
     rec: dict[str, Any] = {
         "row": row, "seed": seed, "config": config, "argv": env.get("argv"), "commit": env.get("git_commit"),

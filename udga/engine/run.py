@@ -31,7 +31,7 @@ from udga.utils import get_logger, seed_everything
 
 logger = get_logger(__name__)
 
-__all__ = ["train", "adapt", "setup", "check_consistency", "check_data_roots", "build_model", "model_config", "train_dataset",
+__all__ = ["train", "adapt", "setup", "check_consistency", "check_data_roots", "build_model", "train_dataset",
            "build_trainer", "resume_trainer", "parameter_counts"]
 
 
@@ -128,19 +128,11 @@ def setup(config: str, overrides: Sequence[str], resume: bool | str,
     return cfg, ctx, work_dir, bool(resume)
 
 
-def model_config(cfg: Any) -> Any:
-    """``cfg.model`` with the detector's depth-loss weight set to λ_d = ``loss.depth_weight`` (Eq. 8)."""
-    if cfg.model.depth_loss.weight != cfg.loss.depth_weight:
-        logger.info("model.depth_loss.weight %.3g replaced by loss.depth_weight %.3g (λ_d of Eq. 8)",
-                    cfg.model.depth_loss.weight, cfg.loss.depth_weight)
-    return replace(cfg.model, depth_loss=replace(cfg.model.depth_loss, weight=cfg.loss.depth_weight))
-
-
 def build_model(cfg: Any, device: torch.device, init: bool = True) -> nn.Module:
     """The detector of ``cfg.model`` on ``device``; with ``init``, ``train.init_checkpoint``'s weights."""
     from udga.models import build_detector
 
-    model = build_detector(model_config(cfg))
+    model = build_detector(cfg.model)
     if init and cfg.train.init_checkpoint:
         path = check_base(cfg.train.init_checkpoint, cfg.train.init_config)
         load_model_state(model, load_checkpoint(path), str(path))
@@ -196,7 +188,7 @@ def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, 
 
     weights = loss_weights(cfg.loss)
     dg = build_dg_losses(cfg.loss, depth_bins=tuple(cfg.model.depth_bins))
-    loss_fn = make_detector_loss_fn(dg, weights["det"], cfg.data.img_mean, cfg.data.img_std)
+    loss_fn = make_detector_loss_fn(dg, weights, cfg.data.img_mean, cfg.data.img_std)
     dataset = train_dataset(cfg, work_dir)
     unknown = [d for d in cfg.train.eval_domains if d not in ("source", "target")]
     if unknown:

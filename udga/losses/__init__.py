@@ -9,8 +9,9 @@ from __future__ import annotations
 
 from udga.utils.lazy import lazy_exports
 
-_EXPORTS = {"DGLosses": "dg", "build_dg_losses": "dg", "loss_weights": "dg", "NoOverlapError": "pairs"}
+_EXPORTS = {"DGLosses": "dg", "build_dg_losses": "dg", "loss_weights": "objective", "weigh_terms": "objective",
+            "NoOverlapError": "pairs"}
 
-__all__ = ["DGLosses", "build_dg_losses", "loss_weights", "NoOverlapError"]
+__all__ = ["DGLosses", "build_dg_losses", "loss_weights", "weigh_terms", "NoOverlapError"]
 
 __getattr__ = lazy_exports(__name__, _EXPORTS)

@@ -70,7 +70,7 @@ def benchmark_dg_losses(
         and with ``step_fn``: ``step_ms`` and ``overhead_frac = dg_ms / step_ms`` (goal <= 0.25).
     """
     dev = torch.device(device)
-    losses = losses or DGLosses(depth_bins=depth_bins, overlap_weight=1.0, photometric_weight=2.0)
+    losses = losses or DGLosses(depth_bins=depth_bins, overlap=True, photometric=True)
     B, N, (H, W) = batch_size, num_cameras, input_hw
     h, w = H // stride, W // stride
     D = round((depth_bins[1] - depth_bins[0]) / depth_bins[2])

@@ -3,10 +3,10 @@
 ``build_dg_losses(cfg.loss, depth_bins=cfg.model.depth_bins)`` returns a ``DGLosses``;
 calling it on one batch's predicted depth and geometry returns a dict:
 
-- ``loss_ov``, ``loss_p``: the terms **already multiplied** by λ_ov / λ_p (present only when
-  their weight is > 0). The engine adds every ``loss_*`` key to λ_det L_det + λ_d L_d
-  (``loss_weights(cfg.loss)`` gives all four λ of Eq. 8).
-- diagnostics (no gradient): ``ov_raw`` / ``p_raw`` (unweighted), ``ov_valid_frac`` and
+- ``loss_ov``, ``loss_p``: the **unweighted** terms (present only when switched on: λ_ov / λ_p > 0
+  in the config). ``udga.losses.objective.weigh_terms`` multiplies them by their λ, with λ_det and
+  λ_d, in the one place Eq. 8 is assembled.
+- diagnostics (no gradient): ``ov_raw`` / ``p_raw`` (the unweighted values, logged), ``ov_valid_frac`` and
   ``p_valid_frac`` (share of current-camera pixels with a valid correspondence),
   ``ov_pairs`` (adjacent ordered camera pairs found), ``nonfinite_depth`` (non-finite
   depth values masked out in this batch; log it).
@@ -31,7 +31,7 @@ from udga.losses.views import Views, build_views
 from udga.losses.warp import input_to_scaled_pixels, relative_transforms
 from udga.utils import get_logger
 
-__all__ = ["DGLosses", "build_dg_losses", "loss_weights"]
+__all__ = ["DGLosses", "build_dg_losses"]
 
 log = get_logger(__name__)
 
@@ -40,7 +40,7 @@ class DGLosses:
     """L_ov and L_p over all adjacent (and temporal) view pairs of a batch; see the module doc."""
 
     def __init__(
-        self, *, depth_bins: tuple[float, float, float], overlap_weight: float = 0.0, photometric_weight: float = 0.0,
+        self, *, depth_bins: tuple[float, float, float], overlap: bool = False, photometric: bool = False,
         overlap_form: str = "expected", residual: str = "abs", occlusion_tolerance: float = 0.15, edge_tolerance: float = 0.03, max_rel_diff: float = 0.0,
         overlap_min_over_sources: bool = False, bce_eps: float = 1e-4, photometric_scale: float = 0.25,
         ssim_weight: float = 0.85, photometric_min_over_sources: bool = True, photometric_occlusion_mask: bool = False,
@@ -56,7 +56,7 @@ class DGLosses:
         if not 0 < photometric_scale <= 1:
             raise ValueError(f"loss.photometric.scale must be in (0, 1], got {photometric_scale}")
         self.depth_bins = tuple(float(b) for b in depth_bins)
-        self.overlap_weight, self.photometric_weight = float(overlap_weight), float(photometric_weight)
+        self.overlap, self.photometric = bool(overlap), bool(photometric)
         self.overlap_form, self.residual = overlap_form, residual
         self.occlusion_tolerance, self.max_rel_diff = float(occlusion_tolerance), float(max_rel_diff)
         self.edge_tolerance = float(edge_tolerance)
@@ -75,14 +75,15 @@ class DGLosses:
     @property
     def active(self) -> bool:
         """Whether any term is on."""
-        return self.overlap_weight > 0 or self.photometric_weight > 0
+        return self.overlap or self.photometric
 
     def __call__(
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor,
         images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None, prev: Optional[dict[str, Any]] = None,
         labelled: Optional[Tensor] = None, input_hw: Optional[tuple[int, int]] = None, image_valid: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
-        """The weighted terms and diagnostics for one batch.
+        """The unweighted terms ``loss_ov`` / ``loss_p`` (λ is applied by ``udga.losses.objective``) and
+        diagnostics for one batch.
 
         Args:
             depth: [B, N, h, w] expected depth (camera z, metres) on the depth-map cells.
@@ -99,7 +100,7 @@ class DGLosses:
         """
         if not self.active:
             return {}
-        if self.photometric_weight > 0 and self.photometric_mask_padding and image_valid is None:
+        if self.photometric and self.photometric_mask_padding and image_valid is None:
             raise ValueError("loss.photometric.mask_padding is on but no 'image_valid' (batch['img_valid']) was given")
         with torch.autocast(device_type=depth.device.type, enabled=False):  # geometry and SSIM need fp32
             return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw,
@@ -133,19 +134,19 @@ class DGLosses:
         out: dict[str, Tensor] = {}
         use_prev = prev if self.temporal else None
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
-                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap_weight > 0 and self.overlap_form == "distribution",
+                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.overlap_form == "distribution",
                         image_valid=image_valid)
         out["nonfinite_depth"] = v.nonfinite.float()
         spatial = self._spatial_pairs(v)
         out["ov_pairs"] = torch.tensor(float(len(spatial)), device=depth.device)
-        if self.overlap_weight > 0:
+        if self.overlap:
             raw, frac = self._overlap(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=True))
-            out.update(loss_ov=self.overlap_weight * raw, ov_raw=raw.detach(), ov_valid_frac=frac)
-        if self.photometric_weight > 0:
+            out.update(loss_ov=raw, ov_raw=raw.detach(), ov_valid_frac=frac)
+        if self.photometric:
             if v.images is None:
                 raise ValueError("L_p (loss.photometric_weight > 0) needs the de-normalised input images (argument 'images')")
             raw, frac, auto = self._photometric(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=False))
-            out.update(loss_p=self.photometric_weight * raw, p_raw=raw.detach(), p_valid_frac=frac)
+            out.update(loss_p=raw, p_raw=raw.detach(), p_valid_frac=frac)
             if self.photometric_auto_mask:
                 out["p_automask_frac"] = auto
         return out
@@ -265,7 +266,7 @@ class DGLosses:
 def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float], camera_names: Optional[Sequence[str]] = None) -> DGLosses:
     """The engine's entry point: ``cfg.loss`` (and the model's depth bins) -> ``DGLosses``."""
     return DGLosses(
-        depth_bins=depth_bins, overlap_weight=cfg.overlap_weight, photometric_weight=cfg.photometric_weight,
+        depth_bins=depth_bins, overlap=cfg.overlap_weight > 0, photometric=cfg.photometric_weight > 0,
         overlap_form=cfg.overlap.form, residual=cfg.overlap.residual, occlusion_tolerance=cfg.overlap.occlusion_tolerance,
         edge_tolerance=cfg.overlap.edge_tolerance,        max_rel_diff=cfg.overlap.max_rel_diff, overlap_min_over_sources=cfg.overlap.min_over_sources, bce_eps=cfg.overlap.bce_eps,
         photometric_scale=cfg.photometric.scale, ssim_weight=cfg.photometric.ssim_weight,
@@ -275,8 +276,3 @@ def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float], cam
         self_supervised_on_unlabelled=cfg.self_supervised_on_unlabelled, camera_names=camera_names,
         photometric_auto_mask=cfg.photometric.auto_mask, photometric_mask_padding=cfg.photometric.mask_padding,
     )
-
-
-def loss_weights(cfg: LossConfig) -> dict[str, float]:
-    """The λ of Eq. 8: L_total = λ_det L_det + λ_d L_d + λ_ov L_ov + λ_p L_p."""
-    return {"det": cfg.det_weight, "depth": cfg.depth_weight, "overlap": cfg.overlap_weight, "photometric": cfg.photometric_weight}

@@ -51,7 +51,7 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
         yaw_frame=hd.yaw_frame,
     )
     model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, cfg.input_size,
-                             cfg.depth_bins, cfg.depth_loss.weight, cfg.prev_depth)
+                             cfg.depth_bins, cfg.prev_depth)
     total = count_parameters(model)
     trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
     logger.info("built BEVDepth detector: ResNet-%d (%d stages), %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",

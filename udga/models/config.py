@@ -71,11 +71,6 @@ class HeadConfig:
     yaw_frame: Literal["ego", "view"] = "ego"
 
 
-@dataclass
-class DepthLossConfig:
-    """LiDAR depth supervision L_d: BCE over depth bins on cells with LiDAR depth."""
-
-    weight: float = 3.0  # weight of loss_depth (0 turns the term off)
 
 
 @dataclass
@@ -93,5 +88,4 @@ class ModelConfig:
     depthnet: DepthNetConfig = field(default_factory=DepthNetConfig)  # camera-aware depth / context network
     bev_encoder: BEVEncoderConfig = field(default_factory=BEVEncoderConfig)  # BEV trunk and neck
     head: HeadConfig = field(default_factory=HeadConfig)  # CenterPoint head
-    depth_loss: DepthLossConfig = field(default_factory=DepthLossConfig)  # LiDAR depth loss L_d
     prev_depth: bool = False  # in training, also predict depth (no grad) on batch['prev'] -> preds['prev_depth'] for the temporal L_ov

@@ -72,18 +72,17 @@ class BEVDepthDetector(nn.Module):
         num_cameras: N the batch must have (0: any).
         input_size: (H, W) the batch images must have.
         depth_bins: (dmin, dmax, step) metres.
-        depth_loss_weight: weight of ``loss_depth`` (0: the term is not computed).
         prev_depth: also predict depth on ``batch["prev"]`` in training (see :meth:`forward`).
     """
 
     def __init__(self, image_encoder: ImageEncoder, depthnet: DepthNet, lift_splat: LiftSplat, bev_encoder: BEVEncoder,
                  head: CenterPointHead, num_cameras: int, input_size: tuple[int, int],
-                 depth_bins: tuple[float, float, float], depth_loss_weight: float, prev_depth: bool = False) -> None:
+                 depth_bins: tuple[float, float, float], prev_depth: bool = False) -> None:
         super().__init__()
         self.image_encoder, self.depthnet, self.lift_splat = image_encoder, depthnet, lift_splat
         self.bev_encoder, self.head = bev_encoder, head
         self.num_cameras, self.input_size = num_cameras, tuple(input_size)
-        self.depth_bins, self.depth_loss_weight = tuple(depth_bins), float(depth_loss_weight)
+        self.depth_bins = tuple(depth_bins)
         self.prev_depth = bool(prev_depth)
 
     # ------------------------------------------------------------------ checks
@@ -168,18 +167,19 @@ class BEVDepthDetector(nn.Module):
         return preds
 
     # ------------------------------------------------------------------ loss and inference
-    def loss(self, preds: dict[str, Any], batch: dict[str, Any]) -> dict[str, torch.Tensor]:
-        """``loss_heatmap``, ``loss_bbox`` (detection, labelled samples only) and ``loss_depth`` (if weighted)."""
+    def loss(self, preds: dict[str, Any], batch: dict[str, Any], depth_loss: bool = True) -> dict[str, torch.Tensor]:
+        """Unweighted ``loss_heatmap``, ``loss_bbox`` (L_det, labelled samples only) and, with ``depth_loss``,
+        ``loss_depth`` (L_d against ``batch["lidar_depth"]``); Eq. 8's λ are applied by ``udga.losses.objective``."""
         mask = batch.get("labelled")
         losses = self.head.loss(preds["task_outputs"], batch["gt_boxes"], batch["gt_labels"],
                                 batch.get("gt_velocities"), sample_mask=mask)
-        if self.depth_loss_weight > 0:
+        if depth_loss:
             if "lidar_depth" not in batch:
-                raise KeyError("model.depth_loss.weight > 0 but the batch has no 'lidar_depth'")
+                raise KeyError("L_d (loss.depth_weight > 0) needs batch['lidar_depth'], which this batch lacks")
             lidar = batch["lidar_depth"]
             if lidar.shape != preds["depth"].shape:
                 raise ValueError(f"batch['lidar_depth'] is {tuple(lidar.shape)}, the depth map is {tuple(preds['depth'].shape)}")
-            losses["loss_depth"] = self.depth_loss_weight * lidar_depth_loss(preds["depth_logits"], lidar, self.depth_bins)
+            losses["loss_depth"] = lidar_depth_loss(preds["depth_logits"], lidar, self.depth_bins)
         return losses
 
     @torch.no_grad()

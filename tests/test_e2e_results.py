@@ -110,3 +110,15 @@ def test_budget_table_and_curves_by_hand(tmp_path: Path) -> None:
 
     img = cv2.imread(str(files[0]))
     assert img.shape == (480, 640, 3) and (img < 250).any()
+
+
+def test_depth_by_range_is_read_and_shown_in_the_ablation_table(tmp_path: Path) -> None:
+    full = {"nds_star": 0.2, "mAP": 0.1, "mATE": 1, "mASE": 1, "mAOE": 1, "num_frames": 3, "depth_abs_rel": 0.5,
+            "depth_buckets": {"0-15": {"depth_abs_rel": 1.25}, "15-30": {"depth_abs_rel": 0.5}, "30-60": {"depth_abs_rel": None}}}
+    (tmp_path / "metrics_target.json").write_text(json.dumps(full))
+    m = read_metrics(tmp_path, "target")
+    assert m["depth_abs_rel_0-15"] == 1.25 and m["depth_abs_rel_15-30"] == 0.5 and m["depth_abs_rel_30-60"] is None
+    rec = _rec("L_ov", 0, 0.3, 0.2)
+    rec["target"].update({k: v for k, v in m.items() if k.startswith("depth")})
+    text = format_text_table({"kind": "ablation", "rows": [rec]})
+    assert "Target AbsRel 0-15 / 15-30 / 30-60 m" in text and "1.25 / 0.50 / -" in text

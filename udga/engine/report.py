@@ -32,7 +32,9 @@ __all__ = ["METRIC_KEYS", "read_metrics", "run_record", "add_record", "load_tabl
            "budget_columns", "curve_points", "draw_curves"]
 
 METRIC_KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "num_frames")
-OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy")  # newer metrics files only
+DEPTH_RANGES = ("0-15", "15-30", "30-60")  # the depth metrics' distance buckets (m), udga.evaluation.depth
+OPTIONAL_KEYS = ("mAOE_pi", "depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy",
+                 *(f"depth_abs_rel_{r}" for r in DEPTH_RANGES))  # newer metrics files only
 DT, ORACLE = "Direct Transfer", "Oracle"
 ROW_ORDER = (DT, ORACLE, "DG", "DT + recal", "UDGA 1%", "UDGA 5%", "UDGA 5% + recal", "UDGA 10%", "Full FT 5%", "Adapter 1%", "Adapter 5%", "SSF 1%", "SSF 5%",
              "L_d", "L_d + L_ov + L_p", "L_ov", "L_ov + L_p", "L_ov + L_p + ext aug", "nusc", "nusc_pitch", "nusc_height", "nusc_all")
@@ -59,9 +61,12 @@ def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
     bad = [k for k, v in out.items() if not math.isfinite(v)]
     if bad:
         raise ValueError(f"{path}: non-finite {bad}")
+    flat = dict(full)
+    for r, b in (full.get("depth_buckets") or {}).items():  # {"0-15": {"depth_abs_rel": ...}, ...}
+        flat[f"depth_abs_rel_{r}"] = b.get("depth_abs_rel")
     for k in OPTIONAL_KEYS:
-        if k in full:
-            out[k] = float(full[k]) if full[k] is not None and math.isfinite(float(full[k])) else None
+        if k in flat:
+            out[k] = float(flat[k]) if flat[k] is not None and math.isfinite(float(flat[k])) else None
     boot = full.get("bootstrap")
     if boot:
         out["ci"] = {k: v for k, v in boot["intervals"].items() if v is not None and k != "closed_gap"}
@@ -212,6 +217,22 @@ def _params(n: Optional[int]) -> str:
     return "-" if n is None else (f"{n / 1e6:.2f}M" if n >= 1e5 else f"{n / 1e3:.1f}K")
 
 
+def _by_range(domain: Mapping[str, Any]) -> str:
+    """``a / b / c``: the depth AbsRel per distance bucket (``DEPTH_RANGES``), ``-`` where missing."""
+    vals = [domain.get(f"depth_abs_rel_{r}") for r in DEPTH_RANGES]
+    return "-" if all(v is None for v in vals) else " / ".join("-" if v is None else f"{v[0]:.2f}" for v in vals)
+
+
+def ablation_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
+    """A main table's columns plus the target depth AbsRel per distance (which range a depth loss gets wrong)."""
+    head, cells = main_columns(groups)
+    at = head.index("Target depth entropy")
+    head.insert(at, "Target AbsRel 0-15 / 15-30 / 30-60 m")
+    for g, row in zip(groups, cells):
+        row.insert(at, _by_range(g.get("target", {})))
+    return head, cells
+
+
 def main_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of a main table (Closed Gap against DT and Oracle, with its paired interval)."""
     gaps, gap_ci = closed_gaps(groups), closed_gap_intervals(groups)
@@ -276,15 +297,15 @@ def selection_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], l
 def budget_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """A curve table (kind ``budget``): each method (``series``) at each training budget (``x``, times the
     main table's), target then source detection and depth, with intervals."""
-    head = ["Method", "Budget", "Target NDS*", "Target depth AbsRel", "Target mAOE", "Source NDS*",
-            "Source depth AbsRel", "Wall (min)", "seeds"]
+    head = ["Method", "Budget", "Target NDS*", "Target depth AbsRel", "Target AbsRel 0-15 / 15-30 / 30-60 m", "Target mAOE",
+            "Source NDS*", "Source depth AbsRel", "Wall (min)", "seeds"]
     cells = []
     for g in groups:
         src, tgt = g.get("source", {}), g.get("target", {})
         sci, tci = src.get("ci", {}), tgt.get("ci", {})
         cells.append([g.get("series") or g["row"], "-" if g.get("x") is None else f"{g['x']:g}x",
                       _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")), _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
-                      _fmt(tgt.get("mAOE")), _fmt(src.get("nds_star"), ci=sci.get("nds_star")),
+                      _by_range(tgt), _fmt(tgt.get("mAOE")), _fmt(src.get("nds_star"), ci=sci.get("nds_star")),
                       _fmt(src.get("depth_abs_rel"), ci=sci.get("depth_abs_rel")), f"{g['wall_s'] / 60:.0f}",
                       str(len(g["seeds"]) or 1)])
     return head, cells
@@ -307,7 +328,7 @@ def table_cells(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     """Header and cells of a results file by its ``kind``."""
     groups = aggregate(table["rows"])
     columns = {"carla": carla_columns, "study": study_columns, "selection": selection_columns,
-               "budget": budget_columns}.get(table.get("kind"), main_columns)
+               "budget": budget_columns, "ablation": ablation_columns}.get(table.get("kind"), main_columns)
     return columns(groups)
 
 

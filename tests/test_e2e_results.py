@@ -89,7 +89,8 @@ def test_selection_table_puts_the_source_columns_first() -> None:
 
 
 def test_budget_table_and_curves_by_hand(tmp_path: Path) -> None:
-    from udga.engine.report import curve_points, write_plots
+    from udga.engine.plots import write_plots
+    from udga.engine.report import curve_points
 
     recs = []
     for series, x, tgt in (("DT", 1, 0.20), ("DT", 2, 0.22), ("DG", 1, 0.10), ("DG", 2, 0.18), ("DG", 4, 0.30)):

@@ -30,8 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from udga.engine.cli import run_cli  # noqa: E402
 from udga.engine.report import (  # noqa: E402
-    add_record, format_text_table, load_tables, releases_markdown, render_markdown, run_record, write_plots,
+    add_record, format_text_table, load_tables, releases_markdown, render_markdown, run_record,
 )
+from udga.engine.plots import write_plots  # noqa: E402
 from udga.engine.release import export_release, read_manifest, unpack_release  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 

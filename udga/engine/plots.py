@@ -1,0 +1,140 @@
+"""The results tables' figures, drawn with OpenCV: the paper's Fig. 1 (source vs target NDS*) and Fig. 5
+(target NDS* vs trainable parameters) per main table, and the budget curves (target NDS* and depth AbsRel
+against the training budget, with intervals) per budget table. ``tools/make_results.py render`` writes them.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from udga.engine.report import DT, ORACLE, aggregate, curve_points
+
+__all__ = ["draw_scatter", "draw_curves", "write_plots"]
+
+
+def draw_scatter(points: Sequence[tuple[str, float, float]], xlabel: str, ylabel: str, title: str,
+                 log_x: bool = False, size: tuple[int, int] = (640, 480)) -> Any:
+    """A labelled scatter plot as a ``[H, W, 3]`` uint8 BGR image drawn with OpenCV."""
+    import cv2
+    import numpy as np
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    x0, y0, x1, y1 = 70, 40, w - 20, h - 50  # plot area (pixels)
+    tx = (lambda v: math.log10(max(v, 1.0))) if log_x else (lambda v: v)  # noqa: E731
+    xs, ys = [tx(p[1]) for p in points], [p[2] for p in points]
+    lo_x, hi_x = (min(xs), max(xs)) if xs else (0.0, 1.0)
+    lo_y, hi_y = (min(0.0, *ys), max(ys)) if ys else (0.0, 1.0)
+    pad_x, pad_y = (hi_x - lo_x) * 0.1 or 0.5, (hi_y - lo_y) * 0.1 or 0.05
+    lo_x, hi_x, lo_y, hi_y = lo_x - pad_x, hi_x + pad_x, lo_y, hi_y + pad_y
+    px = lambda v: int(x0 + (v - lo_x) / (hi_x - lo_x) * (x1 - x0))  # noqa: E731
+    py = lambda v: int(y1 - (v - lo_y) / (hi_y - lo_y) * (y1 - y0))  # noqa: E731
+    cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for k in range(5):  # axis ticks
+        vx, vy = lo_x + (hi_x - lo_x) * k / 4, lo_y + (hi_y - lo_y) * k / 4
+        label_x = f"{10 ** vx / 1e6:.2f}M" if log_x else f"{vx:.2f}"
+        cv2.putText(img, label_x, (px(vx) - 20, y1 + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, f"{vy:.3f}", (x0 - 50, py(vy) + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, title, (x0, y0 - 15), font, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, ((x0 + x1) // 2 - 60, h - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, 25), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    palette = [(200, 60, 0), (0, 140, 255), (40, 160, 40), (0, 0, 220), (160, 40, 160), (120, 120, 0), (80, 80, 80)]
+    for k, ((name, _, yv), xv) in enumerate(zip(points, xs)):
+        c = palette[k % len(palette)]
+        cv2.circle(img, (px(xv), py(yv)), 6, c, -1, cv2.LINE_AA)
+        width = cv2.getTextSize(name, font, 0.4, 1)[0][0]
+        tx = px(xv) + 8 if px(xv) + 8 + width < img.shape[1] - 2 else px(xv) - 8 - width  # keep labels inside
+        cv2.putText(img, name, (tx, py(yv) - 6 + 12 * (k % 2)), font, 0.4, c, 1, cv2.LINE_AA)
+    return img
+
+
+def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]], xlabel: str, ylabel: str, title: str,
+                log2_x: bool = True, size: tuple[int, int] = (640, 480)) -> Any:
+    """Lines with interval bars, ``{name: [(x, y, lo, hi), ...]}``, as a ``[H, W, 3]`` uint8 BGR image (OpenCV)."""
+    import cv2
+    import numpy as np
+
+    w, h = size
+    img = np.full((h, w, 3), 255, np.uint8)
+    x0, y0, x1, y1 = 70, 40, w - 110, h - 50  # plot area (pixels); the legend sits to the right
+    tx = (lambda v: math.log2(v)) if log2_x else (lambda v: v)  # noqa: E731
+    pts = [p for v in series.values() for p in v]
+    if not pts:
+        raise ValueError("draw_curves: no points")
+    lo_x, hi_x = min(tx(p[0]) for p in pts), max(tx(p[0]) for p in pts)
+    lo_y, hi_y = min(p[2] for p in pts), max(p[3] for p in pts)
+    pad_x, pad_y = (hi_x - lo_x) * 0.08 or 0.5, (hi_y - lo_y) * 0.1 or 0.05
+    lo_x, hi_x, lo_y, hi_y = lo_x - pad_x, hi_x + pad_x, lo_y - pad_y, hi_y + pad_y
+    px = lambda v: int(x0 + (tx(v) - lo_x) / (hi_x - lo_x) * (x1 - x0))  # noqa: E731
+    py = lambda v: int(y1 - (v - lo_y) / (hi_y - lo_y) * (y1 - y0))  # noqa: E731
+    cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
+    font = cv2.FONT_HERSHEY_SIMPLEX
+    for xv in sorted({p[0] for p in pts}):
+        cv2.putText(img, f"{xv:g}x", (px(xv) - 8, y1 + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    for k in range(5):
+        vy = lo_y + (hi_y - lo_y) * k / 4
+        cv2.putText(img, f"{vy:.3f}", (x0 - 50, py(vy) + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, title, (x0, y0 - 15), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, ((x0 + x1) // 2 - 80, h - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, 25), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    palette = [(200, 60, 0), (0, 140, 255), (40, 160, 40), (0, 0, 220), (160, 40, 160), (120, 120, 0)]
+    for k, (name, line) in enumerate(series.items()):
+        c = palette[k % len(palette)]
+        for (xa, ya, _, _), (xb, yb, _, _) in zip(line, line[1:]):
+            cv2.line(img, (px(xa), py(ya)), (px(xb), py(yb)), c, 2, cv2.LINE_AA)
+        for xv, yv, lo, hi in line:
+            cv2.line(img, (px(xv) + 3 * k, py(lo)), (px(xv) + 3 * k, py(hi)), c, 1, cv2.LINE_AA)
+            cv2.circle(img, (px(xv), py(yv)), 5, c, -1, cv2.LINE_AA)
+        cv2.putText(img, name, (x1 + 10, y0 + 20 + 20 * k), font, 0.45, c, 1, cv2.LINE_AA)
+    return img
+
+
+def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike) -> list[Path]:
+    """Per main table: source vs target NDS* (the paper's Fig. 1) and target NDS* vs trainable
+    parameters (Fig. 5); per budget table: target NDS* and target depth AbsRel against the budget;
+    PNGs in ``out_dir``; returns the files."""
+    import cv2
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = []
+    for t in tables:
+        if t.get("kind") == "budget" and t["rows"]:
+            files += _write_budget_plots(t, out_dir)
+        if t.get("kind") != "main" or not t["rows"]:
+            continue
+        groups = [g for g in aggregate(t["rows"]) if "source" in g and "target" in g]
+        fig1 = [(g["row"], g["source"]["nds_star"][0], g["target"]["nds_star"][0]) for g in groups]
+        fig5 = [(g["row"], float(g["params"]), g["target"]["nds_star"][0]) for g in groups
+                if g["params"] and g["row"] not in (DT, ORACLE)]
+        for name, pts, xl, log_x in (("fig1_source_vs_target", fig1, "source NDS*", False),
+                                     ("fig5_params_vs_target", fig5, "trainable parameters (log)", True)):
+            if not pts:
+                continue
+            path = out_dir / f"{t['table']}_{name}.png"
+            img = draw_scatter(pts, xl, "target NDS*", f"{t.get('title', t['table'])}"[:70], log_x=log_x)
+            if not cv2.imwrite(str(path), img):
+                raise OSError(f"could not write {path}")
+            files.append(path)
+    return files
+
+
+def _write_budget_plots(table: Mapping[str, Any], out_dir: Path) -> list[Path]:
+    import cv2
+
+    groups, files = aggregate(table["rows"]), []
+    for metric, label in (("nds_star", "target NDS*"), ("depth_abs_rel", "target depth AbsRel")):
+        series = curve_points(groups, "target", metric)
+        if not series:
+            continue
+        path = out_dir / f"{table['table']}_fig_budget_{metric}.png"  # *_fig*: the links render --check expects
+        img = draw_curves(series, "training budget (x the main table's frames, log2)", f"{label} [95% interval]",
+                          f"{table.get('title', table['table'])}"[:70])
+        if not cv2.imwrite(str(path), img):
+            raise OSError(f"could not write {path}")
+        files.append(path)
+    return files

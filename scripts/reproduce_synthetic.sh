@@ -21,7 +21,7 @@
 #   qualitative multi-view PNG (tools/visualize.py).
 # Every finished run is reused. Rows not yet run stay listed as pending with this command.
 # Environment: PYTHON, DATA (data/synthetic), SEEDS ("0 1"), TASKS ("lyft2nusc nusc2nusc_height"),
-# STAGES ("main carla ablation budget camnorm ship render"), ROWS (all; headline: only DT, Oracle, DG, UDGA 5 %), EXTRA (overrides for every run), PRESET (demo), and the
+# STAGES ("main carla ablation budget camnorm ship render"), ROWS (all; headline: only DT, Oracle, DG, UDGA 5 %; or those plus a comma list, e.g. "Full FT 5%,UDGA 10%"), EXTRA (overrides for every run), PRESET (demo), and the
 # output places OUT (results/synthetic), MD (docs/results.md), IMG (docs/img), WORKS (work_dirs/synthetic), QS_WORK.
 # The runs of lyft2nusc seed 0 live in work_dirs/quickstart (the quickstart makes the same four).
 set -euo pipefail
@@ -46,6 +46,7 @@ FIRST=${SEED_LIST[0]}
 T0=$SECONDS
 say() { printf '[reproduce %6ss] %s\n' "$((SECONDS - T0))" "$*"; }
 has() { [[ " $STAGES " == *" $1 "* ]]; }
+want() { [ "${ROWS:-all}" = all ] || [[ ",${ROWS}," == *",$1,"* ]]; }  # ROWS: all, headline, or a comma list of the other rows
 finished() { [ -f "$1/status.json" ] && "$PY" -c 'import json,sys; sys.exit(0 if json.load(open(sys.argv[1])).get("finished") else 1)' "$1/status.json"; }
 timed() { local dir=$1 t=$SECONDS; shift; mkdir -p "$dir"; "$@"; echo "$((SECONDS - t))" > "$dir/wall_s.txt"; }
 wall() { cat "$1/wall_s.txt" 2>/dev/null || echo 0; }
@@ -115,14 +116,14 @@ main_task() {  # main_task <task>
     "$PY" tools/make_results.py add "$file" --row "UDGA 5%" --run "$W/udga_5pct" --wall "$(wall "$W/udga_5pct")" \
       --no-adapters "$W/udga_5pct/eval_val_no_adapters"
     recal_rows "$task" "$W" "$file" "$seed"
-    [ "$seed" = "$FIRST" ] && [ "${ROWS:-all}" = all ] || continue  # ROWS=headline: DT, Oracle, DG and UDGA 5 % only
-    adapt_row "$task" "$W" udga 1pct "UDGA 1%" data.batch_size=1  # 1 % of 144 frames is 1 frame
-    adapt_row "$task" "$W" fullft 5pct "Full FT 5%"
-    adapt_row "$task" "$W" ssf 5pct "SSF 5%"
-    adapt_row "$task" "$W" adapter 5pct "Adapter 5%"
-    adapt_row "$task" "$W" udga 10pct "UDGA 10%"
-    adapt_row "$task" "$W" adapter 1pct "Adapter 1%" data.batch_size=1
-    adapt_row "$task" "$W" ssf 1pct "SSF 1%" data.batch_size=1
+    [ "$seed" = "$FIRST" ] || continue  # the other rows: first seed only
+    if want "Full FT 5%"; then adapt_row "$task" "$W" fullft 5pct "Full FT 5%"; fi
+    if want "UDGA 1%"; then adapt_row "$task" "$W" udga 1pct "UDGA 1%" data.batch_size=1; fi  # 1 % of 144 frames is 1 frame
+    if want "SSF 5%"; then adapt_row "$task" "$W" ssf 5pct "SSF 5%"; fi
+    if want "Adapter 5%"; then adapt_row "$task" "$W" adapter 5pct "Adapter 5%"; fi
+    if want "UDGA 10%"; then adapt_row "$task" "$W" udga 10pct "UDGA 10%"; fi
+    if want "Adapter 1%"; then adapt_row "$task" "$W" adapter 1pct "Adapter 1%" data.batch_size=1; fi
+    if want "SSF 1%"; then adapt_row "$task" "$W" ssf 1pct "SSF 1%" data.batch_size=1; fi
   done
 }
 

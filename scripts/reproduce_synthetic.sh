@@ -34,6 +34,7 @@ STAGES=${STAGES:-main carla ablation budget camnorm ship render}
 PRESET=${PRESET:-demo}
 RECAL_FRAMES=${RECAL_FRAMES:-36}  # unlabelled target frames of the "+ recal" rows
 BUDGETS=${BUDGETS:-1 2 4}  # stage budget: training-frame multiples of the main table's
+BUDGET_RUNS=${BUDGET_RUNS:-dt dg dg_ov}  # stage budget: which of the three (e.g. one per process)
 TRAIN_SCENES=${TRAIN_SCENES:-18}  # train scenes of the PRESET (demo: 18); a budget of m adds (m - 1) x this many
 OUT=${OUT:-results/synthetic}
 MD=${MD:-docs/results.md}
@@ -178,6 +179,7 @@ budget() {  # DT, DG and L_ov at BUDGETS x the main table's training frames (fir
     fi
     for pair in "dt:DT (L_d)" "dg:DG (L_ov + L_p + ext aug)" "dg_ov:L_ov"; do
       local name=${pair%%:*} series=${pair#*:} dir=$W/${pair%%:*}
+      [[ " $BUDGET_RUNS " == *" $name "* ]] || continue
       if ! finished "$dir"; then
         say "budget ${mult}x: $series (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml data.source.root=$lyft)"
         timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "data.source.root=$lyft" \

@@ -114,6 +114,15 @@ def test_wrong_types_name_the_key_and_file(tmp_path, yaml_text, key):
     assert str(path) in str(err.value)
 
 
+def test_unquoted_off_and_on_are_the_words_of_a_choice(tmp_path):
+    """YAML 1.1 reads off / on as booleans: a choice spelled so still gets its word; a bool elsewhere stays an error."""
+    cfg = load_config(write(tmp_path / "amp.yaml", "train:\n  amp: off\n  pin_memory: on\n"), ["train.compile_backbone=off"])
+    assert (cfg.train.amp, cfg.train.pin_memory, cfg.train.compile_backbone) == ("off", "on", "off")
+    assert load_config(tmp_path / "amp.yaml", ["train.amp=bf16"]).train.amp == "bf16"
+    with pytest.raises(ConfigError, match=r"'train.amp'.*must be one of \['off', 'fp16', 'bf16'\], got True"):
+        load_config(tmp_path / "amp.yaml", ["train.amp=true"])  # no choice is spelled true / on / yes
+
+
 def test_yaml_syntax_error_names_file_and_line(tmp_path):
     path = write(tmp_path / "broken.yaml", "train:\n  epochs: 3\n  seed: [1, 2\n")
     with pytest.raises(ConfigError) as err:

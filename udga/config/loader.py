@@ -127,6 +127,16 @@ def read_yaml_tree(path: str | os.PathLike, sources: dict[str, str] | None = Non
     return merged
 
 
+_YAML_BOOL_WORDS = {True: ("on", "yes", "true", "y"), False: ("off", "no", "false", "n")}
+
+
+def _yaml_bool_word(value: bool, choices: tuple) -> Any:
+    """YAML 1.1 reads an unquoted ``off`` / ``on`` / ``no`` / ``yes`` as a bool: the one choice of a
+    string ``Literal`` so spelled (``train.amp=off``), else ``value`` unchanged."""
+    words = [c for c in choices if isinstance(c, str) and c.lower() in _YAML_BOOL_WORDS[value]]
+    return words[0] if len(words) == 1 else value
+
+
 def _parse_override_value(text: str) -> Any:
     if text == "":
         return ""
@@ -213,6 +223,8 @@ def _convert(value: Any, tp: Any, dotted: str, sources: dict[str, str]) -> Any:
         return _build_dataclass(tp, value, dotted + ".", sources)
     if origin is Literal:
         choices = get_args(tp)
+        if isinstance(value, bool) and value not in choices:
+            value = _yaml_bool_word(value, choices)
         if value not in choices:
             close = difflib.get_close_matches(str(value), [str(c) for c in choices], n=3)
             hint = f"; did you mean {', '.join(close)}?" if close else ""

@@ -81,8 +81,14 @@ class _VoxelPoolFn(torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, grad_out: torch.Tensor):
+        # a backward called inside an autocast region would run bmm in low precision: the sums stay fp32
+        with torch.autocast(device_type=grad_out.device.type, enabled=False):
+            return _VoxelPoolFn._backward(ctx, grad_out)
+
+    @staticmethod
+    def _backward(ctx, grad_out: torch.Tensor):
         weights, feats, cells = ctx.saved_tensors
-        grad_out = grad_out.contiguous()
+        grad_out = grad_out.contiguous().to(feats.dtype)
         grad_w = grad_f = None
         if ctx.needs_input_grad[1]:
             # grad_feats[p] = sum_d w[p, d] * grad_out[cell[p, d]]   [P, C]

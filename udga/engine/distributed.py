@@ -2,7 +2,9 @@
 
 ``torchrun --nproc_per_node=K tools/train.py ...`` sets ``RANK``, ``LOCAL_RANK``,
 ``WORLD_SIZE``, ``MASTER_ADDR`` and ``MASTER_PORT``; without them everything runs in one
-process and these helpers are no-ops.
+process and these helpers are no-ops. Under torchrun the process group is joined even with one
+process (``--nproc_per_node 1``), so a one-GPU torchrun run takes the DDP / NCCL path of a
+K-GPU run (``scripts/gpu_check.sh`` runs it).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
-__all__ = ["DistContext", "init_distributed", "resolve_device", "all_gather_objects", "barrier",
+__all__ = ["DistContext", "init_distributed", "launched_by_torchrun", "resolve_device", "all_gather_objects", "barrier",
            "all_reduce_flag", "cleanup_distributed"]
 
 
@@ -30,6 +32,7 @@ class DistContext:
     local_rank: int = 0  # rank on this node (the CUDA device index)
     world_size: int = 1  # processes in the job
     device: torch.device = torch.device("cpu")  # this process's device
+    group: bool = False  # a process group was joined (torchrun; also with one process)
 
     @property
     def is_main(self) -> bool:
@@ -38,8 +41,8 @@ class DistContext:
 
     @property
     def distributed(self) -> bool:
-        """More than one process."""
-        return self.world_size > 1
+        """More than one process, or a process group of one (torchrun): the DDP path."""
+        return self.world_size > 1 or self.group
 
 
 def resolve_device(name: str, local_rank: int = 0) -> torch.device:
@@ -61,8 +64,14 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     raise ValueError(f"unknown device '{name}' (auto, cpu, cuda or cuda:N)")
 
 
+def launched_by_torchrun() -> bool:
+    """Whether torchrun (``torch.distributed.run``) started this process: it sets ``TORCHELASTIC_RUN_ID``."""
+    return "TORCHELASTIC_RUN_ID" in os.environ
+
+
 def init_distributed(device: str = "auto", backend: str = "auto") -> DistContext:
-    """Join the torchrun process group when the environment says so; pick this rank's device.
+    """Join the torchrun process group when the environment says so (``WORLD_SIZE`` > 1, or any
+    world size under torchrun); pick this rank's device.
 
     Args:
         device: ``train.device``.
@@ -74,14 +83,14 @@ def init_distributed(device: str = "auto", backend: str = "auto") -> DistContext
     dev = resolve_device(device, local_rank)
     if dev.type == "cuda":
         torch.cuda.set_device(dev)
-    if world > 1 and not dist.is_initialized():
+    if (world > 1 or launched_by_torchrun()) and not dist.is_initialized():
         chosen = ("nccl" if dev.type == "cuda" else "gloo") if backend == "auto" else backend
         if chosen == "nccl" and dev.type != "cuda":
             raise ValueError("train.dist_backend=nccl needs CUDA devices; use gloo on CPU")
         kwargs = {"device_id": dev} if chosen == "nccl" else {}
         dist.init_process_group(backend=chosen, **kwargs)
         logger.info("rank %d/%d joined the %s process group on %s", rank, world, chosen, dev)
-    return DistContext(rank=rank, local_rank=local_rank, world_size=world, device=dev)
+    return DistContext(rank=rank, local_rank=local_rank, world_size=world, device=dev, group=dist.is_initialized())
 
 
 def barrier() -> None:

@@ -20,6 +20,7 @@ class OptimConfig:
     step_milestones: list[float] = field(default_factory=lambda: [0.8, 0.95])  # step: fractions of the run where lr is multiplied by step_gamma
     step_gamma: float = 0.1  # step: decay factor at each milestone
     grad_clip: float = 5.0  # max gradient norm (0 disables)
+    fused: bool = False  # fused AdamW kernel (torch's fused=True: one kernel per step); an error naming the device where torch has none (docs/training.md)
 
 
 @dataclass
@@ -51,3 +52,8 @@ class TrainConfig:
     overwrite: bool = False  # allow reusing a work dir that holds a run
     dist_backend: Literal["auto", "nccl", "gloo"] = "auto"  # torchrun process group backend (auto: NCCL on CUDA, gloo on CPU)
     find_unused_parameters: bool = False  # DDP: allow parameters without gradient in a step
+    # GPU throughput levers (docs/training.md, "Speed levers"); the defaults leave the run as it was
+    channels_last: bool = False  # the model's 4-D weights (and so its conv activations) in channels-last memory format
+    compile_backbone: Literal["off", "inductor", "aot_eager", "eager"] = "off"  # torch.compile the image backbone (model.image_encoder) with this backend; off keeps it eager
+    pin_memory: Literal["auto", "on", "off"] = "auto"  # training DataLoader pinned host memory (auto: on when the device is CUDA; on without CUDA is an error)
+    persistent_workers: bool = False  # keep the training DataLoader's workers alive between epochs (needs data.num_workers > 0)

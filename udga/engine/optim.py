@@ -11,11 +11,16 @@ from torch import nn
 __all__ = ["build_optimizer", "build_scheduler", "lr_factor"]
 
 
-def build_optimizer(model: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float] = (0.9, 0.999)) -> torch.optim.AdamW:
+def build_optimizer(model: nn.Module, lr: float, weight_decay: float, betas: tuple[float, float] = (0.9, 0.999),
+                    fused: bool = False) -> torch.optim.AdamW:
     """AdamW over ``requires_grad`` parameters only; no weight decay on biases and 1-D (norm) weights.
 
+    ``fused`` (``optim.fused``): torch's fused AdamW kernel (CUDA, and CPU in recent torch); the
+    same update as the default ``foreach`` implementation up to rounding.
+
     Raises:
-        ValueError: when the model has no trainable parameter.
+        ValueError: when the model has no trainable parameter, or ``fused`` on parameters (device or
+            dtype) that torch has no fused kernel for.
     """
     decay, no_decay = [], []
     for name, param in model.named_parameters():
@@ -26,7 +31,26 @@ def build_optimizer(model: nn.Module, lr: float, weight_decay: float, betas: tup
         raise ValueError("the model has no trainable parameter (did adapter injection freeze everything?)")
     groups = [g for g in ({"params": decay, "weight_decay": weight_decay},
                           {"params": no_decay, "weight_decay": 0.0}) if g["params"]]
-    return torch.optim.AdamW(groups, lr=lr, betas=tuple(betas))
+    if not fused:
+        return torch.optim.AdamW(groups, lr=lr, betas=tuple(betas))
+    kinds = ", ".join(sorted({f"{p.device.type} {p.dtype}" for p in decay + no_decay}))
+    supported = _fused_devices()
+    if any(p.device.type not in supported or not p.is_floating_point() for p in decay + no_decay):
+        raise ValueError(f"optim.fused=true: no fused AdamW for parameters on {kinds} (torch has fused kernels on "
+                         f"{', '.join(sorted(supported))}, floating point only); set optim.fused=false")
+    try:
+        return torch.optim.AdamW(groups, lr=lr, betas=tuple(betas), fused=True)
+    except RuntimeError as err:  # torch's own check of what it has fused kernels for
+        raise ValueError(f"optim.fused=true: no fused AdamW for parameters on {kinds} ({err}); set optim.fused=false") from err
+
+
+def _fused_devices() -> set[str]:
+    """Device types with torch's fused AdamW kernels (its own list where this torch exposes it)."""
+    try:
+        from torch.utils._foreach_utils import _get_fused_kernels_supported_devices
+    except ImportError:  # a torch that moved the list: CUDA and CPU have had the kernels since torch 2.4
+        return {"cuda", "cpu"}
+    return set(_get_fused_kernels_supported_devices())
 
 
 def lr_factor(it: int, total: int, schedule: str, warmup_iters: int, warmup_ratio: float, min_lr_ratio: float,

@@ -29,6 +29,7 @@ from udga.engine.checkpoint import (
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, all_gather_objects, all_reduce_flag
 from udga.engine.ema import ModelEMA
+from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.losses import grad_shares
 from udga.engine.optim import build_optimizer, build_scheduler
 from udga.engine.runlog import RunLogger, log_steps, write_json
@@ -135,16 +136,18 @@ class Trainer:
         self._gen = torch.Generator()
         self.loader = DataLoader(EpochSeededDataset(dataset, train_cfg.seed), batch_size=batch_size,
                                  sampler=self.sampler, collate_fn=collate_fn, num_workers=num_workers, drop_last=True,
-                                 generator=self._gen, worker_init_fn=_seed_worker, pin_memory=ctx.device.type == "cuda")
+                                 generator=self._gen, worker_init_fn=_seed_worker,
+                                 **loader_options(train_cfg, ctx.device, num_workers))  # pin_memory, persistent_workers
         self.iters_per_epoch = self.sampler.batches_per_epoch() // self.accum
         if self.iters_per_epoch == 0:
             raise ValueError(f"the training set ({len(dataset)} frames) is smaller than one step "
                              f"(batch {batch_size} x accumulate {self.accum} x {ctx.world_size} processes)")
         self.total_iters = train_cfg.max_iters or train_cfg.epochs * self.iters_per_epoch
         self.samples_per_step = batch_size * self.accum * ctx.world_size
-        self.model = self._wrap_ddp(model)
+        self.model = self._wrap_ddp(apply_model_levers(model, train_cfg))  # channels_last, compile_backbone
         self.lr_effective = optim_cfg.lr * lr_scale  # peak lr of the schedule
-        self.optimizer = build_optimizer(unwrap_model(self.model), self.lr_effective, optim_cfg.weight_decay, optim_cfg.betas)
+        self.optimizer = build_optimizer(unwrap_model(self.model), self.lr_effective, optim_cfg.weight_decay, optim_cfg.betas,
+                                         fused=optim_cfg.fused)
         self.scheduler = build_scheduler(self.optimizer, self.total_iters, optim_cfg.schedule, optim_cfg.warmup_iters,
                                          optim_cfg.warmup_ratio, optim_cfg.min_lr_ratio, optim_cfg.step_milestones,
                                          optim_cfg.step_gamma)

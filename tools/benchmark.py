@@ -3,17 +3,21 @@
     python tools/benchmark.py                  # CPU figures
     python tools/benchmark.py --device cuda    # GPU figures (the paper's R50 256x704 6-camera DG step is the headline)
     python tools/benchmark.py --quick --no-append
+    python tools/benchmark.py --device cuda --only gpu,voxel_pool --json bench.json   # what scripts/gpu_check.sh runs
 
 Figures: training samples/s + peak memory per model preset (each in a fresh process); the
 L_ov + L_p overhead of a cpu_small step (same config, DG losses on vs off); the bevdepth_r50
 adapter parameter table (trainable / total per location, vs the paper's 8.8M / 51.7M); data
 loading samples/s by worker count; nuScenes-schema reader speed; voxel_pool vs QuickCumsum;
-evaluation speed; DG-loss time; synthetic generation frames/s.
+evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the ``gpu`` group
+(udga.engine.benchmark_gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
+50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -34,19 +38,31 @@ def main(argv=None) -> int:
     parser.add_argument("--quick", action="store_true", help="fewer repeats and smaller cases (smoke run)")
     parser.add_argument("--no-append", action="store_true", help="print only; do not append to --out")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"), help="markdown file to append to")
+    parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
+                        "reader, voxel_pool, other, gpu); default: every group of the device")
+    parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
+    parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
     from udga.engine.benchmark import machine_description, markdown_table
-    from udga.engine.benchmark_rows import PRESETS, BenchOptions, collect_rows
+    from udga.engine.benchmark_rows import PRESETS, BenchOptions, collect_rows, selected_groups
     from udga.engine.distributed import resolve_device
 
     resolve_device(args.device)  # --device cuda without CUDA is a clear error
     unknown = set(args.presets.split(",")) - set(PRESETS)
     if unknown:
         parser.error(f"unknown preset(s) {sorted(unknown)}; available: {', '.join(PRESETS)}")
-    rows = collect_rows(BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size))
-    table = markdown_table(rows, machine_description(args.device), f"tools/benchmark.py --device {args.device}"
-                           + (" --quick" if args.quick else ""))
+    opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size,
+                        tuple(g for g in args.only.split(",") if g), args.data_root)
+    selected_groups(opts)  # an unknown group is an error before anything runs
+    machine = machine_description(args.device)
+    title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "")
+
+    def write_json(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows
+        Path(args.json).write_text(json.dumps({"title": title, "machine": machine, "rows": [list(r) for r in rows]},
+                                              indent=1, default=str) + "\n", encoding="utf-8")
+    rows = collect_rows(opts, write_json if args.json else None)
+    table = markdown_table(rows, machine, title)
     sys.stdout.write(table)
     if not args.no_append:
         out = Path(args.out)

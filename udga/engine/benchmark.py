@@ -82,14 +82,16 @@ def _step_runner(model: torch.nn.Module, opt: torch.optim.Optimizer, dev: torch.
 
 
 def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Module, torch.optim.Optimizer, dict]:
-    """The detector of ``cfg`` (train mode), its AdamW and a contract batch of ``batch_size`` on ``dev``."""
+    """The detector of ``cfg`` (train mode, with the ``train`` speed levers), its AdamW (``optim.fused``) and a
+    contract batch of ``batch_size`` on ``dev``."""
+    from udga.engine.levers import apply_model_levers
     from udga.engine.optim import build_optimizer
     from udga.engine.run import model_config
     from udga.models import build_detector
     from udga.models.benchmark import random_batch
 
-    model = build_detector(model_config(cfg)).to(dev).train()
-    opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay)
+    model = apply_model_levers(build_detector(model_config(cfg)).to(dev).train(), cfg.train)  # as the trainer does
+    opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay, fused=cfg.optim.fused)
     return model, opt, random_batch(cfg.model, batch_size, device=dev)
 
 
@@ -245,9 +247,12 @@ def machine_description(device: str = "cpu") -> dict[str, Any]:
         mem = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES") / 2**30
     except (ValueError, OSError):
         mem = float("nan")
-    gpu = torch.cuda.get_device_name(0) if device.startswith("cuda") and torch.cuda.is_available() else None
+    cuda = device.startswith("cuda") and torch.cuda.is_available()
+    gpu = torch.cuda.get_device_name(0) if cuda else None
+    gpu_mem = round(torch.cuda.get_device_properties(0).total_memory / 2**30, 1) if cuda else None
     return {"cpu": cpu, "cores": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count(),
-            "memory_gib": round(mem, 1), "gpu": gpu, "torch": torch.__version__, "python": platform.python_version(),
+            "memory_gib": round(mem, 1), "gpu": gpu, "gpu_memory_gib": gpu_mem, "cuda": torch.version.cuda if cuda else None,
+            "torch": torch.__version__, "python": platform.python_version(),
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "threads": torch.get_num_threads(),
             # other work on the machine distorts every timing: the 1-minute load when the table was made

@@ -10,7 +10,7 @@ import importlib.util
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import Callable, Optional
 
 from udga.utils import get_logger
 
@@ -23,6 +23,8 @@ class BenchOptions:
     quick: bool = False  # fewer repeats and smaller cases (smoke run)
     presets: tuple[str, ...] = ("cpu_tiny", "cpu_small", "bevdepth_r50")  # model presets to time
     batch_size: Optional[int] = None  # training batch (default: the config's on CUDA, 1 on CPU)
+    only: tuple[str, ...] = ()  # row groups to run (names of GROUPS); empty: every group of the device
+    data_root: Optional[str] = None  # gpu group: a synthetic nusc root at 1600x900 (default: one is written to a temporary folder)
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -117,14 +119,61 @@ def data_rows(args: BenchOptions, tmp: str) -> list:
     return _rows(f"data loading (cpu_small input, batch 2, {batches} batches, persistent workers)", r, sorted(r))
 
 
+def voxel_pool_rows(args: BenchOptions) -> list:
+    if not importlib.util.find_spec("udga.ops.benchmark"):
+        return []
+    from udga.ops.benchmark import benchmark_voxel_pool
+
+    r = benchmark_voxel_pool(args.device, repeats=3 if args.quick else 10)
+    return _rows("voxel_pool vs QuickCumsum (BEVDepth size)", r,
+                 ["voxel_pool_ms", "quick_cumsum_ms", "speedup", "voxel_pool_peak_mib", "memory_ratio", "max_abs_diff"])
+
+
+def _gpu_sizes(args: BenchOptions) -> tuple[int, int, int]:
+    return ((2, 1) if args.quick else (5, 2)) + (args.batch_size or 8,)
+
+
+def gpu_step_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    """The bevdepth_r50 step per eager speed lever (udga.engine.benchmark_gpu.LEVERS) and at batch 1/4/8."""
+    from udga.engine import benchmark_gpu as bg
+
+    steps, warmup, batch = _gpu_sizes(args)
+    preset = ROOT / PRESETS["bevdepth_r50"][0]
+    rows, results = bg.lever_rows(preset, DG, args.device, bg.LEVERS[:-1], batch=batch, steps=steps, warmup=warmup)
+    return rows + bg.batch_rows(preset, DG, args.device, sorted({1, 4, batch}), steps, warmup,
+                                known={batch: results["+ amp bf16"]})
+
+
+def gpu_data_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    """Loading (pinned memory, persistent workers) and JPEG decoding (CPU vs GPU) of 1600x900 images."""
+    from udga.engine import benchmark_gpu as bg
+
+    preset = ROOT / PRESETS["bevdepth_r50"][0]
+    root = Path(args.data_root) if args.data_root else bg.synthetic_root(Path(tmp) / "syn1600", scenes=4 if args.quick else 16)
+    rows = bg.loader_rows(preset, root, args.device, workers=4 if args.quick else 16, quick=args.quick)
+    return rows + bg.decode_rows(root, args.device)
+
+
+def gpu_compile_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    """The last lever, torch.compile of the backbone (inductor), on top of the others (speed-ups from ``done``)."""
+    from udga.engine import benchmark_gpu as bg
+
+    steps, warmup, batch = _gpu_sizes(args)
+    speeds = bg.step_speeds(done)
+    previous = speeds.get(bg.lever_label(bg.LEVERS[-2][0], batch))
+    fp32 = speeds.get(bg.lever_label(bg.LEVERS[0][0], batch))
+    return bg.lever_rows(ROOT / PRESETS["bevdepth_r50"][0], DG, args.device, bg.LEVERS[-1:], batch=batch, steps=steps,
+                         warmup=warmup, previous=previous, fp32=fp32)[0]
+
+
+def gpu_goal_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    from udga.engine import benchmark_gpu as bg
+
+    return bg.goal_rows(done)
+
+
 def other_rows(args: BenchOptions) -> list:
     rows = []
-    if importlib.util.find_spec("udga.ops.benchmark"):
-        from udga.ops.benchmark import benchmark_voxel_pool
-
-        r = benchmark_voxel_pool(args.device, repeats=3 if args.quick else 10)
-        rows += _rows("voxel_pool vs QuickCumsum (BEVDepth size)", r,
-                      ["voxel_pool_ms", "quick_cumsum_ms", "speedup", "voxel_pool_peak_mib", "memory_ratio"])
     if importlib.util.find_spec("udga.evaluation.benchmark"):
         from udga.evaluation.benchmark import benchmark_vs_devkit
 
@@ -157,8 +206,46 @@ def other_rows(args: BenchOptions) -> list:
 
 
 
-def collect_rows(args: BenchOptions) -> list:
-    """All rows, in the order of the table."""
+GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the order of the table; gpu_* on CUDA only
+    "training": lambda args, tmp, done: training_rows(args),
+    "dg_overhead": lambda args, tmp, done: dg_overhead_rows(args),
+    "adapters": lambda args, tmp, done: adapter_rows(args),
+    "data": lambda args, tmp, done: data_rows(args, tmp),
+    "reader": lambda args, tmp, done: reader_rows(args),
+    "voxel_pool": lambda args, tmp, done: voxel_pool_rows(args),
+    "other": lambda args, tmp, done: other_rows(args),
+    "gpu_steps": gpu_step_rows,
+    "gpu_data": gpu_data_rows,
+    "gpu_compile": gpu_compile_rows,
+    "gpu_goal": gpu_goal_rows,
+}
+ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal")}  # --only gpu
+
+
+def selected_groups(args: BenchOptions) -> list[str]:
+    """``args.only`` (checked; ``gpu`` stands for every gpu_* group) or every group that runs on ``args.device``."""
+    cuda = args.device.startswith("cuda")
+    if not args.only:
+        return [g for g in GROUPS if cuda or not g.startswith("gpu_")]
+    wanted = {g for name in args.only for g in ALIASES.get(name, (name,))}
+    unknown = sorted(wanted - set(GROUPS))
+    if unknown:
+        raise ValueError(f"unknown benchmark group(s) {unknown}; available: {', '.join([*GROUPS, *ALIASES])}")
+    gpu = sorted(g for g in wanted if g.startswith("gpu_"))
+    if gpu and not cuda:
+        raise ValueError(f"the benchmark group(s) {gpu} need --device cuda (got --device {args.device})")
+    return [g for g in GROUPS if g in wanted]
+
+
+def collect_rows(args: BenchOptions, progress: Optional[Callable[[list], None]] = None) -> list:
+    """The rows of the selected groups, in the order of the table; ``progress(rows so far)`` after each group
+    (``tools/benchmark.py --json`` rewrites its file, so a run stopped by a time limit keeps what it measured)."""
+    groups = selected_groups(args)
     with tempfile.TemporaryDirectory() as tmp:
-        return (training_rows(args) + dg_overhead_rows(args) + adapter_rows(args) + data_rows(args, tmp)
-                + reader_rows(args) + other_rows(args))
+        rows: list = []
+        for name in groups:
+            log.info("benchmark group %s", name)
+            rows += GROUPS[name](args, tmp, rows)
+            if progress is not None:
+                progress(rows)
+        return rows

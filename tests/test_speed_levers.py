@@ -20,7 +20,6 @@ from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, cleanup_distributed, init_distributed
 from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.optim import build_optimizer
-from udga.engine.run import model_config
 from udga.engine.trainer import Trainer
 from udga.models import build_detector
 from udga.models.benchmark import random_batch
@@ -34,7 +33,7 @@ ALL_TERMS = [*DG, "loss.depth_weight=3.0", "loss.overlap.edge_tolerance=0.0"]
 def tiny_detector(overrides=()):
     cfg = load_config(TINY, [*ALL_TERMS, *overrides])
     torch.manual_seed(0)
-    return build_detector(model_config(cfg)), cfg
+    return build_detector(cfg.model), cfg
 
 
 def outputs(model: nn.Module, batch: dict) -> dict[str, torch.Tensor]:

@@ -60,7 +60,7 @@ def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]
 
     w, h = size
     img = np.full((h, w, 3), 255, np.uint8)
-    x0, y0, x1, y1 = 70, 40, w - 110, h - 50  # plot area (pixels); the legend sits to the right
+    x0, y0, x1, y1 = 70, 60, w - 150, h - 50  # plot area (pixels); the legend sits to the right
     tx = (lambda v: math.log2(v)) if log2_x else (lambda v: v)  # noqa: E731
     pts = [p for v in series.values() for p in v]
     if not pts:
@@ -78,9 +78,9 @@ def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]
     for k in range(5):
         vy = lo_y + (hi_y - lo_y) * k / 4
         cv2.putText(img, f"{vy:.3f}", (x0 - 50, py(vy) + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, title, (x0, y0 - 15), font, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, xlabel, ((x0 + x1) // 2 - 80, h - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    cv2.putText(img, ylabel, (5, 25), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, title, (5, 18), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, xlabel, ((x0 + x1) // 2 - 120, h - 12), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    cv2.putText(img, ylabel, (5, 42), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     palette = [(200, 60, 0), (0, 140, 255), (40, 160, 40), (0, 0, 220), (160, 40, 160), (120, 120, 0)]
     for k, (name, line) in enumerate(series.items()):
         c = palette[k % len(palette)]
@@ -89,8 +89,20 @@ def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]
         for xv, yv, lo, hi in line:
             cv2.line(img, (px(xv) + 3 * k, py(lo)), (px(xv) + 3 * k, py(hi)), c, 1, cv2.LINE_AA)
             cv2.circle(img, (px(xv), py(yv)), 5, c, -1, cv2.LINE_AA)
-        cv2.putText(img, name, (x1 + 10, y0 + 20 + 20 * k), font, 0.45, c, 1, cv2.LINE_AA)
+        for n, part in enumerate(_wrap(name, 20)):  # the legend, wrapped into the right margin
+            cv2.putText(img, part, (x1 + 8, y0 + 20 + 44 * k + 16 * n), font, 0.42, c, 1, cv2.LINE_AA)
     return img
+
+
+def _wrap(text: str, width: int) -> list[str]:
+    """``text`` in lines of at most ``width`` characters, broken at spaces (at most 2 lines)."""
+    lines: list[str] = []
+    for word in text.split():
+        if lines and len(lines[-1]) + 1 + len(word) <= width:
+            lines[-1] += " " + word
+        else:
+            lines.append(word)
+    return lines[:1] + [" ".join(lines[1:])] if len(lines) > 2 else lines
 
 
 def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike) -> list[Path]:

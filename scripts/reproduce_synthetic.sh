@@ -7,7 +7,7 @@
 # - the CARLA-study table (Tab. "carla_exp"): one model trained on `nusc` (the lyft2nusc Oracle run,
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc, every seed: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
-# - stage budget: DT, DG and L_ov at BUDGETS (1 2 4) x the main table's training frames, same val frames (first seed);
+# - stage budget: DT, DG and L_ov at BUDGETS (1 2 4) x the main table's training frames, same val frames (every seed);
 # - stage resolution (not in the default STAGES): DT and DG with 16x44 depth cells (128x352 input), first seed;
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
@@ -167,30 +167,34 @@ ablation() {  # Tab. "ab_depth" on lyft2nusc, every seed of SEEDS (rows L_d and 
   done
 }
 
-budget() {  # DT, DG and L_ov at BUDGETS x the main table's training frames (first seed): the same schedule
-  # (train.epochs), more generated train scenes (tools/make_synthetic.py --extra-train-scenes), the same val frames
-  local file=$OUT/budget_lyft2nusc.json first=1 mult
+budget() {  # DT, DG and L_ov at BUDGETS x the main table's training frames, every seed of SEEDS: the same
+  # schedule (train.epochs), more generated train scenes (tools/make_synthetic.py --extra-train-scenes), the same val frames
+  local file=$OUT/budget_lyft2nusc.json first=1 mult seed
   for mult in $BUDGETS; do
-    local W lyft=$DATA/lyft
-    if [ "$mult" = 1 ]; then W=$(work_of lyft2nusc "$FIRST"); else
-      W=$WORKS/budget${mult}x_seed$FIRST lyft=${DATA}_b$mult/lyft
+    local lyft=$DATA/lyft
+    if [ "$mult" != 1 ]; then
+      lyft=${DATA}_b$mult/lyft
       [ -f "$lyft/v1.0-trainval/sample.json" ] || "$PY" tools/make_synthetic.py --out "${DATA}_b$mult" --preset "$PRESET" \
         --rigs lyft --extra-train-scenes "$(( (mult - 1) * TRAIN_SCENES ))" --workers 2
     fi
-    for pair in "dt:DT (L_d)" "dg:DG (L_ov + L_p + ext aug)" "dg_ov:L_ov"; do
-      local name=${pair%%:*} series=${pair#*:} dir=$W/${pair%%:*}
-      [[ " $BUDGET_RUNS " == *" $name "* ]] || continue
-      if ! finished "$dir"; then
-        say "budget ${mult}x: $series (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml data.source.root=$lyft)"
-        timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "data.source.root=$lyft" \
-          "data.target.root=$DATA/nusc" "train.seed=$FIRST" "${EXTRA[@]}" --auto-resume
-      fi
-      local meta=()
-      [ $first = 1 ] && meta=(--kind budget --task lyft2nusc --title "Budget curve: synthetic lyft -> nusc, training frames x 1, 2, 4 (cpu_tiny, CPU)"
-        --note "Budget = training frames x epochs, as a multiple of the main table's (144 lyft train frames x 10 epochs): the same configs and schedule on worlds with more train scenes (python tools/make_synthetic.py --preset demo --rigs lyft --extra-train-scenes N), scored on the same val frames. One seed per point; [lo, hi] is the 95 % scene-bootstrap interval.")
-      "$PY" tools/make_results.py add "$file" --row "$series ${mult}x" --series "$series" --x "$mult" --run "$dir" \
-        --wall "$(wall "$dir")" "${meta[@]}"
-      first=0
+    for seed in "${SEED_LIST[@]}"; do
+      local W
+      if [ "$mult" = 1 ]; then W=$(work_of lyft2nusc "$seed"); else W=$WORKS/budget${mult}x_seed$seed; fi
+      for pair in "dt:DT (L_d)" "dg:DG (L_ov + L_p + ext aug)" "dg_ov:L_ov"; do
+        local name=${pair%%:*} series=${pair#*:} dir=$W/${pair%%:*}
+        [[ " $BUDGET_RUNS " == *" $name "* ]] || continue
+        if ! finished "$dir"; then
+          say "budget ${mult}x seed $seed: $series (python tools/train.py configs/synthetic/lyft2nusc_$name.yaml data.source.root=$lyft)"
+          timed "$dir" "$PY" tools/train.py "configs/synthetic/lyft2nusc_$name.yaml" "train.work_dir=$dir" "data.source.root=$lyft" \
+            "data.target.root=$DATA/nusc" "train.seed=$seed" "${EXTRA[@]}" --auto-resume
+        fi
+        local meta=()
+        [ $first = 1 ] && meta=(--kind budget --task lyft2nusc --title "Budget curve: synthetic lyft -> nusc, training frames x 1, 2, 4 (cpu_tiny, CPU)"
+          --note "Budget = training frames x epochs, as a multiple of the main table's (144 lyft train frames x 10 epochs): the same configs and schedule on worlds with more train scenes (python tools/make_synthetic.py --preset demo --rigs lyft --extra-train-scenes N), scored on the same val frames. Each point is the mean over its seeds; [lo, hi] is the 95 % scene-bootstrap interval.")
+        "$PY" tools/make_results.py add "$file" --row "$series ${mult}x" --series "$series" --x "$mult" --run "$dir" \
+          --wall "$(wall "$dir")" "${meta[@]}"
+        first=0
+      done
     done
   done
 }

@@ -154,7 +154,9 @@ def test_the_trainer_applies_the_levers_and_refuses_loader_switches_it_cannot_ho
 def _step(model: nn.Module, cfg, batch: dict, autocast: bool) -> tuple[dict, torch.Tensor]:
     from udga.engine.benchmark import _loss_fn
 
-    torch.manual_seed(1)  # the same dropout masks in both runs
+    for m in model.modules():
+        if isinstance(m, nn.Dropout):
+            m.eval()  # no dropout (its masks may be drawn differently per dtype); BatchNorm keeps batch statistics
     with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
         terms = _loss_fn(cfg, cfg.loss)(model, batch)
     losses = {k: v for k, v in terms.items() if k.startswith("loss")}

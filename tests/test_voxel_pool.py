@@ -136,7 +136,7 @@ def test_gradients_under_autocast_match_fp32():
 
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
-@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32], ids=["fp64", "fp32"])
 def test_cuda_matches_the_reference_values_and_grads(dtype):
     args = _inputs(9, dtype=torch.float64)
     ref = _run(voxel_pool_reference, *args)  # on the CPU, float64

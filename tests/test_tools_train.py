@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
@@ -149,6 +150,37 @@ def test_ctrl_c_saves_a_checkpoint_and_exits_cleanly(world, tmp_path):
 
 
 @pytest.mark.slow
+def test_multirun_sweeps_a_2x2_grid_and_writes_one_source_val_table(world, tmp_path):
+    work = tmp_path / "sweep"
+    proc = run_tool("train.py", str(world / "dg.yaml"), *SMALL, f"train.work_dir={work}", "train.max_iters=2",
+                    "train.eval_domains=[source]", "eval.bootstrap_draws=0", "-m", "loss.overlap_weight=1,5", "optim.lr=1e-3,2e-3")
+    points = ["loss.overlap_weight=1_optim.lr=0.001", "loss.overlap_weight=1_optim.lr=0.002",
+              "loss.overlap_weight=5_optim.lr=0.001", "loss.overlap_weight=5_optim.lr=0.002"]
+    assert sorted(p.name for p in work.iterdir() if p.is_dir()) == points
+    for name in points:  # each point trained with its own values
+        cfg = yaml.safe_load((work / name / "config.yaml").read_text())
+        assert (cfg["loss"]["overlap_weight"], cfg["optim"]["lr"]) == (float(name[20]), float(name.split("=")[-1]))
+        assert json.loads((work / name / "status.json").read_text())["step"] == 2
+    table = json.loads((work / "sweep.json").read_text())
+    assert table["kind"] == "selection" and len(table["rows"]) == 4
+    assert [r["row"] for r in table["rows"]] == [p.replace("_optim", " optim") for p in points]
+    for row in table["rows"]:
+        assert "target" not in row and 0.0 <= row["source"]["nds_star"] <= 1.0
+        metrics = json.loads((Path(row["work_dir"]) / "metrics_source.json").read_text())
+        assert row["source"]["nds_star"] == pytest.approx(metrics["nds_star"])
+    assert "loss.overlap_weight=5 optim.lr=0.002" in proc.stdout and "Source NDS*" in proc.stdout
+    assert "Source NDS*" in (work / "sweep.md").read_text()
+
+
+def test_a_sweep_without_multirun_and_a_sweep_without_source_eval_are_refused(world, tmp_path):
+    proc = run_tool("train.py", str(world / "dg.yaml"), f"train.work_dir={tmp_path / 'a'}", "optim.lr=1e-3,2e-3",
+                    check=False)
+    assert proc.returncode == 2 and "-m" in proc.stderr and "optim.lr=1e-3,2e-3" in proc.stderr
+    proc = run_tool("train.py", str(world / "dg.yaml"), f"train.work_dir={tmp_path / 'b'}", "train.eval_domains=[target]",
+                    "-m", "optim.lr=1e-3,2e-3", check=False)
+    assert proc.returncode == 2 and "source val" in proc.stderr and not (tmp_path / "b").exists()
+
+
 def test_torchrun_gloo_ddp_runs_and_its_checkpoint_loads(world, tmp_path):
     work = tmp_path / "ddp"
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_port=29731",

@@ -25,6 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import torch  # noqa: E402
 
+from udga.config.overrides import quote  # noqa: E402
 from udga.engine.cli import run_cli, split_overrides  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
@@ -53,7 +54,7 @@ def profile(config: str, overrides: list[str], steps: int, warmup: int, top: int
     from udga.engine.run import build_model, build_trainer, setup
 
     with tempfile.TemporaryDirectory() as work:
-        cfg, ctx, work_dir, _ = setup(config, [*overrides, f"train.work_dir={work}", "train.eval_interval=0",
+        cfg, ctx, work_dir, _ = setup(config, [*overrides, f"train.work_dir={quote(str(work))}", "train.eval_interval=0",
                                                "train.tb_image_interval=0"], resume=False)
         model = build_model(cfg, ctx.device)
         children = label_children(model)

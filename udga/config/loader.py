@@ -6,7 +6,7 @@ command-line overrides (``optim.lr=1e-4``). The merged tree is then converted on
 dataclass schema, and every unknown key or wrongly typed value is an error naming the
 key, the file (or the command line) it came from, and the closest valid keys.
 
-This module uses the standard library and PyYAML only.
+This module uses the standard library, PyYAML and hydra-core's override parser.
 """
 
 from __future__ import annotations
@@ -21,6 +21,9 @@ from typing import Any, Literal, Mapping, Sequence, TypeVar, get_args, get_origi
 
 import yaml
 
+from udga.config.errors import CLI_SOURCE, OVERRIDE_USAGE, ConfigError
+from udga.config.overrides import parse_override
+
 __all__ = [
     "ConfigError",
     "read_yaml_tree",
@@ -33,12 +36,6 @@ __all__ = [
 
 T = TypeVar("T")
 
-OVERRIDE_USAGE = "usage: key.sub=value (for example optim.lr=1e-4 data.source.root=/data/nuscenes)"
-CLI_SOURCE = "<command line>"
-
-
-class ConfigError(ValueError):
-    """A configuration problem; the message names the key and where it came from."""
 
 
 # ----------------------------------------------------------------------------- reading
@@ -137,29 +134,15 @@ def _yaml_bool_word(value: bool, choices: tuple) -> Any:
     return words[0] if len(words) == 1 else value
 
 
-def _parse_override_value(text: str) -> Any:
-    if text == "":
-        return ""
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError:
-        return text
-
-
 def apply_overrides(tree: dict[str, Any], overrides: Sequence[str], sources: dict[str, str] | None = None) -> dict[str, Any]:
     """Apply dotted ``key=value`` overrides to a mapping (in place; also returned).
 
-    Values are parsed as YAML scalars/flow collections (``1e-4``, ``true``, ``[1, 2]``).
+    Keys and values are read in hydra's override grammar (:mod:`udga.config.overrides`: ``1e-4``,
+    ``true``, ``null``, ``[1, 2]``, ``{a: 1}``, quoted strings); a sweep is an error here.
     """
     sources = {} if sources is None else sources
     for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"bad override {item!r}: {OVERRIDE_USAGE}")
-        key, _, raw = item.partition("=")
-        key = key.strip()
-        if not key or any(not part for part in key.split(".")):
-            raise ConfigError(f"bad override {item!r}: {OVERRIDE_USAGE}")
-        value = _parse_override_value(raw)
+        key, value = parse_override(item)
         node = tree
         parts = key.split(".")
         for depth, part in enumerate(parts[:-1]):

@@ -29,6 +29,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import torch
 
+from udga.config.overrides import quote
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -188,7 +189,7 @@ def loader_rows(preset: Path, root: Path, device: str, workers: int = 16, quick:
     """:func:`benchmark_loader_levers` of the bevdepth_r50 input (its augmentation, batch 8) over ``root``."""
     from udga.config import load_config
 
-    cfg = load_config(preset, [f"data.source.root={root}", "data.source.format=nuscenes"])
+    cfg = load_config(preset, [f"data.source.root={quote(str(root))}", "data.source.format=nuscenes"])
     r = benchmark_loader_levers(cfg, device, workers=workers, epochs=2, batches_per_epoch=0 if quick else 2 * workers)
     label = (f"data loading samples/s (bevdepth_r50 input 256x704 from 1600x900 JPEGs, batch {cfg.data.batch_size}, "
              f"{workers} workers, 2 epochs, to {device})")

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
+from udga.config.overrides import quote
 from udga.utils import get_logger
 
 
@@ -113,7 +114,7 @@ def data_rows(args: BenchOptions, tmp: str) -> list:
     from udga.engine.benchmark import benchmark_data_loading
 
     generate(tmp, ["lyft"], 2, 4 if args.quick else 8, 0, 352, 198)
-    cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={tmp}/lyft", "data.batch_size=2"])
+    cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={quote(f'{tmp}/lyft')}", "data.batch_size=2"])
     batches = 6 if args.quick else 48
     r = benchmark_data_loading(cfg, workers=(0, 1, 2), batches=batches)
     return _rows(f"data loading (cpu_small input, batch 2, {batches} batches, persistent workers)", r, sorted(r))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -251,6 +252,28 @@ def test_eval_tool_model_mode_writes_metrics_json(world, base_run, tmp_path):
     assert lo == pytest.approx(full["nds_star"]) and hi == pytest.approx(full["nds_star"])  # one val scene: every draw is it
     assert f"NDS* {full['nds_star']:.4f} [" in proc.stdout and "depth AbsRel" in proc.stdout and "mAOE mod pi" in proc.stdout
     assert {"depth_abs_rel", "depth_entropy", "mAOE_pi"} <= set(summary["target"])
+
+
+def test_eval_writes_under_the_work_dir_and_a_corrupt_image_is_one_line_and_exit_2(world, base_run, tmp_path):
+    ckpt_dir = tmp_path / "shipped"
+    ckpt_dir.mkdir()
+    shutil.copyfile(base_run / "latest.pt", ckpt_dir / "model.pt")  # a checkpoint outside any run
+    work = tmp_path / "work"
+    run_tool("eval.py", "--config", str(world / "dg.yaml"), "--checkpoint", str(ckpt_dir / "model.pt"), *SMALL,
+             f"train.work_dir={work}", "eval.bootstrap_draws=0", "--domains", "target")
+    assert (work / "eval_val" / "metrics_target.json").is_file() and sorted(p.name for p in ckpt_dir.iterdir()) == ["model.pt"]
+    bad = tmp_path / "nusc_corrupt"
+    shutil.copytree(world / "nusc", bad)
+    val_image = sorted((bad / "samples" / "CAM_FRONT").glob("scene-0001*"))[0]
+    val_image.write_bytes(val_image.read_bytes()[:200])  # a truncated JPEG
+    args = ["--config", str(world / "dg.yaml"), "--checkpoint", str(ckpt_dir / "model.pt"), *SMALL,
+            f"data.target.root={bad}", f"train.work_dir={tmp_path / 'w2'}", "data.num_workers=1", "--domains", "target"]
+    proc = run_tool("eval.py", *args, check=False)
+    err = [line for line in proc.stderr.splitlines() if line.startswith("error:")]
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr[-2000:]
+    assert len(err) == 1 and "corrupt or unreadable image" in err[0] and str(val_image) in err[0] and "frame " in err[0]
+    debug = run_tool("eval.py", *args, "--debug", check=False)
+    assert debug.returncode == 1 and "Traceback" in debug.stderr and "DataFileError" in debug.stderr
 
 
 def test_adapters_on_a_different_base_need_ignore_base_mismatch(world, adapt_run, base_run, tmp_path):

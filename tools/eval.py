@@ -12,6 +12,11 @@ Model mode: predict with a checkpoint on each configured domain's split, then sc
         [--domains target] [--out-dir D] [--dt M.json --oracle M.json] [--base B.pt] [--no-adapters]
         [--ignore-base-mismatch]
 
+Model mode writes results_<domain>.json, metrics_<domain>.json and metrics.json to --out-dir, by
+default <work dir>/eval_<split>[_no_adapters] with the config's train.work_dir (or its default
+work_dirs/<config stem>), never beside the checkpoint. Exit code 2 on bad input (one line naming the
+key, frame or file; --debug shows the traceback).
+
 Both modes score through ``udga.evaluation.runner.score`` with 95 % scene-bootstrap intervals
 ``[lo, hi]`` (Closed Gap paired); model mode adds the depth metrics against LiDAR.
 """
@@ -25,6 +30,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from udga.config.loader import apply_overrides, from_tree  # noqa: E402
 from udga.engine.cli import run_cli, split_overrides  # noqa: E402
 from udga.evaluation.config import EvalConfig  # noqa: E402
 from udga.evaluation.metrics import build_protocol, format_table  # noqa: E402
@@ -62,26 +68,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ignore-base-mismatch", action="store_true",
                    help="model mode: load adapters trained on a different base checkpoint anyway (a warning)")
     p.add_argument("--domains", nargs="+", choices=["source", "target"], help="model mode: domains to score (default: all configured)")
-    p.add_argument("--out-dir", help="model mode: folder for results/metrics (default: beside the checkpoint)")
+    p.add_argument("--out-dir", help="model mode: folder for results/metrics (default: <the config's work dir>/eval_<split>, "
+                                     "never beside the checkpoint)")
     p.add_argument("overrides", nargs="*", help="model mode: dotted config overrides, e.g. data.batch_size=4")
     return p
 
 
-def eval_config_from_args(args: argparse.Namespace, base: EvalConfig | None = None) -> EvalConfig:
-    """The ``eval`` section with the command-line protocol switches applied."""
-    cfg = base or EvalConfig()
-    if args.classes:
-        cfg.classes = [c for item in args.classes for c in item.split(",") if c]
-    cfg.range = args.range or cfg.range
-    cfg.max_dist = cfg.max_dist if args.max_dist is None else args.max_dist
-    cfg.filter_empty_gt = cfg.filter_empty_gt and not args.no_filter_empty_gt
-    cfg.bootstrap_draws = cfg.bootstrap_draws if args.bootstrap_draws is None else args.bootstrap_draws
-    cfg.bootstrap_seed = cfg.bootstrap_seed if args.bootstrap_seed is None else args.bootstrap_seed
-    return cfg
-
-
 def protocol_overrides(args: argparse.Namespace) -> list[str]:
-    """The protocol and bootstrap switches as ``eval.*`` config overrides (model mode)."""
+    """The protocol and bootstrap switches as ``eval.*`` config overrides: the one mapping of the
+    flags, applied to the run's config in model mode and to the ``eval`` defaults in results mode."""
     out = []
     if args.classes:
         out.append("eval.classes=[" + ",".join(c for item in args.classes for c in item.split(",") if c) + "]")
@@ -117,7 +112,8 @@ def results_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"config overrides {args.overrides} need model mode (--config/--checkpoint)")
     if not Path(args.results).is_file():
         raise FileNotFoundError(f"results file not found: {args.results}")
-    eval_cfg = eval_config_from_args(args)
+    tree = apply_overrides({}, [o.removeprefix("eval.") for o in protocol_overrides(args)])
+    eval_cfg = from_tree(EvalConfig, tree)
     protocol = build_protocol(eval_cfg)
     class_map = read_json(args.class_map, "class map") if args.class_map else None
     gt, poses, scenes = load_ground_truth(args.format, args.data_root, args.version, args.split, class_map=class_map)

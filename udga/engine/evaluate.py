@@ -19,6 +19,7 @@ from torch.utils.data import DataLoader, Dataset
 
 from udga.engine.distributed import DistContext, all_gather_objects
 from udga.engine.trainer import move_to_device
+from udga.engine.workdir import resolve_work_dir
 from udga.evaluation import FrameBoxes, export_results
 from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
 from udga.evaluation.runner import BootstrapSettings, score
@@ -261,7 +262,9 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
                         allow_protocol_mismatch: bool = False) -> dict[str, Any]:
     """Model mode of ``tools/eval.py``: predict with ``checkpoint`` on each domain's ``split``,
     write ``results_<domain>.json`` + ``metrics_<domain>.json`` + ``metrics.json`` into ``out_dir``
-    (default: ``<checkpoint folder>/eval_<split>[_no_adapters]``) and return ``{domain: metrics}``.
+    (default: ``<work dir>/eval_<split>[_no_adapters]``, the config's ``train.work_dir`` or its default
+    ``work_dirs/<config stem>``: never beside the checkpoint, which may be a shipped file) and
+    return ``{domain: metrics}``.
 
     Closed Gap (``dt`` and ``oracle`` metrics files, target-domain) is added to the target.
     """
@@ -282,7 +285,7 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
                              ignore_base_mismatch)
         model.to(ctx.device)
         domains = list(domains or [d for d in ("source", "target") if getattr(cfg.data, d) is not None])
-        out = Path(out_dir) if out_dir else Path(checkpoint).parent / f"eval_{split}{'_no_adapters' if no_adapters else ''}"
+        out = Path(out_dir) if out_dir else resolve_work_dir(cfg, config) / f"eval_{split}{'_no_adapters' if no_adapters else ''}"
         protocol, results, opts = build_protocol(cfg.eval), {}, _eval_options(cfg)
         for es in build_eval_sets(cfg, domains, split):
             preds = predict_dataset(model, es.dataset, collate, ctx, cfg.data.classes, cfg.data.batch_size,

@@ -34,17 +34,39 @@ def test_inheritance_child_wins_and_merges_sections(tmp_path):
     assert cfg.optim.lr == 0.1
 
 
-def test_base_must_be_a_single_file(tmp_path):
+def test_a_list_of_bases_merges_in_order_then_the_file(tmp_path):
+    write(tmp_path / "model.yaml", "train:\n  epochs: 3\n  seed: 7\noptim:\n  lr: 0.1\n")
+    write(tmp_path / "task.yaml", "train:\n  epochs: 4\noptim:\n  warmup_iters: 9\n")
+    child = write(tmp_path / "c.yaml", "base: [model.yaml, task.yaml]\noptim:\n  warmup_iters: 11\n")
+    cfg = load_config(child)
+    assert (cfg.train.epochs, cfg.train.seed, cfg.optim.lr, cfg.optim.warmup_iters) == (4, 7, 0.1, 11)
+
+
+def test_a_base_with_its_own_base_is_an_error_naming_both_files(tmp_path):
+    write(tmp_path / "grand.yaml", "train:\n  epochs: 3\n")
+    parent = write(tmp_path / "parent.yaml", "base: grand.yaml\n")
+    child = write(tmp_path / "child.yaml", "base: [parent.yaml]\n")
+    for c in (child, write(tmp_path / "single.yaml", "base: parent.yaml\n")):
+        with pytest.raises(ConfigError, match="one level deep") as err:
+            load_config(c)
+        assert str(parent) in str(err.value) and str(c) in str(err.value)
+
+
+@pytest.mark.parametrize("base, message", [
+    ("[a.yaml, a.yaml]", "more than once"), ("[]", "non-empty list"), ("3", "file path"), ("[a.yaml, 3]", "file path"),
+    ("c.yaml", "its own base"),
+])
+def test_malformed_base_is_an_error(tmp_path, base, message):
     write(tmp_path / "a.yaml", "")
-    child = write(tmp_path / "c.yaml", "base: [a.yaml, a.yaml]\n")
-    with pytest.raises(ConfigError, match="at most one base"):
+    child = write(tmp_path / "c.yaml", f"base: {base}\n")
+    with pytest.raises(ConfigError, match=message):
         load_config(child)
 
 
 def test_circular_base_is_an_error(tmp_path):
     write(tmp_path / "a.yaml", "base: b.yaml\n")
     write(tmp_path / "b.yaml", "base: a.yaml\n")
-    with pytest.raises(ConfigError, match="circular"):
+    with pytest.raises(ConfigError, match="one level deep"):
         load_config(tmp_path / "a.yaml")
 
 

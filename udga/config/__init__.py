@@ -1,7 +1,8 @@
 """Typed, strict YAML configuration.
 
-Entry point: :func:`load_config`. Configs are YAML files that may inherit from one
-``base:`` file, with dotted overrides from the command line. Unknown keys and wrongly
+Entry point: :func:`load_config`. Configs are YAML files that may name their bases with
+``base:`` (one file or a list of files, none of which has a ``base:`` of its own: inheritance
+is one level deep), with dotted overrides from the command line. Unknown keys and wrongly
 typed values are errors that name the key, the file it came from and the closest
 valid keys.
 """
@@ -36,7 +37,7 @@ __all__ = [
 
 
 def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None, history: bool = False):
-    """Load a YAML config (with its ``base:`` chain) and dotted overrides onto the schema.
+    """Load a YAML config (merged onto its ``base:`` files) and dotted overrides onto the schema.
 
     Args:
         path: the YAML file.

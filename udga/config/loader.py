@@ -1,10 +1,14 @@
 """Strict YAML configuration loading onto typed dataclasses.
 
-A config file is YAML. It may name at most one parent with ``base: other.yaml`` (a path
-relative to the file). Values are merged parent first, then the file, then dotted
-command-line overrides (``optim.lr=1e-4``). The merged tree is then converted onto the
-dataclass schema, and every unknown key or wrongly typed value is an error naming the
-key, the file (or the command line) it came from, and the closest valid keys.
+A config file is YAML. It may name its bases with ``base:``: one file (``base: other.yaml``)
+or a list of files (``base: [../model/cpu_tiny.yaml, tasks/lyft2nusc.yaml]``), paths
+relative to the file. Inheritance is ONE level deep: a base file has no ``base:`` of its
+own (that is an error naming both files), so a run config shows every file it is made of.
+Values are merged base by base in the listed order (a later base wins), then the file
+itself, then dotted command-line overrides (``optim.lr=1e-4``). The merged tree is then
+converted onto the dataclass schema, and every unknown key or wrongly typed value is an
+error naming the key, the file (or the command line) it came from, and the closest valid
+keys.
 
 This module uses the standard library and PyYAML only.
 """
@@ -91,39 +95,54 @@ def _deep_copy(value: Any) -> Any:
     return value
 
 
+def _base_paths(path: Path, base: Any) -> list[Path]:
+    """The files named by ``path``'s ``base:`` value (one path or a list of paths), checked to exist."""
+    if base is None:
+        return []
+    names = [base] if isinstance(base, str) else base
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
+        raise ConfigError(f"{path}: 'base' must be a file path or a non-empty list of file paths, got {base!r}")
+    files = [Path(n) if os.path.isabs(n) else path.parent / n for n in names]
+    for name, file in zip(names, files):
+        if not file.is_file():
+            raise ConfigError(f"{path}: base config not found: {name} (resolved {file})")
+        if file.resolve() == path.resolve():
+            raise ConfigError(f"{path}: a config cannot be its own base ({name})")
+    resolved = [f.resolve() for f in files]
+    twice = sorted({n for n, r in zip(names, resolved) if resolved.count(r) > 1})
+    if twice:
+        raise ConfigError(f"{path}: 'base' names the same file more than once: {', '.join(twice)}")
+    return files
+
+
 def read_yaml_tree(path: str | os.PathLike, sources: dict[str, str] | None = None) -> dict[str, Any]:
-    """Read a config file and its (single) ``base:`` chain into one merged mapping.
+    """Read a config file and its bases into one merged mapping.
+
+    ``base:`` names one file or a list of files (relative to ``path``); they are merged in the
+    listed order, then ``path`` itself. A base must not have a ``base:`` of its own: inheritance
+    is one level deep (see the module docstring).
 
     Args:
         path: the YAML file.
         sources: filled with dotted key -> file that set it (for error messages).
     Returns:
         The merged mapping, without the ``base`` key.
+    Raises:
+        ConfigError: a missing file, a malformed ``base:``, or a base with a ``base:`` of its own
+            (the message names both files).
     """
     sources = {} if sources is None else sources
     path = Path(path)
-    chain: list[tuple[Path, dict]] = []
-    seen: set[Path] = set()
-    current: Path | None = path
-    while current is not None:
-        resolved = current.resolve()
-        if resolved in seen:
-            raise ConfigError(f"circular 'base:' chain at {current}")
-        seen.add(resolved)
-        data = _load_yaml_file(current)
-        base = data.pop("base", None)
-        chain.append((current, data))
-        if base is None:
-            current = None
-        elif isinstance(base, str):
-            current = (current.parent / base) if not os.path.isabs(base) else Path(base)
-            if not current.is_file():
-                raise ConfigError(f"{chain[-1][0]}: base config not found: {current}")
-        else:
-            raise ConfigError(f"{chain[-1][0]}: 'base' must be one file path (a string); a config inherits from at most one base")
+    data = _load_yaml_file(path)
     merged: dict[str, Any] = {}
-    for file, data in reversed(chain):
-        _merge(merged, data, sources, str(file))
+    for file in _base_paths(path, data.pop("base", None)):
+        base_data = _load_yaml_file(file)
+        if "base" in base_data:
+            raise ConfigError(
+                f"{file} is a base of {path} and has a 'base:' of its own ({base_data['base']!r}): inheritance is "
+                f"one level deep; name every file in {path}'s 'base:' list instead (base: [a.yaml, b.yaml])")
+        _merge(merged, base_data, sources, str(file))
+    _merge(merged, data, sources, str(path))
     return merged
 
 

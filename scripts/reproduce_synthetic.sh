@@ -200,7 +200,7 @@ budget() {  # DT, DG and L_ov at BUDGETS x the main table's training frames, eve
 }
 
 resolution() {  # DT and DG with a 16x44 depth map (128x352 input at stride 8, BEVDepth's feature resolution), first seed
-  local W size="data.input_size=[128,352] model.input_size=[128,352]"; W=$(work_of lyft2nusc "$FIRST")
+  local W size="data.input_size=[128,352]"; W=$(work_of lyft2nusc "$FIRST")
   local file=$OUT/resolution_lyft2nusc.json roots=("data.source.root=$DATA/lyft" "data.target.root=$DATA/nusc")
   local meta=(--kind study --task lyft2nusc --title "Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)"
               --note "The 8x20 rows are the main table's first-seed runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input ($size), BEVDepth's feature resolution at stride 8.")

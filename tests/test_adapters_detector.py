@@ -24,22 +24,22 @@ from udga.adapters import (
     trainable_parameters,
 )
 from udga.config import load_config
+from udga.config.schema import Config
 from udga.models import build_detector
-from udga.models.config import ModelConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = [("adapter", p) for p in sorted(ADAPTER_PRESETS)] + [("ssf", "udga")]
 
 
-def preset_model(name: str) -> tuple[torch.nn.Module, ModelConfig]:
+def preset_model(name: str) -> tuple[torch.nn.Module, Config]:
     torch.manual_seed(0)
-    cfg = load_config(ROOT / "configs" / "model" / f"{name}.yaml").model
-    return build_detector(cfg), cfg
+    cfg = load_config(ROOT / "configs" / "model" / f"{name}.yaml")
+    return build_detector(cfg.model, cfg.data.input_size), cfg
 
 
-def detector_batch(model_cfg, seed: int = 0) -> dict:
-    """One sample per the batch contract (the models tests' batch helper)."""
-    return tiny_batch(model_cfg, B=1, seed=seed)
+def detector_batch(cfg: Config, seed: int = 0) -> dict:
+    """One sample per the batch contract (the models tests' batch helper) for the preset ``cfg``."""
+    return tiny_batch(cfg.model, B=1, seed=seed, input_size=cfg.data.input_size)
 
 
 def tensors(preds: dict) -> dict[str, torch.Tensor]:

@@ -33,7 +33,7 @@ def detector(preset: str, overrides=()):
 
     cfg = load_config(MODELS / f"{preset}.yaml", [*ALL_TERMS, *overrides])
     torch.manual_seed(0)
-    return build_detector(cfg.model).to(CUDA), cfg
+    return build_detector(cfg.model, cfg.data.input_size).to(CUDA), cfg
 
 
 def train_without_dropout(model: nn.Module) -> nn.Module:
@@ -97,7 +97,7 @@ def test_amp_training_step_of_the_real_detector_is_finite_and_close_to_fp32(pres
 
     rel, min_cos = AMP_TOLERANCE[(preset, amp)]
     base, cfg = detector(preset)
-    batch = random_batch(cfg.model, 1, device=CUDA)
+    batch = random_batch(cfg.model, cfg.data.input_size, 1, device=CUDA)
     ref, ref_grad = amp_step(copy.deepcopy(base).train(), cfg, batch, None)
     model = copy.deepcopy(base).train()
     got, grad = amp_step(model, cfg, batch, DTYPES[amp])
@@ -117,7 +117,7 @@ def test_channels_last_and_fused_adamw_on_cuda_take_the_same_steps():
     from udga.models.benchmark import random_batch
 
     base, cfg = detector("cpu_tiny", ["train.channels_last=true"])
-    batch = random_batch(cfg.model, 2, device=CUDA)
+    batch = random_batch(cfg.model, cfg.data.input_size, 2, device=CUDA)
     fast = apply_model_levers(copy.deepcopy(base), cfg.train)
     assert all(m.weight.is_contiguous(memory_format=torch.channels_last) for m in fast.modules() if isinstance(m, nn.Conv2d))
     runs = []
@@ -143,7 +143,7 @@ def test_adapters_on_the_detector_on_cuda_start_as_identity_and_train_alone_unde
     from udga.models.benchmark import random_batch
 
     base, cfg = detector("cpu_tiny")
-    batch = random_batch(cfg.model, 2, device=CUDA)
+    batch = random_batch(cfg.model, cfg.data.input_size, 2, device=CUDA)
     with torch.no_grad():
         want = base.eval()(batch)["task_outputs"][0]["heatmap"]
     model = copy.deepcopy(base)

@@ -31,6 +31,19 @@ def test_adaptation_config_points_at_its_dg_run(path):
     assert dg.model == cfg.model and dg.data.source == cfg.data.source and dg.data.target == cfg.data.target
 
 
+def test_the_few_label_split_is_the_adapt_split_not_a_config_key(tmp_path):
+    from udga.engine.run import few_label_active, split_file
+
+    cfg = load_config(ROOT / "configs/synthetic/lyft2nusc_udga.yaml")
+    assert not few_label_active(cfg, None) and not few_label_active(cfg, "100pct") and few_label_active(cfg, "5pct")
+    tokens = tmp_path / "split.json"
+    tokens.write_text('["a"]', encoding="utf-8")
+    assert split_file(str(tokens)) == tokens and few_label_active(cfg, str(tokens)) and split_file("5pct") is None
+    with pytest.raises(FileNotFoundError, match="missing.json"):
+        split_file(str(tmp_path / "missing.json"))
+    assert not few_label_active(load_config(ROOT / "configs/synthetic/lyft2nusc_dt.yaml"), "5pct")  # source domain
+
+
 def test_baselines_differ_from_dg_only_where_the_paper_says():
     dg = load_config(ROOT / "configs/synthetic/lyft2nusc_dg.yaml")
     dt = load_config(ROOT / "configs/synthetic/lyft2nusc_dt.yaml")

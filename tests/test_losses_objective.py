@@ -28,14 +28,14 @@ def test_each_term_gets_its_own_lambda_and_zero_lambda_terms_are_dropped():
 def test_the_engine_assembles_eq8_from_unweighted_terms():
     """The trainer's loss function on the tiny detector: its summed loss_* terms are exactly
     λ_det (L_hm + L_bbox) + λ_d L_d + λ_ov L_ov + λ_p L_p of the unweighted parts."""
-    from test_models_detector import tiny_batch, tiny_config
+    from test_models_detector import TINY_INPUT, tiny_batch, tiny_config
 
     from udga.engine.losses import make_detector_loss_fn
     from udga.models import build_detector
 
     torch.manual_seed(0)
     cfg = tiny_config()
-    model = build_detector(cfg)
+    model = build_detector(cfg, TINY_INPUT)
     batch = tiny_batch(cfg, seed=1)
     weights = {"det": 1.5, "depth": 3.0, "overlap": 0.0, "photometric": 0.0}
     terms = make_detector_loss_fn(None, weights, (0.5, 0.5, 0.5), (0.25, 0.25, 0.25))(model, batch)

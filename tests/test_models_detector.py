@@ -24,11 +24,14 @@ from udga.models.detector import lidar_depth_loss
 ROOT = Path(__file__).resolve().parents[1]
 
 
+TINY_INPUT = (32, 64)  # the tiny detector's input (data.input_size)
+
+
 def tiny_config(**kw) -> ModelConfig:
-    """2 cameras, 32x64 input at stride 8, 8 depth bins, 16x16 BEV."""
+    """2 cameras at stride 8 (for TINY_INPUT 32x64 images), 8 depth bins, 16x16 BEV."""
     base = dict(
         backbone=BackboneConfig(depth=18, out_stride=8, neck_channels=8),
-        num_cameras=2, input_size=(32, 64), depth_bins=(2.0, 18.0, 2.0), context_channels=8,
+        num_cameras=2, depth_bins=(2.0, 18.0, 2.0), context_channels=8,
         bev_range=12.8, bev_resolution=1.6,
         depthnet=DepthNetConfig(mid_channels=16, num_res_blocks=1, aspp_channels=8, aspp_dilations=(1, 2, 3), aspp_dropout=0.0),
         bev_encoder=BEVEncoderConfig(channels=(8, 16), blocks=(1, 1), strides=(1, 2), neck_channels=8),
@@ -38,9 +41,9 @@ def tiny_config(**kw) -> ModelConfig:
     return ModelConfig(**base)
 
 
-def tiny_batch(cfg: ModelConfig, B: int = 2, seed: int = 0) -> dict:
+def tiny_batch(cfg: ModelConfig, B: int = 2, seed: int = 0, input_size: tuple[int, int] = TINY_INPUT) -> dict:
     gen = torch.Generator().manual_seed(seed)
-    N, (H, W), s = cfg.num_cameras, cfg.input_size, cfg.backbone.out_stride
+    N, (H, W), s = cfg.num_cameras, input_size, cfg.backbone.out_stride
     K = torch.tensor([[W / 2.0, 0, (W - 1) / 2], [0, W / 2.0, (H - 1) / 2], [0, 0, 1.0]])
     c2e = torch.stack([torch.tensor(camera_to_ego_from_mount(1.0, 0.0, 1.5, 0.0, 0.0, n * math.pi), dtype=torch.float32) for n in range(N)])
     lidar = torch.rand(B, N, H // s, W // s, generator=gen) * 20
@@ -62,17 +65,16 @@ def tiny_batch(cfg: ModelConfig, B: int = 2, seed: int = 0) -> dict:
 def tiny():
     torch.manual_seed(0)
     cfg = tiny_config()
-    return cfg, build_detector(cfg)
+    return cfg, build_detector(cfg, TINY_INPUT)
 
 
 def test_presets_load_and_build():
     cfg = load_config(ROOT / "configs/model/cpu_small.yaml")
-    assert cfg.model.input_size == tuple(cfg.data.input_size)
     assert cfg.data.depth_stride == cfg.model.backbone.out_stride  # lidar_depth on the depth-map cells
-    model = build_detector(cfg.model)
-    assert model.lift_splat.grid == (64, 64) and count_parameters(model) > 1e6
-    r50 = load_config(ROOT / "configs/model/bevdepth_r50.yaml").model
-    assert r50.backbone.depth == 50 and r50.input_size == (256, 704) and r50.head.heads["reg"] == (2, 2)
+    model = build_detector(cfg.model, cfg.data.input_size)
+    assert model.input_size == (96, 256) and model.lift_splat.grid == (64, 64) and count_parameters(model) > 1e6
+    r50 = load_config(ROOT / "configs/model/bevdepth_r50.yaml")
+    assert r50.model.backbone.depth == 50 and r50.data.input_size == (256, 704) and r50.model.head.heads["reg"] == (2, 2)
 
 
 def test_staged_forward_shapes(tiny):
@@ -101,7 +103,7 @@ def test_golden_loss():
     GOLDEN = {"loss_heatmap": 4.85485, "loss_bbox": 3.28634, "loss_depth": 9.35745 / 3.0}  # L_d unweighted (λ_d was 3)
     torch.manual_seed(0)
     cfg = tiny_config()
-    model = build_detector(cfg)
+    model = build_detector(cfg, TINY_INPUT)
     batch = tiny_batch(cfg, seed=1)
     losses = {k: float(v.detach()) for k, v in model.loss(model(batch), batch).items()}
     print(losses)
@@ -116,7 +118,7 @@ def test_depth_loss_hand_value_and_off_switch(tiny):
     expected = -math.log(0.25) - 3 * math.log(0.75)  # BCE over 4 bins of one valid cell
     assert float(value) == pytest.approx(expected, rel=1e-6)
     cfg = tiny_config()
-    model = build_detector(cfg)
+    model = build_detector(cfg, TINY_INPUT)
     batch = tiny_batch(cfg)
     del batch["lidar_depth"]
     assert "loss_depth" not in model.loss(model(batch), batch, depth_loss=False)
@@ -150,7 +152,7 @@ def test_any_camera_count_when_num_cameras_is_zero():
 
     torch.manual_seed(0)
     cfg = dataclasses.replace(tiny_config(), num_cameras=0)
-    model = build_detector(cfg).eval()
+    model = build_detector(cfg, TINY_INPUT).eval()
     two = tiny_batch(dataclasses.replace(cfg, num_cameras=2), B=1)
     one = {k: (v[:, :1] if k in ("imgs", "intrinsics", "cam2ego", "img_aug", "lidar_depth") else v) for k, v in two.items()}
     with torch.no_grad():
@@ -209,10 +211,12 @@ def test_truncated_trunk_keeps_first_stages_and_loads_full_weights(tmp_path):
 
 
 def test_input_size_checked_against_deepest_kept_stage():
-    two = tiny_config(input_size=(40, 80), backbone=BackboneConfig(depth=18, out_stride=8, neck_channels=8, num_stages=2))
-    build_detector(two)  # 40x80 is divisible by 8 (layer2's stride): fine with two stages
-    with pytest.raises(ValueError, match=r"40x80 must be divisible by 32.*num_stages=4"):
-        build_detector(tiny_config(input_size=(40, 80)))
+    two = tiny_config(backbone=BackboneConfig(depth=18, out_stride=8, neck_channels=8, num_stages=2))
+    build_detector(two, (40, 80))  # 40x80 is divisible by 8 (layer2's stride): fine with two stages
+    with pytest.raises(ValueError, match=r"data.input_size 40x80 must be divisible by 32.*num_stages=4"):
+        build_detector(tiny_config(), (40, 80))
+    with pytest.raises(ValueError, match=r"data.input_size 36x64 is not divisible by model.backbone.out_stride 8"):
+        build_detector(tiny_config(), (36, 64))
 
 
 def test_autocast_head_and_depth_loss_in_fp32(tiny):
@@ -228,15 +232,15 @@ def test_autocast_head_and_depth_loss_in_fp32(tiny):
 def test_train_step_benchmark_runs():
     from udga.models.benchmark import benchmark_train_step, random_batch
 
-    res = benchmark_train_step(tiny_config(), steps=1, warmup=0)
-    assert res["step_s"] > 0 and res["cameras"] == 2
-    assert random_batch(tiny_config(), batch_size=3)["imgs"].shape == (3, 2, 3, 32, 64)
+    res = benchmark_train_step(tiny_config(), TINY_INPUT, steps=1, warmup=0)
+    assert res["step_s"] > 0 and res["cameras"] == 2 and res["input_size"] == [32, 64]
+    assert random_batch(tiny_config(), TINY_INPUT, batch_size=3)["imgs"].shape == (3, 2, 3, 32, 64)
 
 
 def test_prev_depth_on_previous_frame():
     torch.manual_seed(0)
     cfg = tiny_config(prev_depth=True)
-    model = build_detector(cfg)
+    model = build_detector(cfg, TINY_INPUT)
     batch = tiny_batch(cfg)
     batch["prev"] = {k: batch[k] for k in ("imgs", "intrinsics", "cam2ego", "img_aug")}  # the same views again
     preds = model(batch)
@@ -270,7 +274,7 @@ def test_scaled_camera_vector_is_resolution_free_and_has_no_batch_statistics():
         DepthNet(16, 8, 4, 6, camera_norm="layernorm")
     cfg = tiny_config(depthnet=DepthNetConfig(mid_channels=16, num_res_blocks=1, aspp_channels=8,
                                               aspp_dilations=(1, 2, 3), aspp_dropout=0.0, camera_norm="scaled"))
-    model = build_detector(cfg)
+    model = build_detector(cfg, TINY_INPUT)
     assert model.depthnet.camera_norm == "scaled"
     batch = tiny_batch(cfg)
     losses = model.loss(model(batch), batch)

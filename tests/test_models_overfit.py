@@ -25,7 +25,7 @@ STEPS = 60
 @pytest.mark.slow
 def test_overfit_one_synthetic_frame(tmp_path):
     cfg = load_config(ROOT / "configs/model/cpu_small.yaml")
-    H, W = cfg.model.input_size
+    H, W = cfg.data.input_size
     root = generate(str(tmp_path), ["nusc"], scenes=1, frames=1, seed=0, width=W, height=H + 16)["roots"]["nusc"]
     data_cfg = DataConfig(source=DatasetConfig(format="nuscenes", root=root), input_size=(H, W),
                           depth_stride=cfg.model.backbone.out_stride)
@@ -34,7 +34,7 @@ def test_overfit_one_synthetic_frame(tmp_path):
     assert gt.shape[0] >= 5, "the synthetic frame should hold several cars in range"
 
     torch.manual_seed(0)
-    model = build_detector(cfg.model)
+    model = build_detector(cfg.model, cfg.data.input_size)
     opt = torch.optim.AdamW(model.parameters(), lr=2e-3, weight_decay=0.0)
     det_losses = []
     for _ in range(STEPS):

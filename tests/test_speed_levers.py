@@ -33,7 +33,7 @@ ALL_TERMS = [*DG, "loss.depth_weight=3.0", "loss.overlap.edge_tolerance=0.0"]
 def tiny_detector(overrides=()):
     cfg = load_config(TINY, [*ALL_TERMS, *overrides])
     torch.manual_seed(0)
-    return build_detector(cfg.model), cfg
+    return build_detector(cfg.model, cfg.data.input_size), cfg
 
 
 def outputs(model: nn.Module, batch: dict) -> dict[str, torch.Tensor]:
@@ -59,7 +59,7 @@ def test_levers_are_strict_config_fields_off_by_default():
 
 def test_channels_last_converts_the_convolutions_and_keeps_outputs_and_gradients():
     model, cfg = tiny_detector()
-    batch = random_batch(cfg.model, 1)
+    batch = random_batch(cfg.model, cfg.data.input_size, 1)
     want = outputs(model, batch)
     apply_model_levers(model, load_config(TINY, ["train.channels_last=true"]).train)
     convs = [m for m in model.modules() if isinstance(m, nn.Conv2d)]
@@ -75,7 +75,7 @@ def test_channels_last_converts_the_convolutions_and_keeps_outputs_and_gradients
 
 def test_compile_backbone_compiles_the_image_encoder_in_place():
     model, cfg = tiny_detector()
-    batch = random_batch(cfg.model, 1)
+    batch = random_batch(cfg.model, cfg.data.input_size, 1)
     want, names = outputs(model, batch), list(model.state_dict())
     apply_model_levers(model, TrainConfig(compile_backbone="eager"))  # eager: dynamo without a compiler
     assert model.image_encoder._compiled_call_impl is not None and list(model.state_dict()) == names
@@ -165,7 +165,7 @@ def _step(model: nn.Module, cfg, batch: dict, autocast: bool) -> tuple[dict, tor
 
 def test_the_whole_detector_step_under_cpu_bf16_autocast_is_finite_and_close_to_fp32():
     base, cfg = tiny_detector()
-    batch = random_batch(cfg.model, 1)
+    batch = random_batch(cfg.model, cfg.data.input_size, 1)
     ref, ref_grad = _step(copy.deepcopy(base).train(), cfg, batch, autocast=False)
     model = copy.deepcopy(base).train()
     amp, amp_grad = _step(model, cfg, batch, autocast=True)

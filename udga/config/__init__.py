@@ -9,6 +9,7 @@ valid keys.
 
 from __future__ import annotations
 
+import copy
 import logging
 import os
 from typing import Any, Sequence
@@ -47,8 +48,8 @@ def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None,
     Returns:
         :class:`udga.config.schema.Config`.
     Raises:
-        ConfigError: a missing file, a YAML syntax error (file and line), a bad override,
-            an unknown or retired key or a wrong type.
+        ConfigError: a missing file, a YAML syntax error (file and line), a base with a ``base:``
+            of its own (naming both files), a bad override, an unknown or retired key or a wrong type.
     """
     from udga.config.schema import RETIRED_KEYS, Config  # sections import their packages; keep this lazy
 
@@ -64,7 +65,7 @@ def config_from_dict(tree: dict[str, Any], origin: str = "<dict>", history: bool
     config is history by default: keys retired since it was written are dropped (and logged)."""
     from udga.config.schema import RETIRED_KEYS, Config
 
-    tree = {k: (dict(v) if isinstance(v, dict) else v) for k, v in tree.items()}  # retire_keys edits sections
+    tree = copy.deepcopy(tree)  # retire_keys edits (nested) sections: leave the caller's tree as it is
     sources = {key: origin for key in tree}
     _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), origin)
     return from_tree(Config, tree, sources)

@@ -22,6 +22,9 @@ __all__ = ["Config", "RETIRED_KEYS"]
 # keys that existed once: an error in a user's config, dropped (and logged) from an older run's resolved config
 RETIRED_KEYS = {
     "model.depth_loss": "λ_d is loss.depth_weight; Eq. 8's four λ are applied in one place (udga.losses.objective)",
+    "model.input_size": "the network input size is data.input_size alone (the model is built for it); set that key",
+    "data.few_label.fraction": "the few-label split is tools/adapt.py --split (1pct ... 100pct or a token-list file)",
+    "data.few_label.file": "a saved split is tools/adapt.py --split <file.json|file.txt>",
 }
 
 

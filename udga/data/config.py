@@ -43,12 +43,14 @@ class AugmentConfig:
 
 @dataclass
 class FewLabelConfig:
-    """Which fraction of the target train split keeps its labels (adaptation)."""
+    """How an adaptation run's few-label split of the target train set is drawn.
 
-    fraction: str = "100pct"  # 1pct, 5pct, 10pct, 25pct, 50pct, 100pct (or a float in (0, 1])
+    The split itself is ``tools/adapt.py --split``: a fraction (``1pct`` ... ``100pct``, or a
+    number in (0, 1]) drawn with these keys, or a saved token-list file (used as it is).
+    """
+
     by: Literal["frame", "scene"] = "frame"  # draw frames, or whole scenes
     seed: int = 0  # the split is a deterministic function of this seed
-    file: str = ""  # reuse a saved token list (.json / .txt) instead of drawing
 
 
 @dataclass
@@ -60,7 +62,7 @@ class DataConfig:
     train_domain: Literal["source", "target"] = "source"  # which domain the training loop reads (target for Oracle and adaptation)
     classes: list[str] = field(default_factory=lambda: ["car"])  # unified class names, in label order
     class_map: dict[str, str] = field(default_factory=lambda: {"vehicle.car": "car", "car": "car", "TYPE_VEHICLE": "car"})  # raw category -> unified class; unmapped categories are dropped
-    input_size: tuple[int, int] = (256, 704)  # network input (height, width) after resize and crop
+    input_size: tuple[int, int] = (256, 704)  # network input (height, width) after resize and crop; the model is built for it
     img_mean: tuple[float, float, float] = (0.485, 0.456, 0.406)  # RGB mean subtracted after scaling to [0, 1]
     img_std: tuple[float, float, float] = (0.229, 0.224, 0.225)  # RGB std divided after the mean
     depth_stride: int = 16  # feature stride s of the LiDAR depth maps (must match the model's depth map)
@@ -68,7 +70,7 @@ class DataConfig:
     min_lidar_pts: int = 1  # drop training boxes with fewer LiDAR points (boxes with unknown count -1 are kept)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # training augmentation
     load_prev: bool = False  # also load the previous key frame (temporal pairs for the photometric loss)
-    few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # few-label split of the target train set
+    few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split
     batch_size: int = 1  # samples per step per process
     num_workers: int = 2  # DataLoader worker processes
     skip_missing: bool = False  # skip frames with missing/corrupt files (logged per process, dataset.skipped) instead of failing; evaluation drops them up front, never substitutes

@@ -89,9 +89,9 @@ def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Modul
     from udga.models import build_detector
     from udga.models.benchmark import random_batch
 
-    model = apply_model_levers(build_detector(cfg.model).to(dev).train(), cfg.train)  # as the trainer does
+    model = apply_model_levers(build_detector(cfg.model, cfg.data.input_size).to(dev).train(), cfg.train)  # as the trainer does
     opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay, fused=cfg.optim.fused)
-    return model, opt, random_batch(cfg.model, batch_size, device=dev)
+    return model, opt, random_batch(cfg.model, cfg.data.input_size, batch_size, device=dev)
 
 
 def _loss_fn(cfg: Any, loss_cfg: Any) -> Callable:
@@ -125,7 +125,7 @@ def benchmark_training(cfg: Any, device: str = "cpu", steps: int = 5, warmup: in
     step = _median(times)
     return {"samples_per_s": B / step, "step_ms": 1000 * step, "peak_mem_mib": _peak_memory_mib(dev),
             "baseline_mem_mib": baseline, "params_m": sum(p.numel() for p in model.parameters()) / 1e6, "amp": amp,
-            "batch_size": B, "input": list(cfg.model.input_size), "cameras": cfg.model.num_cameras, "device": str(dev)}
+            "batch_size": B, "input": list(cfg.data.input_size), "cameras": cfg.model.num_cameras, "device": str(dev)}
 
 
 def _isolated_training(config: str, overrides: list[str], kwargs: dict) -> dict[str, Any]:
@@ -217,7 +217,7 @@ def benchmark_data_loading(cfg: Any, workers: Sequence[int] = (0, 1, 2), batches
 def adapter_parameter_counts(cfg: Any, variants: Sequence[tuple[str, str, int]] = (
         ("adapter", "udga", 4), ("adapter", "udga", 8), ("ssf", "udga", 4))) -> dict[str, dict[str, dict[str, int]]]:
     """Trainable / total parameters per location (``udga.adapters.report.parameter_table``) of the
-    detector of ``cfg.model`` built on the meta device (nothing allocated), for each
+    detector of ``cfg.model`` (for ``data.input_size``) built on the meta device (nothing allocated), for each
     ``(method, preset, reduction)``; keys ``"method/preset/r<reduction>"``."""
     from dataclasses import replace
 
@@ -225,7 +225,7 @@ def adapter_parameter_counts(cfg: Any, variants: Sequence[tuple[str, str, int]] 
     from udga.models import build_detector
 
     with torch.device("meta"):
-        model = build_detector(cfg.model)
+        model = build_detector(cfg.model, cfg.data.input_size)
     out = {}
     for method, preset, reduction in variants:
         counts = method_parameter_counts(model, replace(cfg.adapters, reduction=reduction), [(method, preset)])

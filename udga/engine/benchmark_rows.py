@@ -56,7 +56,7 @@ def training_rows(args: BenchOptions) -> list:
         if importlib.util.find_spec("udga.models.benchmark"):
             from udga.models.benchmark import benchmark_train_step
 
-            d = benchmark_train_step(cfg.model, bs, steps=2 if args.quick else 5, device=args.device)
+            d = benchmark_train_step(cfg.model, cfg.data.input_size, bs, steps=2 if args.quick else 5, device=args.device)
             rows.append((name + ", detector-only step", "step_ms", 1000 * d["step_s"]))
     return rows
 

@@ -1,7 +1,7 @@
 """What the tools run: ``train`` (pre-training: DT, DG or Oracle), ``adapt`` (few-label
 adaptation on a frozen base) and ``evaluate_checkpoint`` (model-mode evaluation).
 
-Each builds the pieces from the typed config (``build_detector(cfg.model)``,
+Each builds the pieces from the typed config (``build_detector(cfg.model, cfg.data.input_size)``,
 ``build_dataset(cfg.data, ...)``, ``build_dg_losses(cfg.loss, ...)``, ``inject_adapters``)
 and hands them to :class:`udga.engine.trainer.Trainer`.
 """
@@ -19,6 +19,7 @@ from torch import nn
 from torch.utils.data import Dataset, Subset
 
 from udga.config import config_to_dict, load_config
+from udga.config.schema import RETIRED_KEYS
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state, unwrap_model
 from udga.engine.distributed import DistContext, barrier, cleanup_distributed, init_distributed
 from udga.engine.evaluate import build_eval_sets, make_evaluate_fn
@@ -38,14 +39,11 @@ __all__ = ["train", "adapt", "setup", "check_consistency", "check_data_roots", "
 def check_consistency(cfg: Any, training: bool = True) -> None:
     """Sections that must agree; each problem is a ``ValueError`` naming the keys.
 
-    Input size and depth-map stride of data and model, the class lists (``data.class_map``
+    The depth-map stride of data and model, the class lists (``data.class_map``
     values, ``eval.classes``, ``eval.class_max_dist``, ``model.head.tasks`` indices against
     ``data.classes``). With ``training``, also warns about loss terms the data cannot feed
     (temporal pairs without ``data.load_prev``, λ_d on a domain without LiDAR).
     """
-    if tuple(cfg.data.input_size) != tuple(cfg.model.input_size):
-        raise ValueError(f"data.input_size {list(cfg.data.input_size)} differs from model.input_size "
-                         f"{list(cfg.model.input_size)}; set both")
     if cfg.data.depth_stride != cfg.model.backbone.out_stride:
         raise ValueError(f"data.depth_stride {cfg.data.depth_stride} differs from model.backbone.out_stride "
                          f"{cfg.model.backbone.out_stride}: the LiDAR depth maps must be on the depth-net cells")
@@ -129,10 +127,11 @@ def setup(config: str, overrides: Sequence[str], resume: bool | str,
 
 
 def build_model(cfg: Any, device: torch.device, init: bool = True) -> nn.Module:
-    """The detector of ``cfg.model`` on ``device``; with ``init``, ``train.init_checkpoint``'s weights."""
+    """The detector of ``cfg.model`` for ``data.input_size`` images on ``device``; with ``init``,
+    ``train.init_checkpoint``'s weights."""
     from udga.models import build_detector
 
-    model = build_detector(cfg.model)
+    model = build_detector(cfg.model, cfg.data.input_size)
     if init and cfg.train.init_checkpoint:
         path = check_base(cfg.train.init_checkpoint, cfg.train.init_config)
         load_model_state(model, load_checkpoint(path), str(path))
@@ -149,15 +148,30 @@ def check_base(path: str | Path, config: Optional[str]) -> Path:
     return path
 
 
-def few_label_active(cfg: Any) -> bool:
-    """Whether the training set is a few-label split of the target (``data.few_label``)."""
-    fl = cfg.data.few_label
-    return cfg.data.train_domain == "target" and (bool(fl.file) or fl.fraction != "100pct")
+def split_file(split: str) -> Optional[Path]:
+    """The token-list file a few-label ``split`` names (``.json`` / ``.txt`` or an existing file), else None
+    (``split`` is a fraction: ``5pct``, ``0.05``).
+
+    Raises:
+        FileNotFoundError: ``split`` has a token-list suffix but no such file exists.
+    """
+    path = Path(split)
+    if not path.is_file() and path.suffix not in (".json", ".txt"):
+        return None
+    if not path.is_file():
+        raise FileNotFoundError(f"few-label split file not found: {split}")
+    return path
 
 
-def train_dataset(cfg: Any, work_dir: Optional[Path] = None) -> Dataset:
-    """The training set of ``data.train_domain``; on the target, ``data.few_label`` keeps the labels
-    of a fraction of frames (the split is saved to ``<work_dir>/splits``).
+def few_label_active(cfg: Any, split: Optional[str]) -> bool:
+    """Whether the training set is the few-label ``split`` of the target (a file, or a fraction below 100pct)."""
+    return split is not None and cfg.data.train_domain == "target" and (split_file(split) is not None or split != "100pct")
+
+
+def train_dataset(cfg: Any, work_dir: Optional[Path] = None, split: Optional[str] = None) -> Dataset:
+    """The training set of ``data.train_domain``; on the target, the few-label ``split``
+    (``tools/adapt.py --split``: a fraction drawn as ``data.few_label`` says, or a token-list
+    file) keeps the labels of some frames (a drawn split is saved to ``<work_dir>/splits``).
 
     Without ``loss.self_supervised_on_unlabelled`` the unlabelled frames would add nothing to
     any term, so the set is then the labelled frames only; with it, every frame is kept and
@@ -166,13 +180,13 @@ def train_dataset(cfg: Any, work_dir: Optional[Path] = None) -> Dataset:
     from udga.data import build_dataset, read_domain_frames, resolve_few_label_split
 
     domain = cfg.data.train_domain
-    if not few_label_active(cfg):
+    if not few_label_active(cfg, split):
         return build_dataset(cfg.data, domain, "train", train=True)
-    fl = cfg.data.few_label
+    fl, file = cfg.data.few_label, split_file(split)
     frames = read_domain_frames(cfg.data, domain, "train")
     out_dir = str(work_dir / "splits") if work_dir is not None else None
-    labelled = resolve_few_label_split([f.frame_id for f in frames], [f.scene_id for f in frames], fl.fraction,
-                                       fl.by, fl.seed, fl.file, out_dir)
+    labelled = resolve_few_label_split([f.frame_id for f in frames], [f.scene_id for f in frames], split,
+                                       fl.by, fl.seed, str(file or ""), out_dir)
     dataset = build_dataset(cfg.data, domain, "train", train=True, labelled=labelled)
     if cfg.loss.self_supervised_on_unlabelled:
         return dataset
@@ -181,15 +195,17 @@ def train_dataset(cfg: Any, work_dir: Optional[Path] = None) -> Dataset:
     return Subset(dataset, keep)
 
 
-def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, **hooks: Any) -> Trainer:
-    """The trainer over the configured training domain with the Eq. 8 loss and periodic evaluation."""
+def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, few_label_split: Optional[str] = None,
+                  **hooks: Any) -> Trainer:
+    """The trainer over the configured training domain (the ``few_label_split`` of the target, see
+    :func:`train_dataset`) with the Eq. 8 loss and periodic evaluation; ``hooks`` go to the Trainer."""
     from udga.data.dataset import collate
     from udga.losses import build_dg_losses, loss_weights
 
     weights = loss_weights(cfg.loss)
     dg = build_dg_losses(cfg.loss, depth_bins=tuple(cfg.model.depth_bins))
     loss_fn = make_detector_loss_fn(dg, weights, cfg.data.img_mean, cfg.data.img_std)
-    dataset = train_dataset(cfg, work_dir)
+    dataset = train_dataset(cfg, work_dir, few_label_split)
     unknown = [d for d in cfg.train.eval_domains if d not in ("source", "target")]
     if unknown:
         raise ValueError(f"train.eval_domains: unknown domain(s) {unknown}; use source and/or target")
@@ -245,7 +261,7 @@ def train(config: str, overrides: Sequence[str] = (), resume: bool | str = False
         if resume:
             resume_trainer(trainer, cfg, work_dir)
         if ctx.is_main:
-            record_environment(work_dir, sys.argv, ctx.world_size, _split_files(cfg, work_dir),
+            record_environment(work_dir, sys.argv, ctx.world_size, _split_files(work_dir),
                                extra={"parameters": parameter_counts(model), **_lr_record(cfg, trainer)})
         metrics = trainer.fit()
         log_summary(metrics, work_dir)
@@ -287,26 +303,25 @@ def resume_trainer(trainer: Trainer, cfg: Any, work_dir: Path) -> None:
     """Load ``<work_dir>/latest.pt`` into ``trainer``; warn about config keys that changed since."""
     path = work_dir / "latest.pt"
     ckpt = load_checkpoint(path)
-    changed = [k for k in _diff_keys(ckpt.get("config") or {}, config_to_dict(cfg)) if not k.startswith("train.")]
+    changed = [k for k in _diff_keys(ckpt.get("config") or {}, config_to_dict(cfg))
+               if not k.startswith("train.") and k not in RETIRED_KEYS]  # an older run recorded the retired keys
     if changed:
         logger.warning("resuming %s with a config that differs from the checkpoint's in: %s", path, ", ".join(changed[:20]))
     trainer.resume_from(ckpt, str(path))
 
 
-def _split_files(cfg: Any, work_dir: Path) -> dict[str, str]:
-    """The few-label split files of the run: the one given (``data.few_label.file``) or the drawn one."""
+def _split_files(work_dir: Path, split: Optional[str] = None) -> dict[str, str]:
+    """The few-label split files of the run: the drawn one (``<work_dir>/splits``) or the file ``split`` names."""
     files = {p.stem: str(p) for p in sorted((work_dir / "splits").glob("*"))} if (work_dir / "splits").is_dir() else {}
-    if cfg.data.few_label.file:
-        files["few_label_file"] = cfg.data.few_label.file
+    file = split_file(split) if split is not None else None
+    if file is not None:
+        files["few_label_file"] = str(file)
     return files
 
 
 def _adapt_overrides(config: str, split: str, base: Optional[str], overrides: Sequence[str]) -> tuple[list[str], Path]:
     """The overrides that make ``config`` an adaptation run on ``split``, and the checked base file."""
-    as_file = Path(split).is_file() or Path(split).suffix in (".json", ".txt")
-    if as_file and not Path(split).is_file():
-        raise FileNotFoundError(f"few-label split file not found: {split}")
-    split_keys = [f"data.few_label.file={split}"] if as_file else [f"data.few_label.fraction={split}"]
+    split_file(split)  # a missing split file is an error before anything is loaded
     base_keys = [f"train.init_checkpoint={base}"] if base else []
     pre = load_config(config, [*base_keys, *overrides])
     if not pre.train.init_checkpoint:
@@ -314,7 +329,7 @@ def _adapt_overrides(config: str, split: str, base: Optional[str], overrides: Se
     base_path = check_base(pre.train.init_checkpoint, pre.train.init_config)  # before any work dir is made
     work = resolve_work_dir(pre, config)
     work = work.with_name(f"{work.name}_{Path(split).stem}")
-    return ["data.train_domain=target", *split_keys, *base_keys, *overrides, f"train.work_dir={work}"], base_path
+    return ["data.train_domain=target", *base_keys, *overrides, f"train.work_dir={work}"], base_path
 
 
 def _adapter_hooks(base_path: Path, base_sha: str, ignore_base_mismatch: bool = False) -> dict[str, Callable]:
@@ -362,14 +377,14 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
             logger.info("optim.lr %.3g x %.3g = %.3g (adapters.lr_scaling=%s)", cfg.optim.lr, scale,
                         cfg.optim.lr * scale, cfg.adapters.lr_scaling)
         with_adapters = cfg.adapters.method in ("adapter", "ssf")
-        trainer = build_trainer(cfg, ctx, work_dir, model, lr_scale=scale,
+        trainer = build_trainer(cfg, ctx, work_dir, model, few_label_split=split, lr_scale=scale,
                                 **(_adapter_hooks(base_path, base_sha, ignore_base_mismatch) if with_adapters else {}))
         if resume:
             resume_trainer(trainer, cfg, work_dir)
         if ctx.is_main:
             write_resolved_config(cfg, work_dir)
-            record_environment(work_dir, sys.argv, ctx.world_size, _split_files(cfg, work_dir),
-                               extra={"base_checkpoint": str(base_path), "base_sha256": base_sha,
+            record_environment(work_dir, sys.argv, ctx.world_size, _split_files(work_dir, split),
+                               extra={"few_label_split": split, "base_checkpoint": str(base_path), "base_sha256": base_sha,
                                       "parameters": parameter_counts(model), **_lr_record(cfg, trainer)})
         metrics = trainer.fit()
         log_summary(metrics, work_dir)

@@ -1,6 +1,6 @@
 """The BEVDepth-style detector: backbone, camera-aware DepthNet, lift-splat, BEV encoder, CenterPoint head.
 
-Entry point: ``build_detector(cfg.model)``. Imported lazily so that loading the config
+Entry point: ``build_detector(cfg.model, cfg.data.input_size)``. Imported lazily so that loading the config
 section (``udga.models.config``) does not import torchvision.
 """
 

@@ -1,6 +1,6 @@
 """Training-step timing of a detector preset on a random batch (for ``tools/benchmark.py``).
 
-``benchmark_train_step(cfg.model)`` builds the detector, makes a batch of ``num_cameras``
+``benchmark_train_step(cfg.model, cfg.data.input_size)`` builds the detector, makes a batch of ``num_cameras``
 cameras on a ring (yaw 360/N apart, 1.6 m up, looking outwards) with random images, two
 boxes per sample and random LiDAR depth, and times forward + loss + backward + AdamW step.
 """
@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import statistics
 import time
+from typing import Sequence
 
 import torch
 
@@ -20,11 +21,12 @@ from udga.models.config import ModelConfig
 __all__ = ["benchmark_train_step", "random_batch"]
 
 
-def random_batch(cfg: ModelConfig, batch_size: int = 1, seed: int = 0, device: str | torch.device = "cpu") -> dict:
-    """A batch following the contract of docs/ARCHITECTURE.md, sized for ``cfg``."""
+def random_batch(cfg: ModelConfig, input_size: Sequence[int], batch_size: int = 1, seed: int = 0,
+                 device: str | torch.device = "cpu") -> dict:
+    """A batch following the contract of docs/ARCHITECTURE.md, sized for ``cfg`` and ``input_size`` (H, W)."""
     gen = torch.Generator().manual_seed(seed)
     B, N = batch_size, cfg.num_cameras
-    H, W = cfg.input_size
+    H, W = (int(v) for v in input_size)
     s = cfg.backbone.out_stride
     K = torch.tensor([[W / 2.0, 0.0, (W - 1) / 2], [0.0, W / 2.0, (H - 1) / 2], [0.0, 0.0, 1.0]])
     c2e = torch.stack([torch.tensor(camera_to_ego_from_mount(1.0, 0.0, 1.6, 0.0, 0.0, 2 * math.pi * n / N),
@@ -46,13 +48,14 @@ def random_batch(cfg: ModelConfig, batch_size: int = 1, seed: int = 0, device: s
     return batch
 
 
-def benchmark_train_step(cfg: ModelConfig, batch_size: int = 1, steps: int = 5, warmup: int = 1,
-                         device: str | torch.device = "cpu") -> dict:
-    """Median seconds of one training step; returns ``{step_s, params_m, threads, batch_size, cameras, input_size}``."""
+def benchmark_train_step(cfg: ModelConfig, input_size: Sequence[int], batch_size: int = 1, steps: int = 5,
+                         warmup: int = 1, device: str | torch.device = "cpu") -> dict:
+    """Median seconds of one training step of the ``cfg`` detector on ``input_size`` (H, W) images; returns
+    ``{step_s, params_m, threads, batch_size, cameras, input_size}``."""
     torch.manual_seed(0)
-    model = build_detector(cfg).to(device)
+    model = build_detector(cfg, input_size).to(device)
     opt = torch.optim.AdamW([p for p in model.parameters() if p.requires_grad], lr=1e-4)
-    batch = random_batch(cfg, batch_size, device=device)
+    batch = random_batch(cfg, input_size, batch_size, device=device)
     times = []
     for i in range(warmup + steps):
         start = time.perf_counter()
@@ -66,4 +69,4 @@ def benchmark_train_step(cfg: ModelConfig, batch_size: int = 1, steps: int = 5, 
             times.append(time.perf_counter() - start)
     return {"step_s": statistics.median(times), "params_m": count_parameters(model) / 1e6,
             "threads": torch.get_num_threads(), "batch_size": batch_size, "cameras": cfg.num_cameras,
-            "input_size": list(cfg.input_size)}
+            "input_size": [int(v) for v in input_size]}

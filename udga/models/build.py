@@ -1,6 +1,10 @@
-"""``build_detector(cfg.model)``: the one place where the model section becomes constructor arguments."""
+"""``build_detector(cfg.model, cfg.data.input_size)``: the one place where the model section becomes constructor
+arguments. The network input size is the data pipeline's (``data.input_size``), not a model key: the model is
+built for the images the data section makes."""
 
 from __future__ import annotations
+
+from typing import Sequence
 
 from udga.models.backbone import ImageEncoder
 from udga.models.bev_encoder import BEVEncoder
@@ -21,15 +25,22 @@ def count_parameters(module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
-    """Build the BEVDepth-style detector from the ``model`` section; logs the parameter count."""
+def build_detector(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetector:
+    """Build the BEVDepth-style detector from the ``model`` section for ``input_size`` images; logs the parameter count.
+
+    Args:
+        cfg: the ``model`` section.
+        input_size: (H, W) of the network input, ``data.input_size``.
+    Raises:
+        ValueError: ``input_size`` is not divisible by the backbone's strides.
+    """
     bb = cfg.backbone
-    H, W = cfg.input_size
+    H, W = (int(v) for v in input_size)
     if H % bb.out_stride or W % bb.out_stride:
-        raise ValueError(f"model.input_size {H}x{W} is not divisible by model.backbone.out_stride {bb.out_stride}")
+        raise ValueError(f"data.input_size {H}x{W} is not divisible by model.backbone.out_stride {bb.out_stride}")
     deepest = 2 ** (bb.num_stages + 1)
     if H % deepest or W % deepest:
-        raise ValueError(f"model.input_size {H}x{W} must be divisible by {deepest} (the stride of the ResNet's "
+        raise ValueError(f"data.input_size {H}x{W} must be divisible by {deepest} (the stride of the ResNet's "
                          f"deepest kept stage, model.backbone.num_stages={bb.num_stages})")
     encoder = ImageEncoder(bb.depth, bb.out_stride, bb.neck_channels, bb.frozen_stages, bb.pretrained, bb.num_stages)
     D = num_depth_bins(cfg.depth_bins)
@@ -50,7 +61,7 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
         post_center_range=hd.post_center_range, nms_radius=hd.nms_radius, max_per_sample=hd.max_per_sample,
         yaw_frame=hd.yaw_frame,
     )
-    model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, cfg.input_size,
+    model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, (H, W),
                              cfg.depth_bins, cfg.prev_depth)
     total = count_parameters(model)
     trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)

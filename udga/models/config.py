@@ -79,7 +79,6 @@ class ModelConfig:
 
     backbone: BackboneConfig = field(default_factory=BackboneConfig)  # image encoder
     num_cameras: int = 6  # cameras per sample the model expects (0: any count, for rigs with different camera counts, e.g. Waymo's 5 -> nuScenes' 6)
-    input_size: tuple[int, int] = (256, 704)  # network input (height, width); must equal data.input_size
     depth_bins: tuple[float, float, float] = (2.0, 58.0, 0.5)  # (min, max, step) in metres; D = (max - min) / step
     context_channels: int = 80  # C, channels lifted into BEV
     bev_range: float = 51.2  # half extent of the square BEV grid, metres (ego frame)

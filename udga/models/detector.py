@@ -95,7 +95,7 @@ class BEVDepthDetector(nn.Module):
         if self.num_cameras and N != self.num_cameras:
             raise ValueError(f"batch has {N} cameras, the model (model.num_cameras) expects {self.num_cameras}")
         if (H, W) != self.input_size:
-            raise ValueError(f"batch images are {H}x{W}, the model (model.input_size) expects {self.input_size[0]}x{self.input_size[1]}")
+            raise ValueError(f"batch images are {H}x{W}, the model was built for {self.input_size[0]}x{self.input_size[1]} (data.input_size)")
         want = {"intrinsics": (B, N, 3, 3), "cam2ego": (B, N, 4, 4), "img_aug": (B, N, 3, 3), "bev_aug": (B, 4, 4)}
         for key, shape in want.items():
             if key not in batch:

@@ -1,20 +1,10 @@
 # Lyft -> nuScenes UDGA (the paper's recipe): LEDA adapters on the frozen DG base, fine-tuned on a
-# few-label nuScenes split with the depth constraints on.   python tools/adapt.py --split 5pct
-base: lyft2nusc_dg.yaml
+# few-label nuScenes split with the depth constraints on.   python tools/adapt.py --config configs/lyft2nusc_udga.yaml --split 5pct
+base: [model/bevdepth_r50.yaml, tasks/lyft2nusc.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: adapter
-  preset: udga
-  reduction: 8               # ~8.0M trainable on the R50 preset (the paper: 8.8M)
-  lr_scaling: inverse_sqrt   # lr x (8.8M / trainable)^0.5: the trend of the paper's per-method grid search
 loss:
   self_supervised_on_unlabelled: true   # L_ov / L_p also on the unlabelled target frames; L_det on the few labelled ones
-data:
-  train_domain: target
-  few_label: {fraction: 5pct, by: frame, seed: 0}
-optim:
-  lr: 2.0e-4
-  warmup_iters: 100
 train:
   init_checkpoint: work_dirs/lyft2nusc_dg/latest.pt
   init_config: configs/lyft2nusc_dg.yaml
-  epochs: 24

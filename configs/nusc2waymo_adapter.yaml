@@ -1,6 +1,7 @@
-# nuScenes -> Waymo "Adapter" baseline: the UDGA adapters without the depth constraints.
-base: nusc2waymo_udga.yaml
-loss:
-  overlap_weight: 0.0
-  photometric_weight: 0.0
-  self_supervised_on_unlabelled: false   # nothing uses the unlabelled frames without L_ov / L_p
+# nuScenes -> Waymo "Adapter" baseline: the UDGA adapters without the depth constraints (no L_ov / L_p).
+base: [model/bevdepth_r50.yaml, tasks/nusc2waymo.yaml, methods/adapt.yaml]
+adapters:
+  method: adapter
+train:
+  init_checkpoint: work_dirs/nusc2waymo_dg/latest.pt
+  init_config: configs/nusc2waymo_dg.yaml

@@ -1,5 +1,7 @@
 # Waymo -> nuScenes Oracle: the Direct Transfer recipe trained on nuScenes's full train split.
 #   python tools/train.py configs/waymo2nusc_oracle.yaml
-base: waymo2nusc_dt.yaml
+base: [model/bevdepth_r50.yaml, tasks/waymo2nusc.yaml]
+loss:
+  depth_weight: 3.0   # λ_d, as DT
 data:
   train_domain: target

@@ -1,4 +1,4 @@
-"""The strict YAML config system: inheritance, overrides, unknown keys, types, dumps."""
+"""The strict YAML config system: one-level inheritance, overrides, unknown and retired keys, types, dumps."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from udga.config import ConfigError, config_from_dict, config_to_dict, dump_yaml, load_config
 from udga.config.schema import Config
@@ -173,14 +174,49 @@ def test_resolved_dump_round_trips(tmp_path):
     assert config_from_dict(config_to_dict(cfg)) == cfg
 
 
-def test_shipped_configs_load():
-    configs = sorted((ROOT / "configs").rglob("*.yaml"))
-    configs = [c for c in configs if "rigs" not in c.parts]
-    assert configs
-    for path in configs:
+def _bases(path: Path) -> list[Path]:
+    """The files a config's ``base:`` names (one path or a list), resolved next to it."""
+    base = (yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("base")
+    return [path.parent / name for name in ([base] if isinstance(base, str) else base or [])]
+
+
+SHIPPED = [c for c in sorted((ROOT / "configs").rglob("*.yaml")) if "rigs" not in c.relative_to(ROOT / "configs").parts]
+BASE_FOLDERS = ("model", "tasks", "methods")  # configs/[synthetic/]<folder>/: base files, which name no base
+
+
+def test_shipped_configs_load_with_one_level_of_inheritance():
+    assert len(SHIPPED) > 60
+    for path in SHIPPED:
         cfg = load_config(path)
-        assert cfg.model.input_size == tuple(cfg.data.input_size), path
         assert cfg.data.depth_stride == cfg.model.backbone.out_stride, path
+        for base in _bases(path):
+            assert base.parent.name in BASE_FOLDERS, (path, base)
+            assert not _bases(base), f"{base} (a base of {path}) has a base of its own"
+        if path.parent.name in BASE_FOLDERS:
+            assert not _bases(path), path
+        else:  # a run config: a model preset first, then its task file
+            bases = _bases(path)
+            assert [b.parent.name for b in bases[:2]] == ["model", "tasks"], path
+            assert path.stem.startswith(bases[1].stem + "_"), (path, bases[1])
+
+
+@pytest.mark.parametrize("key, replacement", [("model.input_size", "data.input_size"),
+                                              ("data.few_label.fraction", "--split"), ("data.few_label.file", "--split")])
+def test_retired_keys_are_errors_in_a_config_and_dropped_from_history(tmp_path, key, replacement):
+    *sections, last = key.split(".")
+    text = "".join(f"{'  ' * i}{s}:\n" for i, s in enumerate(sections)) + f"{'  ' * len(sections)}{last}: [64, 160]\n"
+    path = write(tmp_path / "old.yaml", text)
+    with pytest.raises(ConfigError, match="retired") as err:
+        load_config(path)
+    assert key in str(err.value) and str(path) in str(err.value) and replacement in str(err.value)
+    assert load_config(path, history=True) == Config()  # an older run's config.yaml still loads
+    stored = config_to_dict(Config())
+    node = stored
+    for s in sections:
+        node = node[s]
+    node[last] = [64, 160]
+    assert config_from_dict(stored) == Config()  # a checkpoint's stored config too
+    assert node[last] == [64, 160]  # and the caller's tree is left as it was
 
 
 def check_task_configs(folder: Path, task: str) -> dict:

@@ -13,10 +13,11 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT)}
-SMALL = ["data.input_size=[64,128]", "model.input_size=[64,128]", "data.batch_size=1", "data.num_workers=0",
+SMALL = ["data.input_size=[64,128]", "data.batch_size=1", "data.num_workers=0",
          "model.bev_range=25.6", "model.context_channels=16", "optim.warmup_iters=2", "train.log_interval=1"]
 LOSS_TERMS = {"loss_heatmap", "loss_bbox", "loss_depth", "loss_ov", "loss_p"}
 
@@ -29,24 +30,33 @@ def run_tool(tool: str, *args: str, check: bool = True) -> subprocess.CompletedP
     return proc
 
 
+def derive(run_config: Path, out: Path, changes: dict) -> Path:
+    """Write ``out``: the shipped ``run_config`` with ``changes`` merged in. Inheritance is one level deep, so the
+    derived file names the run config's bases (made absolute) and repeats its own keys; it cannot name the run config."""
+    def merge(dst: dict, src: dict) -> dict:
+        for key, value in src.items():
+            dst[key] = merge(dict(dst.get(key) or {}), value) if isinstance(value, dict) else value
+        return dst
+
+    tree = yaml.safe_load(run_config.read_text(encoding="utf-8"))
+    bases = tree.pop("base")
+    tree = {"base": [str(run_config.parent / b) for b in ([bases] if isinstance(bases, str) else bases)], **merge(tree, changes)}
+    out.write_text(yaml.safe_dump(tree, sort_keys=False), encoding="utf-8")
+    return out
+
+
 @pytest.fixture(scope="module")
 def world(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("syn")
     from udga.data.synthetic import generate
 
     generate(str(out), ["lyft", "nusc"], 2, 3, 0, 192, 108)  # tiny preset: 1 train + 1 val scene of 3 frames
-    cfg = out / "dg.yaml"
-    cfg.write_text(f"""base: {ROOT}/configs/synthetic/lyft2nusc_dg.yaml
-data:
-  source: {{format: nuscenes, root: {out}/lyft, version: v1.0-trainval, train_split: train, val_split: val}}
-  target: {{format: nuscenes, root: {out}/nusc, version: v1.0-trainval, train_split: train, val_split: val}}
-loss: {{depth_weight: 3.0}}
-""")
-    (out / "udga.yaml").write_text(f"""base: {ROOT}/configs/synthetic/lyft2nusc_udga.yaml
-data:
-  source: {{format: nuscenes, root: {out}/lyft, version: v1.0-trainval, train_split: train, val_split: val}}
-  target: {{format: nuscenes, root: {out}/nusc, version: v1.0-trainval, train_split: train, val_split: val}}
-""")
+    data = {"source": {"format": "nuscenes", "root": f"{out}/lyft", "version": "v1.0-trainval", "train_split": "train",
+                       "val_split": "val"},
+            "target": {"format": "nuscenes", "root": f"{out}/nusc", "version": "v1.0-trainval", "train_split": "train",
+                       "val_split": "val"}}
+    derive(ROOT / "configs/synthetic/lyft2nusc_dg.yaml", out / "dg.yaml", {"data": data, "loss": {"depth_weight": 3.0}})
+    derive(ROOT / "configs/synthetic/lyft2nusc_udga.yaml", out / "udga.yaml", {"data": data})
     return out
 
 
@@ -187,7 +197,11 @@ def test_adapt_writes_adapter_only_checkpoint_and_keeps_the_base(world, base_run
     assert adapter["format"].startswith("udga-adapters") and adapter["base_sha256"] == before
     assert "model" not in adapter and all("adapter" in k or "ssf" in k for k in adapter["tensors"])
     assert hashlib.sha256(base.read_bytes()).hexdigest() == before
-    assert list((work / "splits").glob("*.json")) and json.loads((work / "env.json").read_text())["splits"]
+    env = json.loads((work / "env.json").read_text())
+    assert env["splits"] and env["few_label_split"] == "5pct"  # the split is --split, recorded here, not in config.yaml
+    assert [p.name for p in (work / "splits").glob("*.json")] == ["few_label_5pct_frame_seed0.json"]
+    assert "few_label" in yaml.safe_load((work / "config.yaml").read_text())["data"]
+    assert "fraction" not in (work / "config.yaml").read_text()
     from udga.engine.evaluate import evaluate_checkpoint
 
     small = [*SMALL, f"train.init_checkpoint={base}"]

@@ -7,7 +7,6 @@ model:
     out_stride: 16
     neck_channels: 128      # SECOND-FPN: 4 levels x 128 = 512 channels at stride 16
   num_cameras: 6
-  input_size: [256, 704]
   depth_bins: [2.0, 58.0, 0.5]
   context_channels: 80
   bev_range: 51.2
@@ -29,7 +28,7 @@ model:
     head_channels: 64
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
 data:
-  input_size: [256, 704]
+  input_size: [256, 704]   # the network input; the model is built for it
   depth_stride: 16
   batch_size: 8
   num_workers: 4

@@ -6,7 +6,6 @@ model:
     out_stride: 8
     neck_channels: 32       # 4 levels x 32 = 128 channels at stride 8 (12x32 cells)
   num_cameras: 6
-  input_size: [96, 256]
   depth_bins: [2.0, 58.0, 1.0]
   context_channels: 32
   bev_range: 51.2
@@ -26,7 +25,7 @@ model:
     head_channels: 32
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
 data:
-  input_size: [96, 256]
+  input_size: [96, 256]    # the network input; the model is built for it
   depth_stride: 8          # LiDAR depth maps on the stride-8 feature cells
   batch_size: 2
   num_workers: 2

@@ -1,6 +1,9 @@
 # Synthetic lyft2nusc, Full FT baseline: every parameter of the DG model fine-tuned on the few labels.
-base: lyft2nusc_udga.yaml
+base: [../model/cpu_tiny.yaml, tasks/lyft2nusc.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: full_ft
 optim:
-  lr: 2.0e-4
+  lr: 2.0e-4   # Full FT's learning rate (methods/adapt.yaml's 1e-3 is the adapters')
+train:
+  init_checkpoint: work_dirs/synthetic/lyft2nusc_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/lyft2nusc_dg.yaml               # the command that makes it: python tools/train.py <this>

@@ -1,4 +1,6 @@
 # Synthetic lyft2nusc, Oracle: the Direct Transfer recipe trained on the target's full train split.
-base: lyft2nusc_dt.yaml
+base: [../model/cpu_tiny.yaml, tasks/lyft2nusc.yaml]
+loss:
+  depth_weight: 3.0   # λ_d, as DT
 data:
   train_domain: target

@@ -1,18 +1,8 @@
-# Synthetic lyft2nusc, UDGA: LEDA adapters on the frozen DG base, fine-tuned on a few target labels
-# with the depth constraints (L_ov + L_p) kept on.   python tools/adapt.py --config <this> --split 5pct
-base: lyft2nusc_dg.yaml
+# Synthetic lyft2nusc, UDGA: LEDA adapters on the frozen DG base, fine-tuned on a few target labels with the depth
+# constraints (L_ov + L_p) kept on.   python tools/adapt.py --config configs/synthetic/lyft2nusc_udga.yaml --split 5pct
+base: [../model/cpu_tiny.yaml, tasks/lyft2nusc.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: adapter
-  preset: udga
-optim:
-  lr: 1.0e-3
-  warmup_iters: 10
-data:
-  train_domain: target
-  few_label: {fraction: 5pct, by: frame, seed: 0}   # tools/adapt.py --split sets the fraction
 train:
   init_checkpoint: work_dirs/synthetic/lyft2nusc_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
   init_config: configs/synthetic/lyft2nusc_dg.yaml               # the command that makes it: python tools/train.py <this>
-  epochs: 40
-  log_interval: 10
-  checkpoint_interval: 100

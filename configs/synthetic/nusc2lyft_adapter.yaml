@@ -1,5 +1,7 @@
-# Synthetic nusc -> lyft, "Adapter" baseline: the same adapters as UDGA without the depth constraints.
-base: nusc2lyft_udga.yaml
-loss:
-  overlap_weight: 0.0
-  photometric_weight: 0.0
+# Synthetic nusc -> lyft, "Adapter" baseline: the same adapters as UDGA without the depth constraints (no L_ov / L_p).
+base: [../model/cpu_tiny.yaml, tasks/nusc2lyft.yaml, methods/adapt.yaml]
+adapters:
+  method: adapter
+train:
+  init_checkpoint: work_dirs/synthetic/nusc2lyft_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/nusc2lyft_dg.yaml               # the command that makes it: python tools/train.py <this>

@@ -1,7 +1,3 @@
-# Synthetic analogue of nusc -> lyft on CPU: the synthetic `nusc` rig is the source, `lyft` the target.
-# The recipe (model, losses, λ, schedule) is lyft2nusc_dg.yaml's; only the rigs differ.
-# Make the worlds first: python tools/make_synthetic.py --out data/synthetic --preset demo --rigs nusc,lyft
-base: lyft2nusc_dg.yaml
-data:
-  source: {format: nuscenes, root: data/synthetic/nusc, version: v1.0-trainval, train_split: train, val_split: val}
-  target: {format: nuscenes, root: data/synthetic/lyft, version: v1.0-trainval, train_split: train, val_split: val}
+# Synthetic nusc -> lyft, DG: L_ov + L_p + extrinsic (BEV rotation) augmentation, no LiDAR depth (L_d off), on the CPU
+# budget of configs/synthetic/tasks/nusc2lyft.yaml.   python tools/train.py configs/synthetic/nusc2lyft_dg.yaml
+base: [../model/cpu_tiny.yaml, tasks/nusc2lyft.yaml, methods/dg.yaml]

@@ -1,4 +1,7 @@
 # Synthetic nusc2nusc_height, SSF baseline: per-channel scale and shift on the frozen DG base.
-base: nusc2nusc_height_udga.yaml
+base: [../model/cpu_tiny.yaml, tasks/nusc2nusc_height.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: ssf
+train:
+  init_checkpoint: work_dirs/synthetic/nusc2nusc_height_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/nusc2nusc_height_dg.yaml               # the command that makes it: python tools/train.py <this>

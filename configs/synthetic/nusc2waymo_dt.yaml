@@ -1,11 +1,6 @@
-# Synthetic nusc -> waymo, Direct Transfer: BEVDepth with LiDAR depth supervision L_d only, no DG losses; stock
-# BEVDepth augmentation (BEV rotation +-22.5 deg, scale, flips: the DG config's data.augment), no previous frame.
-base: nusc2waymo_dg.yaml
+# Synthetic nusc -> waymo, Direct Transfer: BEVDepth with LiDAR depth supervision L_d only, trained on the source, no DG
+# losses; stock BEVDepth augmentation (BEV rotation +-22.5 deg, scale, flips: the DG config's data.augment),
+# no previous frame; evaluated on source and target.
+base: [../model/cpu_tiny.yaml, tasks/nusc2waymo.yaml]
 loss:
-  depth_weight: 3.0
-  overlap_weight: 0.0
-  photometric_weight: 0.0
-data:
-  load_prev: false   # L_d needs no temporal pairs
-model:
-  prev_depth: false
+  depth_weight: 3.0   # λ_d

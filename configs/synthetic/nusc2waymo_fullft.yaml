@@ -1,6 +1,9 @@
 # Synthetic nusc -> waymo, Full FT baseline: every parameter of the DG model fine-tuned on the few labels.
-base: nusc2waymo_udga.yaml
+base: [../model/cpu_tiny.yaml, tasks/nusc2waymo.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: full_ft
 optim:
-  lr: 2.0e-4
+  lr: 2.0e-4   # Full FT's learning rate (methods/adapt.yaml's 1e-3 is the adapters')
+train:
+  init_checkpoint: work_dirs/synthetic/nusc2waymo_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/nusc2waymo_dg.yaml               # the command that makes it: python tools/train.py <this>

@@ -1,4 +1,6 @@
 # Synthetic nusc -> waymo, Oracle: the Direct Transfer recipe trained on the target's full train split.
-base: nusc2waymo_dt.yaml
+base: [../model/cpu_tiny.yaml, tasks/nusc2waymo.yaml]
+loss:
+  depth_weight: 3.0   # λ_d, as DT
 data:
   train_domain: target

@@ -1,4 +1,7 @@
 # Synthetic nusc -> waymo, SSF baseline: per-channel scale and shift on the frozen DG base.
-base: nusc2waymo_udga.yaml
+base: [../model/cpu_tiny.yaml, tasks/nusc2waymo.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: ssf
+train:
+  init_checkpoint: work_dirs/synthetic/nusc2waymo_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/nusc2waymo_dg.yaml               # the command that makes it: python tools/train.py <this>

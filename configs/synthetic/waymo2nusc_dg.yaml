@@ -1,9 +1,3 @@
-# Synthetic analogue of waymo -> nusc on CPU: the synthetic `waymo` rig is the source, `nusc` the target.
-# The recipe (model, losses, λ, schedule) is lyft2nusc_dg.yaml's; only the rigs differ.
-# Make the worlds first: python tools/make_synthetic.py --out data/synthetic --preset demo --rigs waymo,nusc
-base: lyft2nusc_dg.yaml
-data:
-  source: {format: nuscenes, root: data/synthetic/waymo, version: v1.0-trainval, train_split: train, val_split: val}
-  target: {format: nuscenes, root: data/synthetic/nusc, version: v1.0-trainval, train_split: train, val_split: val}
-model:
-  num_cameras: 0   # the synthetic waymo rig has 5 cameras, nusc/lyft 6
+# Synthetic waymo -> nusc, DG: L_ov + L_p + extrinsic (BEV rotation) augmentation, no LiDAR depth (L_d off), on the CPU
+# budget of configs/synthetic/tasks/waymo2nusc.yaml.   python tools/train.py configs/synthetic/waymo2nusc_dg.yaml
+base: [../model/cpu_tiny.yaml, tasks/waymo2nusc.yaml, methods/dg.yaml]

@@ -1,4 +1,6 @@
 # Synthetic waymo -> nusc, Oracle: the Direct Transfer recipe trained on the target's full train split.
-base: waymo2nusc_dt.yaml
+base: [../model/cpu_tiny.yaml, tasks/waymo2nusc.yaml]
+loss:
+  depth_weight: 3.0   # λ_d, as DT
 data:
   train_domain: target

@@ -1,4 +1,7 @@
 # Synthetic waymo -> nusc, SSF baseline: per-channel scale and shift on the frozen DG base.
-base: waymo2nusc_udga.yaml
+base: [../model/cpu_tiny.yaml, tasks/waymo2nusc.yaml, methods/dg.yaml, methods/adapt.yaml]
 adapters:
   method: ssf
+train:
+  init_checkpoint: work_dirs/synthetic/waymo2nusc_dg/latest.pt   # the DG run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/waymo2nusc_dg.yaml               # the command that makes it: python tools/train.py <this>

@@ -1,0 +1,14 @@
+# The Lyft -> nuScenes task, the base of every configs/lyft2nusc_*.yaml (after configs/model/bevdepth_r50.yaml):
+# the datasets, the source's input size, the loss shapes and the schedule (App. B). Neutral: L_det only
+# (λ_d = λ_ov = λ_p = 0), no previous frame; each run config adds its method (configs/methods/).
+data:
+  source: {format: lyft, root: data/lyft, version: v1.01-train, train_split: data/lyft/train.txt, val_split: data/lyft/val.txt}
+  target: {format: nuscenes, root: data/nuscenes, version: v1.0-trainval, train_split: train, val_split: val}
+  input_size: [384, 704]   # the source's resolution (App. B); the model is built for it
+loss:
+  depth_weight: 0.0        # DT and Oracle add λ_d, DG and UDGA λ_ov + λ_p (configs/methods/dg.yaml)
+  overlap: {form: distribution}   # L_ov's form wherever λ_ov > 0
+optim:
+  lr: 2.0e-4               # AdamW, 24 epochs (App. B)
+train:
+  epochs: 24

@@ -3,7 +3,8 @@
     python tools/adapt.py --split 5pct                      # configs/lyft2nusc_udga.yaml on the DG run
     python tools/adapt.py --config configs/synthetic/lyft2nusc_udga.yaml --split 1pct [--base CKPT] [key=value ...]
 
---split: 1pct, 5pct, 10pct, 25pct, 50pct, 100pct, or a token-list file (.json/.txt).
+--split: 1pct, 5pct, 10pct, 25pct, 50pct, 100pct, or a token-list file (.json/.txt): the few-label
+split is this argument, not a config key (data.few_label.by / .seed say how a fraction is drawn).
 --base defaults to the config's train.init_checkpoint (the DG run's latest.pt); the base file
 is never written. Writes <work dir>_<split>/: adapter.pt (adapters only, with the base's
 SHA-256), latest.pt, log.jsonl, tb/, metrics*.json, config.yaml, env.json, splits/.

@@ -1,13 +1,15 @@
 """Typed, strict YAML configuration.
 
-Entry point: :func:`load_config`. Configs are YAML files that may inherit from one
-``base:`` file, with dotted overrides from the command line. Unknown keys and wrongly
+Entry point: :func:`load_config`. Configs are YAML files that may name their bases with
+``base:`` (one file or a list of files, none of which has a ``base:`` of its own: inheritance
+is one level deep), with dotted overrides from the command line. Unknown keys and wrongly
 typed values are errors that name the key, the file it came from and the closest
 valid keys.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
 import os
 from typing import Any, Sequence
@@ -36,7 +38,7 @@ __all__ = [
 
 
 def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None, history: bool = False):
-    """Load a YAML config (with its ``base:`` chain) and dotted overrides onto the schema.
+    """Load a YAML config (merged onto its ``base:`` files) and dotted overrides onto the schema.
 
     Args:
         path: the YAML file.
@@ -46,8 +48,8 @@ def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None,
     Returns:
         :class:`udga.config.schema.Config`.
     Raises:
-        ConfigError: a missing file, a YAML syntax error (file and line), a bad override,
-            an unknown or retired key or a wrong type.
+        ConfigError: a missing file, a YAML syntax error (file and line), a base with a ``base:``
+            of its own (naming both files), a bad override, an unknown or retired key or a wrong type.
     """
     from udga.config.schema import RETIRED_KEYS, Config  # sections import their packages; keep this lazy
 
@@ -63,7 +65,7 @@ def config_from_dict(tree: dict[str, Any], origin: str = "<dict>", history: bool
     config is history by default: keys retired since it was written are dropped (and logged)."""
     from udga.config.schema import RETIRED_KEYS, Config
 
-    tree = {k: (dict(v) if isinstance(v, dict) else v) for k, v in tree.items()}  # retire_keys edits sections
+    tree = copy.deepcopy(tree)  # retire_keys edits (nested) sections: leave the caller's tree as it is
     sources = {key: origin for key in tree}
     _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), origin)
     return from_tree(Config, tree, sources)

@@ -92,8 +92,8 @@ def test_padding_is_masked_and_the_true_depth_minimises_l_p_under_the_training_a
     f = _augmented_frame()
     assert 0.0 < 1.0 - float(f["image_valid"].float().mean()) < 0.2  # rotation and crop leave some padding
     geo = {k: f[k] for k in ("intrinsics", "cam2ego", "img_aug", "bev_aug")}
-    losses = make_losses(overlap=False, photometric_scale=1.0, photometric_mask_padding=True, photometric_auto_mask=True)
-    unmasked = make_losses(overlap=False, photometric_scale=1.0, photometric_auto_mask=True)
+    losses = make_losses(overlap=False, ph={"scale": 1.0, "mask_padding": True, "auto_mask": True})
+    unmasked = make_losses(overlap=False, ph={"scale": 1.0, "auto_mask": True})
     errs = {}
     for factor in (0.85, 0.92, 1.0, 1.08, 1.15):
         depth = torch.where(f["depth"] > 0, f["depth"] * factor, f["depth"])

@@ -19,9 +19,11 @@ def _cfg(**tree) -> LossConfig:
 def test_config_tree_reaches_the_losses_and_weights_are_applied():
     cfg = _cfg(overlap_weight=30.0, photometric_weight=2.0, overlap={"form": "distribution", "occlusion_tolerance": 0.2},
                photometric={"scale": 0.5}, pairs={"depth_range": [1.0, 60.0], "temporal": False}, no_overlap_policy="warn")
-    losses = build_dg_losses(cfg, depth_bins=BINS, camera_names=["A", "B"])
-    assert losses.overlap_form == "distribution" and losses.photometric_scale == 0.5 and losses.pair_depth_range == (1.0, 60.0)
-    assert losses.occlusion_tolerance == 0.2 and not losses.temporal and losses.no_overlap_policy == "warn"
+    losses = build_dg_losses(cfg, depth_bins=BINS)
+    assert losses.overlap and losses.photometric and losses.ov is cfg.overlap and losses.ph is cfg.photometric
+    assert losses.ov.form == "distribution" and losses.ph.scale == 0.5 and losses.pair_depth_range == (1.0, 60.0)
+    assert losses.ov.occlusion_tolerance == 0.2 and not losses.pairs.temporal and losses.no_overlap_policy == "warn"
+    assert not build_dg_losses(_cfg(overlap_weight=1.0), depth_bins=BINS).photometric  # a term is on when its λ > 0
     assert loss_weights(cfg) == {"det": 1.0, "depth": 3.0, "overlap": 30.0, "photometric": 2.0}
     f = render_frame()
     logits = torch.randn(1, 6, 112, 32, 88)
@@ -37,8 +39,8 @@ def test_config_tree_reaches_the_losses_and_weights_are_applied():
 def test_bad_config_values_are_named():
     with pytest.raises(ValueError, match="form"):
         _cfg(overlap={"form": "median"})
-    with pytest.raises(ValueError, match="photometric.scale"):
-        build_dg_losses(_cfg(photometric={"scale": 2.0}), depth_bins=BINS)
+    with pytest.raises(ValueError, match=r"loss.photometric.scale must be in \(0, 1\], got 2.0"):
+        _cfg(photometric={"scale": 2.0})  # the section checks its range once, when the config is read
 
 
 def test_terms_off_return_nothing():

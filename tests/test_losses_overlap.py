@@ -44,7 +44,7 @@ def test_gradients_reach_both_cameras_depth_logits(form):
     dmin, _, step = BINS
     centres = dmin + (torch.arange(logits.shape[2]) + 0.5) * step
     depth = (logits.softmax(2) * centres[None, None, :, None, None]).sum(2)  # expected depth [B, N, h, w]
-    losses = make_losses(photometric=False, overlap_form=form, temporal=False)
+    losses = make_losses(photometric=False, ov={"form": form}, pairs={"temporal": False})
     out = losses(depth, **geometry(f), images=f["images"], depth_logits=logits)
     out["loss_ov"].backward()
     per_camera = logits.grad.abs().sum(dim=(0, 2, 3, 4))  # [N]
@@ -54,7 +54,7 @@ def test_gradients_reach_both_cameras_depth_logits(form):
 
 def test_distribution_form_prefers_consistent_distributions():
     f = render_frame()
-    losses = make_losses(photometric=False, overlap_form="distribution")
+    losses = make_losses(photometric=False, ov={"form": "distribution"})
     vals = []
     for scale in (1.0, 0.8):
         depth = f["depth"].clone()
@@ -107,7 +107,7 @@ def test_bad_shapes_name_the_key():
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
         make_losses()(f["depth"], **geometry(f), images=f["images"] * 255)
     with pytest.raises(ValueError, match="depth_logits"):
-        make_losses(overlap_form="distribution")(f["depth"], **geometry(f), images=f["images"])
+        make_losses(ov={"form": "distribution"})(f["depth"], **geometry(f), images=f["images"])
 
 
 def test_distribution_reprojection_moves_mass_along_the_ray():
@@ -129,9 +129,9 @@ def test_outlier_cut_and_min_over_sources_options():
     depth = f["depth"].clone()
     depth[:, 0] *= 0.8
     base = make_losses(photometric=False)(depth, **geometry(f), input_hw=(128, 352))
-    cut = make_losses(photometric=False, max_rel_diff=0.1)(depth, **geometry(f), input_hw=(128, 352))
+    cut = make_losses(photometric=False, ov={"max_rel_diff": 0.1})(depth, **geometry(f), input_hw=(128, 352))
     assert float(cut["ov_valid_frac"]) < float(base["ov_valid_frac"]) and float(cut["ov_raw"]) < float(base["ov_raw"])
-    mos = make_losses(photometric=False, overlap_min_over_sources=True)
+    mos = make_losses(photometric=False, ov={"min_over_sources": True})
     true_v = float(mos(f["depth"], **geometry(f), input_hw=(128, 352))["ov_raw"])
     wrong_v = float(mos(depth, **geometry(f), input_hw=(128, 352))["ov_raw"])
     assert true_v < 1e-3 * wrong_v

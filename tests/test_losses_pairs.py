@@ -45,16 +45,17 @@ def _apart_rig():
 
 
 def test_cameras_facing_apart_have_no_pair_and_the_error_names_them(caplog):
+    """The error and the warning name the cameras by index and the overlap threshold."""
     K, A = _apart_rig()
     assert spatial_pairs(frustum_overlap(K, A, (64, 176), (2.0, 58.0)), 0.02) == []
     depth = torch.full((1, 2, 16, 44), 10.0)
     geo = dict(intrinsics=K, cam2ego=A, img_aug=torch.eye(3).expand(1, 2, 3, 3), bev_aug=torch.eye(4)[None], input_hw=(64, 176))
-    with pytest.raises(NoOverlapError, match="CAM_FWD.*CAM_REAR"):
-        make_losses(photometric=False, camera_names=["CAM_FWD", "CAM_REAR"])(depth, **geo)
-    losses = make_losses(photometric=False, no_overlap_policy="warn", camera_names=["CAM_FWD", "CAM_REAR"])
+    with pytest.raises(NoOverlapError, match=r"camera 0.*camera 1.*loss.pairs.min_overlap=0.02"):
+        make_losses(photometric=False)(depth, **geo)
+    losses = make_losses(photometric=False, no_overlap_policy="warn")
     with caplog.at_level(logging.WARNING, logger="udga"):
         out = losses(depth, **geo)
-    assert "CAM_REAR" in caplog.text and "disabled" in caplog.text
+    assert "camera 1" in caplog.text and "disabled" in caplog.text
     assert float(out["ov_raw"]) == 0.0 and float(out["ov_pairs"]) == 0.0
 
 
@@ -92,7 +93,7 @@ def test_temporal_pairs_off_by_config_and_with_invalid_prev():
     motion = (invert_transform(cur["ego2global"]) @ prev["ego2global"]).float()[None]
     depth, p = _prev_dict(cur, prev, motion, static_only=True)
     on = make_losses()(depth, **geometry(cur), images=cur["images"], prev=p)
-    off = make_losses(temporal=False)(depth, **geometry(cur), images=cur["images"], prev=p)
+    off = make_losses(pairs={"temporal": False})(depth, **geometry(cur), images=cur["images"], prev=p)
     p_invalid = dict(p, valid=torch.tensor([False]))
     inv = make_losses()(depth, **geometry(cur), images=cur["images"], prev=p_invalid)
     assert float(on["ov_valid_frac"]) > float(off["ov_valid_frac"]) + 0.2
@@ -113,7 +114,7 @@ def test_distribution_form_without_previous_logits_keeps_temporal_pairs_for_l_p_
     depth, p = _prev_dict(cur, prev, motion, static_only=False)
     from test_losses_overlap import _logits_from_depth
 
-    losses = make_losses(overlap_form="distribution")
+    losses = make_losses(ov={"form": "distribution"})
     kw = dict(images=cur["images"], depth_logits=_logits_from_depth(depth))
     with_prev = losses(depth, **geometry(cur), prev=p, **kw)  # prev depth but no prev logits
     without = losses(depth, **geometry(cur), **kw)

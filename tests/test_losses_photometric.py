@@ -13,7 +13,7 @@ from udga.losses.photometric import SSIM_C1, SSIM_C2, ssim_dissimilarity, upsamp
 @pytest.mark.parametrize("scale", [0.25, 0.5])
 def test_true_depth_has_the_lowest_photometric_error(scale):
     f = render_frame()
-    losses = make_losses(overlap=False, photometric_scale=scale)
+    losses = make_losses(overlap=False, ph={"scale": scale})
     p = {}
     for label, depth in (("true", f["depth"]), ("x0.8", f["depth"] * 0.8), ("+2m", torch.where(f["depth"] > 0, f["depth"] + 2, f["depth"]))):
         out = losses(depth, **geometry(f), images=f["images"])
@@ -38,7 +38,7 @@ def test_ssim_matches_the_3x3_definition_at_one_pixel():
 def test_photometric_error_weights_ssim_and_l1():
     """With a zero-SSIM-weight loss, L_p is the plain L1 of the warp; alpha = 0.85 mixes in SSIM."""
     f = render_frame()
-    l1 = float(make_losses(overlap=False, ssim_weight=0.0)(f["depth"] * 0.8, **geometry(f), images=f["images"])["p_raw"])
+    l1 = float(make_losses(overlap=False, ph={"ssim_weight": 0.0})(f["depth"] * 0.8, **geometry(f), images=f["images"])["p_raw"])
     mix = float(make_losses(overlap=False)(f["depth"] * 0.8, **geometry(f), images=f["images"])["p_raw"])
     assert l1 > 0 and mix > 0 and mix != pytest.approx(l1)
 

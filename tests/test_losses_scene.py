@@ -17,6 +17,7 @@ import torch
 from udga.data.synthetic.render import render_camera, scene_primitives
 from udga.data.synthetic.rigs import load_rig
 from udga.data.synthetic.world import KEYFRAME_DT, sample_world
+from udga.losses.config import OverlapConfig, PairConfig, PhotometricConfig
 from udga.losses.dg import DGLosses
 
 BINS = (2.0, 58.0, 0.5)
@@ -68,11 +69,13 @@ def geometry(f: dict) -> dict:
     return {k: f[k] for k in ("intrinsics", "cam2ego", "img_aug", "bev_aug", "image_valid")}
 
 
-def make_losses(**kw) -> DGLosses:
-    """DGLosses with the default settings of udga.losses.config unless overridden."""
-    args = dict(depth_bins=BINS, overlap=True, photometric=True)
-    args.update(kw)
-    return DGLosses(**args)
+def make_losses(overlap: bool = True, photometric: bool = True, ov: Optional[dict] = None, ph: Optional[dict] = None,
+                pairs: Optional[dict] = None, no_overlap_policy: str = "error") -> DGLosses:
+    """Both terms on with the defaults of udga.losses.config, except that L_p's auto-mask and padding mask
+    are off unless ``ph`` turns them on; ``ov`` / ``ph`` / ``pairs`` override fields of the sub-configs."""
+    return DGLosses(BINS, overlap=overlap, photometric=photometric, overlap_config=OverlapConfig(**(ov or {})),
+                    photometric_config=PhotometricConfig(**{"auto_mask": False, "mask_padding": False, **(ph or {})}),
+                    pair_config=PairConfig(**(pairs or {})), no_overlap_policy=no_overlap_policy)
 
 
 def test_scene_depth_cells_match_the_input_pixels():

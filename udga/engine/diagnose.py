@@ -72,6 +72,7 @@ def photometric_scale_probe(rig_name: str = "nusc", input_hw: tuple[int, int] = 
     from udga.data.config import AugmentConfig
     from udga.data.synthetic import load_rig, sample_world
     from udga.data.synthetic.render import render_camera, scene_primitives
+    from udga.losses.config import PairConfig, PhotometricConfig
     from udga.losses.dg import DGLosses
 
     rig = load_rig(rig_name).scaled(352, 198)
@@ -93,8 +94,8 @@ def photometric_scale_probe(rig_name: str = "nusc", input_hw: tuple[int, int] = 
         batch = [torch.tensor(np.stack([v[k] for v in views]), dtype=torch.float32)[None] for k in range(6)]
         images, valid, depth, K, A, c2e = batch
         for s in scales:
-            losses = DGLosses(depth_bins=(2.0, 58.0, 1.0), photometric=True, photometric_scale=s,
-                              photometric_auto_mask=masks, photometric_mask_padding=masks, temporal=False)
+            losses = DGLosses((2.0, 58.0, 1.0), photometric=True, pair_config=PairConfig(temporal=False),
+                              photometric_config=PhotometricConfig(scale=s, auto_mask=masks, mask_padding=masks))
             row = []
             for fac in factors:
                 out = losses(torch.where(depth > 0, depth * fac, depth), K, c2e, A, torch.eye(4)[None], images=images,

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from udga.geometry import camera_to_ego_from_mount
+from udga.losses.config import PhotometricConfig
 from udga.losses.dg import DGLosses
 
 __all__ = ["ring_rig", "benchmark_dg_losses"]
@@ -70,7 +71,8 @@ def benchmark_dg_losses(
         and with ``step_fn``: ``step_ms`` and ``overhead_frac = dg_ms / step_ms`` (goal <= 0.25).
     """
     dev = torch.device(device)
-    losses = losses or DGLosses(depth_bins=depth_bins, overlap=True, photometric=True)
+    losses = losses or DGLosses(depth_bins, overlap=True, photometric=True,  # L_p without the masks of the config
+                                photometric_config=PhotometricConfig(auto_mask=False, mask_padding=False))
     B, N, (H, W) = batch_size, num_cameras, input_hw
     h, w = H // stride, W // stride
     D = round((depth_bins[1] - depth_bins[0]) / depth_bins[2])

@@ -40,6 +40,10 @@ class PhotometricConfig:
     auto_mask: bool = True  # monodepth2 auto-masking: drop a pixel whose unwarped error (same pixel of j) is not above its warped error (static scene, objects moving with the camera)
     mask_padding: bool = True  # drop pixels on the zero padding of crop / rotation, in i and where they land in j (needs batch["img_valid"])
 
+    def __post_init__(self) -> None:
+        if not 0 < self.scale <= 1:
+            raise ValueError(f"loss.photometric.scale must be in (0, 1], got {self.scale}")
+
 
 @dataclass
 class LossConfig:

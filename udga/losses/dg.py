@@ -17,14 +17,14 @@ views N..2N-1 are the same cameras in the previous key frame.
 
 from __future__ import annotations
 
-from typing import Any, Optional, Sequence
+from typing import Any, Literal, Optional
 
 import torch
 from torch import Tensor
 
-from udga.losses.config import LossConfig
+from udga.losses.config import LossConfig, OverlapConfig, PairConfig, PhotometricConfig
 from udga.losses.overlap import PairBatch, distribution_residuals, expected_residuals
-from udga.losses.pairs import NoOverlapError, camera_label, frustum_overlap, spatial_pairs, temporal_pairs
+from udga.losses.pairs import NoOverlapError, frustum_overlap, spatial_pairs, temporal_pairs
 from udga.losses.photometric import auto_mask, pair_identity_residuals, photometric_residuals, resize_images, resize_masks, upsample_depth
 from udga.losses.reduce import masked_mean, min_over_sources
 from udga.losses.views import Views, build_views
@@ -37,39 +37,36 @@ log = get_logger(__name__)
 
 
 class DGLosses:
-    """L_ov and L_p over all adjacent (and temporal) view pairs of a batch; see the module doc."""
+    """L_ov and L_p over all adjacent (and temporal) view pairs of a batch; see the module doc.
+
+    Args:
+        depth_bins: the model's (dmin, dmax, step) metres (the distribution form's bins; the
+            default frustum range of the pair search).
+        overlap, photometric: which terms are on (``build_dg_losses``: λ_ov > 0, λ_p > 0).
+        overlap_config: form and masks of L_ov (``loss.overlap``); its ``occlusion_tolerance`` also
+            serves L_p's ``occlusion_mask``. None: the section's defaults.
+        photometric_config: resolution and masks of L_p (``loss.photometric``). None: the defaults.
+        pair_config: adjacency from the calibration and temporal pairs (``loss.pairs``). None: the defaults.
+        no_overlap_policy: ``loss.no_overlap_policy`` (rig without adjacent cameras: raise or warn once).
+        self_supervised_on_unlabelled: ``loss.self_supervised_on_unlabelled``.
+    """
 
     def __init__(
-        self, *, depth_bins: tuple[float, float, float], overlap: bool = False, photometric: bool = False,
-        overlap_form: str = "expected", residual: str = "abs", occlusion_tolerance: float = 0.15, edge_tolerance: float = 0.03, max_rel_diff: float = 0.0,
-        overlap_min_over_sources: bool = False, bce_eps: float = 1e-4, photometric_scale: float = 0.25,
-        ssim_weight: float = 0.85, photometric_min_over_sources: bool = True, photometric_occlusion_mask: bool = False,
-        min_overlap: float = 0.02, pair_depth_range: Optional[tuple[float, float]] = None,
-        pair_grid: tuple[int, int, int] = (12, 24, 12), temporal: bool = True, no_overlap_policy: str = "error",
-        self_supervised_on_unlabelled: bool = False, camera_names: Optional[Sequence[str]] = None,
-        photometric_auto_mask: bool = False, photometric_mask_padding: bool = False,
+        self, depth_bins: tuple[float, float, float], *, overlap: bool = False, photometric: bool = False,
+        overlap_config: Optional[OverlapConfig] = None, photometric_config: Optional[PhotometricConfig] = None,
+        pair_config: Optional[PairConfig] = None, no_overlap_policy: Literal["error", "warn"] = "error",
+        self_supervised_on_unlabelled: bool = False,
     ) -> None:
-        if overlap_form not in ("expected", "distribution"):
-            raise ValueError(f"loss.overlap.form must be 'expected' or 'distribution', got {overlap_form!r}")
         if no_overlap_policy not in ("error", "warn"):
             raise ValueError(f"loss.no_overlap_policy must be 'error' or 'warn', got {no_overlap_policy!r}")
-        if not 0 < photometric_scale <= 1:
-            raise ValueError(f"loss.photometric.scale must be in (0, 1], got {photometric_scale}")
         self.depth_bins = tuple(float(b) for b in depth_bins)
         self.overlap, self.photometric = bool(overlap), bool(photometric)
-        self.overlap_form, self.residual = overlap_form, residual
-        self.occlusion_tolerance, self.max_rel_diff = float(occlusion_tolerance), float(max_rel_diff)
-        self.edge_tolerance = float(edge_tolerance)
-        self.overlap_min_over_sources, self.bce_eps = overlap_min_over_sources, float(bce_eps)
-        self.photometric_scale, self.ssim_weight = float(photometric_scale), float(ssim_weight)
-        self.photometric_min_over_sources = photometric_min_over_sources
-        self.photometric_occlusion_mask = photometric_occlusion_mask
-        self.photometric_auto_mask, self.photometric_mask_padding = photometric_auto_mask, photometric_mask_padding
-        self.min_overlap = float(min_overlap)
-        self.pair_depth_range = tuple(pair_depth_range) if pair_depth_range is not None else (self.depth_bins[0], self.depth_bins[1])
-        self.pair_grid, self.temporal = tuple(pair_grid), temporal
+        self.ov = overlap_config if overlap_config is not None else OverlapConfig()
+        self.ph = photometric_config if photometric_config is not None else PhotometricConfig()
+        self.pairs = pair_config if pair_config is not None else PairConfig()
+        depth_range = self.pairs.depth_range
+        self.pair_depth_range = tuple(depth_range) if depth_range is not None else (self.depth_bins[0], self.depth_bins[1])
         self.no_overlap_policy, self.self_supervised_on_unlabelled = no_overlap_policy, self_supervised_on_unlabelled
-        self.camera_names = list(camera_names) if camera_names is not None else None
         self._warned: set[int] = set()
 
     @property
@@ -100,11 +97,11 @@ class DGLosses:
         """
         if not self.active:
             return {}
-        if self.photometric and self.photometric_mask_padding and image_valid is None:
+        if self.photometric and self.ph.mask_padding and image_valid is None:
             raise ValueError("loss.photometric.mask_padding is on but no 'image_valid' (batch['img_valid']) was given")
         with torch.autocast(device_type=depth.device.type, enabled=False):  # geometry and SSIM need fp32
             return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw,
-                                 image_valid if self.photometric_mask_padding else None)
+                                 image_valid if self.ph.mask_padding else None)
 
     def forward_batch(
         self, batch: dict[str, Any], depth: Tensor, images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None,
@@ -132,9 +129,9 @@ class DGLosses:
     ) -> dict[str, Tensor]:
         """The body of ``__call__`` (fp32)."""
         out: dict[str, Tensor] = {}
-        use_prev = prev if self.temporal else None
+        use_prev = prev if self.pairs.temporal else None
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
-                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.overlap_form == "distribution",
+                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.ov.form == "distribution",
                         image_valid=image_valid)
         out["nonfinite_depth"] = v.nonfinite.float()
         spatial = self._spatial_pairs(v)
@@ -147,7 +144,7 @@ class DGLosses:
                 raise ValueError("L_p (loss.photometric_weight > 0) needs the de-normalised input images (argument 'images')")
             raw, frac, auto = self._photometric(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=False))
             out.update(loss_p=raw, p_raw=raw.detach(), p_valid_frac=frac)
-            if self.photometric_auto_mask:
+            if self.ph.auto_mask:
                 out["p_automask_frac"] = auto
         return out
 
@@ -156,14 +153,14 @@ class DGLosses:
     def _spatial_pairs(self, v: Views) -> list[tuple[int, int]]:
         """Adjacent camera pairs of the current frame; applies ``no_overlap_policy`` when there are none."""
         N = v.num_cameras
-        overlap = frustum_overlap(v.K[:, :N], v.A[:, :N], v.input_hw, self.pair_depth_range, self.pair_grid)
-        pairs = spatial_pairs(overlap, self.min_overlap)
+        overlap = frustum_overlap(v.K[:, :N], v.A[:, :N], v.input_hw, self.pair_depth_range, self.pairs.grid)
+        pairs = spatial_pairs(overlap, self.pairs.min_overlap)
         if pairs:
             return pairs
-        names = [camera_label(i, self.camera_names) for i in range(N)]
+        names = [f"camera {i}" for i in range(N)]
         best = float(overlap.max()) if N > 1 else 0.0
         msg = (f"no two of the {N} cameras {names} have overlapping frustums within {self.pair_depth_range[0]:g}-"
-               f"{self.pair_depth_range[1]:g} m (largest overlap {best:.3f} < loss.pairs.min_overlap={self.min_overlap:g}); "
+               f"{self.pair_depth_range[1]:g} m (largest overlap {best:.3f} < loss.pairs.min_overlap={self.pairs.min_overlap:g}); "
                "L_ov / L_p need adjacent views")
         if self.no_overlap_policy == "error":
             raise NoOverlapError(msg + "; set loss.no_overlap_policy=warn to train without the spatial terms")
@@ -205,12 +202,13 @@ class DGLosses:
             return v.depth.sum() * 0.0, v.depth.new_zeros(())
         src, dst, T, ok = self._gather(v, pairs)
         pb = PairBatch(v.depth[:, src], v.depth[:, dst], v.valid[:, src], v.valid[:, dst], v.K[:, src], v.K[:, dst], T, ok, v.stride)
-        if self.overlap_form == "expected":
-            res, mask = expected_residuals(pb, self.residual, self.occlusion_tolerance, self.max_rel_diff, self.edge_tolerance)
+        ov = self.ov
+        if ov.form == "expected":
+            res, mask = expected_residuals(pb, ov.residual, ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance)
         else:
             res, mask = distribution_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins,
-                                               self.occlusion_tolerance, self.max_rel_diff, self.edge_tolerance, self.bce_eps)
-        return self._reduce(res, mask, pairs, v, self.overlap_min_over_sources)
+                                               ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance, ov.bce_eps)
+        return self._reduce(res, mask, pairs, v, ov.min_over_sources)
 
     def _photometric(self, v: Views, pairs: list[tuple[int, int]]) -> tuple[Tensor, Tensor, Tensor]:
         """Unweighted L_p over ordered pairs (scalar), its valid share, and the share of valid pixels
@@ -219,25 +217,25 @@ class DGLosses:
         if not pairs:
             return v.depth.sum() * 0.0, zero, zero
         H, W = v.input_hw
-        out_hw = (max(1, round(H * self.photometric_scale)), max(1, round(W * self.photometric_scale)))
+        out_hw = (max(1, round(H * self.ph.scale)), max(1, round(W * self.ph.scale)))
         S = input_to_scaled_pixels((H, W), out_hw, v.K.device)
         K = S @ v.K  # [B, V, 3, 3] onto loss-resolution pixels
         imgs = resize_images(v.images, out_hw)  # [B, V, 3, h', w']
         src, dst, T, ok = self._gather(v, pairs)
         d_src, val_src = upsample_depth(v.depth[:, src], v.valid[:, src], out_hw)
         occ = None
-        if self.photometric_occlusion_mask and self.occlusion_tolerance > 0:
+        if self.ph.occlusion_mask and self.ov.occlusion_tolerance > 0:
             pd = torch.tensor([p[1] < v.num_depth_views for p in pairs], device=v.K.device)
             d_dst, val_dst = upsample_depth(v.depth[:, dst.clamp(max=v.num_depth_views - 1)], v.valid[:, dst.clamp(max=v.num_depth_views - 1)], out_hw)
-            occ = (d_dst.detach(), val_dst & pd[None, :, None, None], self.occlusion_tolerance)
+            occ = (d_dst.detach(), val_dst & pd[None, :, None, None], self.ov.occlusion_tolerance)
         img_ok = None
         if v.image_valid is not None:
             vm = resize_masks(v.image_valid, out_hw)  # [B, V, h', w']
             img_ok = (vm[:, src], vm[:, dst])
-        res, mask = photometric_residuals(d_src, val_src, imgs[:, src], imgs[:, dst], K[:, src], K[:, dst], T, ok, self.ssim_weight,
+        res, mask = photometric_residuals(d_src, val_src, imgs[:, src], imgs[:, dst], K[:, src], K[:, dst], T, ok, self.ph.ssim_weight,
                                           occ, img_ok)
-        if not self.photometric_auto_mask:
-            loss, frac = self._reduce(res, mask, pairs, v, self.photometric_min_over_sources)
+        if not self.ph.auto_mask:
+            loss, frac = self._reduce(res, mask, pairs, v, self.ph.min_over_sources)
             return loss, frac, zero
         return self._auto_masked(res, mask, imgs, ok, img_ok, pairs, v)
 
@@ -248,31 +246,24 @@ class DGLosses:
         ``imgs`` [B, V, 3, h', w']: every view at the loss resolution."""
         B, P, M = res.shape
         with torch.no_grad():
-            ident = pair_identity_residuals(imgs, [p[0] for p in pairs], [p[1] for p in pairs], self.ssim_weight)  # [B, P, M]
+            ident = pair_identity_residuals(imgs, [p[0] for p in pairs], [p[1] for p in pairs], self.ph.ssim_weight)  # [B, P, M]
             id_mask = ok[..., None].expand(B, P, M)
             if img_ok is not None:
                 id_mask = id_mask & img_ok[0].reshape(B, P, M) & img_ok[1].reshape(B, P, M)
         src = [p[0] for p in pairs]
-        if self.photometric_min_over_sources:  # per pixel of i: the best source, warped and unwarped
+        if self.ph.min_over_sources:  # per pixel of i: the best source, warped and unwarped
             (res, mask), (ident, id_mask) = min_over_sources(res, mask, src), min_over_sources(ident, id_mask, src)
         keep = auto_mask(res.detach(), mask, ident, id_mask)
         loss = masked_mean(res, keep)
         dropped = ((mask & ~keep).float().sum() / mask.float().sum().clamp(min=1.0)).detach()
-        kept = keep if self.photometric_min_over_sources else min_over_sources(res, keep, src)[1]
+        kept = keep if self.ph.min_over_sources else min_over_sources(res, keep, src)[1]
         cur = torch.tensor([s < v.num_cameras for s in sorted(set(src))], device=res.device)
         return loss, (kept[:, cur].float().sum() / (B * v.num_cameras * M)).detach(), dropped
 
 
-def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float], camera_names: Optional[Sequence[str]] = None) -> DGLosses:
-    """The engine's entry point: ``cfg.loss`` (and the model's depth bins) -> ``DGLosses``."""
-    return DGLosses(
-        depth_bins=depth_bins, overlap=cfg.overlap_weight > 0, photometric=cfg.photometric_weight > 0,
-        overlap_form=cfg.overlap.form, residual=cfg.overlap.residual, occlusion_tolerance=cfg.overlap.occlusion_tolerance,
-        edge_tolerance=cfg.overlap.edge_tolerance,        max_rel_diff=cfg.overlap.max_rel_diff, overlap_min_over_sources=cfg.overlap.min_over_sources, bce_eps=cfg.overlap.bce_eps,
-        photometric_scale=cfg.photometric.scale, ssim_weight=cfg.photometric.ssim_weight,
-        photometric_min_over_sources=cfg.photometric.min_over_sources, photometric_occlusion_mask=cfg.photometric.occlusion_mask,
-        min_overlap=cfg.pairs.min_overlap, pair_depth_range=cfg.pairs.depth_range, pair_grid=cfg.pairs.grid,
-        temporal=cfg.pairs.temporal, no_overlap_policy=cfg.no_overlap_policy,
-        self_supervised_on_unlabelled=cfg.self_supervised_on_unlabelled, camera_names=camera_names,
-        photometric_auto_mask=cfg.photometric.auto_mask, photometric_mask_padding=cfg.photometric.mask_padding,
-    )
+def build_dg_losses(cfg: LossConfig, depth_bins: tuple[float, float, float]) -> DGLosses:
+    """The engine's entry point: ``cfg.loss`` (and the model's depth bins) -> ``DGLosses``; a term is on
+    when its λ is positive (the λ themselves are applied by ``udga.losses.objective``)."""
+    return DGLosses(depth_bins, overlap=cfg.overlap_weight > 0, photometric=cfg.photometric_weight > 0,
+                    overlap_config=cfg.overlap, photometric_config=cfg.photometric, pair_config=cfg.pairs,
+                    no_overlap_policy=cfg.no_overlap_policy, self_supervised_on_unlabelled=cfg.self_supervised_on_unlabelled)

@@ -14,25 +14,17 @@ Temporal pairs join each current camera with itself in the previous key frame.
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
 
 import torch
 from torch import Tensor
 
 from udga.losses.warp import reproject, relative_transforms
 
-__all__ = ["NoOverlapError", "frustum_overlap", "spatial_pairs", "temporal_pairs", "camera_label"]
+__all__ = ["NoOverlapError", "frustum_overlap", "spatial_pairs", "temporal_pairs"]
 
 
 class NoOverlapError(ValueError):
     """A rig without any adjacent camera pair while a multi-view loss is on."""
-
-
-def camera_label(index: int, names: Optional[Sequence[str]]) -> str:
-    """'CAM_FRONT' when names are known, else 'camera 0'."""
-    if names is not None and index < len(names):
-        return str(names[index])
-    return f"camera {index}"
 
 
 def _frustum_samples(image_hw: tuple[int, int], depth_range: tuple[float, float], grid: tuple[int, int, int], device: torch.device) -> tuple[Tensor, Tensor]:

@@ -1,13 +1,18 @@
-"""Config -> dataset / dataloader: the one place where the ``data`` section becomes arguments."""
+"""Config -> dataset / dataloader: the one place where the ``data`` section becomes arguments, and the one
+DataLoader builder (the trainer's and the tests')."""
 
 from __future__ import annotations
 
-from typing import Optional
+from typing import Any, Callable, Optional, Sequence
+
+import torch
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from udga.data.config import DataConfig, DatasetConfig
-from udga.data.dataset import DetectionDataset, build_dataloader
+from udga.data.dataset import DetectionDataset, collate
 from udga.data.formats import read_frames
 from udga.data.records import FrameRecord
+from udga.utils import seed_worker
 
 __all__ = ["build_dataset", "build_dataloader", "domain_config", "read_domain_frames", "reader_options"]
 
@@ -50,3 +55,27 @@ def build_dataset(
         labelled=labelled, skip_missing=data_cfg.skip_missing, box_range=data_cfg.box_range,
         min_lidar_pts=data_cfg.min_lidar_pts,
     )
+
+
+def build_dataloader(
+    dataset: Dataset, batch_size: int, num_workers: int = 0, *, seed: int = 0, shuffle: bool = False,
+    sampler: Optional[Sampler] = None, drop_last: bool = False,
+    collate_fn: Optional[Callable[[Sequence[Any]], Any]] = collate, pin_memory: bool = False,
+    persistent_workers: bool = False,
+) -> DataLoader:
+    """A DataLoader whose randomness is a function of ``seed``: its generator (``loader.generator``,
+    seeded with ``seed``; it draws the shuffling order and every worker's base seed) and
+    :func:`udga.utils.seed_worker` in each worker.
+
+    Args:
+        dataset: the samples; ``collate_fn`` (default :func:`collate`, the batch dict) joins them.
+        sampler: e.g. the engine's resumable sampler; ``shuffle`` must then be False (the sampler orders).
+        pin_memory, persistent_workers: the DataLoader options of the same names.
+    """
+    if sampler is not None and shuffle:
+        raise ValueError("build_dataloader: shuffle=True with a sampler (the sampler decides the order)")
+    gen = torch.Generator()
+    gen.manual_seed(int(seed))
+    return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, sampler=sampler, num_workers=num_workers,
+                      collate_fn=collate_fn, generator=gen, worker_init_fn=seed_worker, drop_last=drop_last,
+                      pin_memory=pin_memory, persistent_workers=persistent_workers)

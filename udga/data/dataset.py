@@ -34,7 +34,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 import torch
-from torch.utils.data import DataLoader, Dataset, Sampler
+from torch.utils.data import Dataset
 
 from udga.data.augment import (ImageAugParams, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
                                valid_region, warp_image)
@@ -45,7 +45,7 @@ from udga.data.records import FrameRecord
 from udga.geometry import invert_transform
 from udga.utils import get_logger
 
-__all__ = ["DetectionDataset", "collate", "build_dataloader"]
+__all__ = ["DetectionDataset", "collate"]
 
 _LOG = get_logger(__name__)
 _MAX_SKIP_TRIES = 16
@@ -318,29 +318,3 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     if "prev" in samples[0]:
         batch["prev"] = {k: torch.stack([s["prev"][k] for s in samples]) for k in samples[0]["prev"]}
     return batch
-
-
-def _worker_init(worker_id: int) -> None:
-    np.random.seed(torch.initial_seed() % 2**32)
-
-
-def build_dataloader(
-    dataset: Dataset,
-    batch_size: int,
-    num_workers: int,
-    shuffle: bool,
-    seed: int,
-    sampler: Optional[Sampler] = None,
-    drop_last: bool = False,
-) -> DataLoader:
-    """A DataLoader with :func:`collate`, seeded shuffling/augmentation and persistent workers.
-
-    With ``sampler`` (e.g. distributed or resumable) ``shuffle`` is left to the sampler.
-    """
-    gen = torch.Generator()
-    gen.manual_seed(int(seed))
-    return DataLoader(
-        dataset, batch_size=batch_size, shuffle=shuffle if sampler is None else False, sampler=sampler,
-        num_workers=num_workers, collate_fn=collate, generator=gen, worker_init_fn=_worker_init,
-        persistent_workers=num_workers > 0, drop_last=drop_last,
-    )

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import contextlib
 import itertools
-import random
 import signal
 import threading
 import time
@@ -18,11 +17,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
 
-import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from udga.data.build import build_dataloader
 from udga.engine.checkpoint import (
     capture_rng_state, keep_copy, load_model_state, restore_rng_state, save_checkpoint, unwrap_model,
 )
@@ -76,13 +75,6 @@ def mean_over_ranks(record: Mapping[str, float]) -> dict[str, float]:
     return out
 
 
-def _seed_worker(worker_id: int) -> None:  # noqa: ARG001 - DataLoader worker_init_fn signature
-    """Seed Python and NumPy in a DataLoader worker from its torch seed (itself from the epoch's generator)."""
-    seed = torch.initial_seed() % 2**32
-    random.seed(seed)
-    np.random.seed(seed)
-
-
 def move_to_device(obj: Any, device: torch.device) -> Any:
     """Tensors anywhere inside dicts/lists/tuples moved to ``device`` (other values unchanged)."""
     if isinstance(obj, torch.Tensor):
@@ -133,11 +125,10 @@ class Trainer:
         self.load_state_fn = load_state_fn or load_model_state
         self.accum = max(1, train_cfg.accumulate_steps)
         self.sampler = ResumableSampler(len(dataset), batch_size, ctx.world_size, ctx.rank, seed=train_cfg.seed)
-        self._gen = torch.Generator()
-        self.loader = DataLoader(EpochSeededDataset(dataset, train_cfg.seed), batch_size=batch_size,
-                                 sampler=self.sampler, collate_fn=collate_fn, num_workers=num_workers, drop_last=True,
-                                 generator=self._gen, worker_init_fn=_seed_worker,
-                                 **loader_options(train_cfg, ctx.device, num_workers))  # pin_memory, persistent_workers
+        self.loader = build_dataloader(EpochSeededDataset(dataset, train_cfg.seed), batch_size, num_workers,
+                                       seed=self._epoch_seed(0), sampler=self.sampler, drop_last=True, collate_fn=collate_fn,
+                                       **loader_options(train_cfg, ctx.device, num_workers))  # pin_memory, persistent_workers
+        self._gen = self.loader.generator  # re-seeded every epoch (_run_epoch): the workers' seeds
         self.iters_per_epoch = self.sampler.batches_per_epoch() // self.accum
         if self.iters_per_epoch == 0:
             raise ValueError(f"the training set ({len(dataset)} frames) is smaller than one step "
@@ -174,6 +165,10 @@ class Trainer:
             logger.warning("train.grad_share_module %r is not a submodule of %s: no grad_share_* logged",
                            name, type(model).__name__)
             return None
+
+    def _epoch_seed(self, epoch: int) -> int:
+        """Seed of the loader's generator in ``epoch`` (the DataLoader workers' seeds)."""
+        return self.cfg.seed * 100003 + epoch
 
     def _wrap_ddp(self, model: nn.Module) -> nn.Module:
         if not self.ctx.distributed:
@@ -291,7 +286,7 @@ class Trainer:
     def _run_epoch(self, log: RunLogger) -> dict[str, Any]:
         st = self.state
         self.sampler.set_epoch(st.epoch, st.batches_in_epoch)
-        self._gen.manual_seed(self.cfg.seed * 100003 + st.epoch)
+        self._gen.manual_seed(self._epoch_seed(st.epoch))
         left = self.iters_per_epoch * self.accum - st.batches_in_epoch  # micro-batches left in this epoch
         batches = iter(itertools.islice(self.loader, max(0, left)))
         metrics: dict[str, Any] = {}

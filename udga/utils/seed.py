@@ -28,3 +28,13 @@ def seed_everything(seed: int, deterministic: bool = False) -> int:
     if deterministic:
         torch.use_deterministic_algorithms(True, warn_only=True)
     return seed
+
+
+def seed_worker(worker_id: int) -> None:  # noqa: ARG001 - DataLoader worker_init_fn signature
+    """``worker_init_fn`` of every DataLoader: seed Python and NumPy in a worker from its torch seed
+    (which the loader's generator drew, so it follows the loader's seed)."""
+    import torch
+
+    seed = torch.initial_seed() % 2**32
+    random.seed(seed)
+    np.random.seed(seed)

@@ -184,16 +184,13 @@ def benchmark_data_loading(cfg: Any, workers: Sequence[int] = (0, 1, 2), batches
     Workers are persistent (they survive the epoch wrap-around) and the first batch of each
     worker is not counted, so worker start-up is amortised out of the figure.
     """
-    from torch.utils.data import DataLoader
-
-    from udga.data import collate
+    from udga.data import build_dataloader
     from udga.engine.run import train_dataset
 
     dataset = train_dataset(cfg)
     out = {}
     for nw in workers:
-        loader = DataLoader(dataset, batch_size=cfg.data.batch_size, shuffle=True, num_workers=nw,
-                            collate_fn=collate, drop_last=True, persistent_workers=nw > 0)
+        loader = build_dataloader(dataset, cfg.data.batch_size, nw, shuffle=True, drop_last=True, persistent_workers=nw > 0)
         it, n = iter(loader), 0
 
         def next_batch():

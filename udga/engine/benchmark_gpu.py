@@ -156,9 +156,9 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
     moved to ``device`` (non-blocking, as the trainer does), over ``epochs`` passes (worker start-up
     included), for each ``(pin_memory, persistent_workers)``; pinning is skipped off CUDA.
     ``batches_per_epoch``: repeat the set (each sample still decoded) to at least this many batches."""
-    from torch.utils.data import ConcatDataset, DataLoader
+    from torch.utils.data import ConcatDataset
 
-    from udga.data import collate
+    from udga.data import build_dataloader
     from udga.engine.run import train_dataset
     from udga.engine.trainer import move_to_device
 
@@ -170,8 +170,8 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
     for pin, persistent in combos:
         if (pin and dev.type != "cuda") or (persistent and workers == 0):
             continue
-        loader = DataLoader(dataset, batch_size=bs, shuffle=True, num_workers=workers, collate_fn=collate,
-                            drop_last=True, pin_memory=pin, persistent_workers=persistent)
+        loader = build_dataloader(dataset, bs, workers, shuffle=True, drop_last=True, pin_memory=pin,
+                                  persistent_workers=persistent)
         n, t0 = 0, time.perf_counter()
         for _ in range(epochs):
             for batch in loader:

@@ -15,8 +15,9 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from udga.data.build import build_dataloader
 from udga.engine.distributed import DistContext, all_gather_objects
 from udga.engine.trainer import move_to_device
 from udga.evaluation import FrameBoxes, export_results
@@ -86,8 +87,8 @@ def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Cal
     """
     length = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     subset = torch.utils.data.Subset(dataset, range(length))
-    loader = DataLoader(subset, batch_size=batch_size, sampler=_Shard(length, ctx.rank, ctx.world_size),
-                        collate_fn=collate_fn, num_workers=num_workers)
+    loader = build_dataloader(subset, batch_size, num_workers, sampler=_Shard(length, ctx.rank, ctx.world_size),
+                              collate_fn=collate_fn)
     was_training = model.training
     model.eval()
     boxes: dict[str, FrameBoxes] = {}

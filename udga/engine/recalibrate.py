@@ -27,7 +27,7 @@ def recalibrate_on_target(model: nn.Module, cfg: Any, frames: int, device: torch
     """Recalibrate ``model``'s base BatchNorms on ``frames`` target train frames spread evenly over
     the split (evaluation transform, batches of ``data.batch_size``); returns the frames used."""
     from udga.adapters.recal import recalibrate_batchnorm
-    from udga.data import build_dataset, collate
+    from udga.data import build_dataloader, build_dataset
     from udga.engine.trainer import move_to_device
 
     if cfg.data.target is None:
@@ -37,8 +37,7 @@ def recalibrate_on_target(model: nn.Module, cfg: Any, frames: int, device: torch
     if n < 1:
         raise ValueError(f"recalibration: {frames} frames asked, the target train split has {len(dataset)}")
     index = np.unique(np.linspace(0, len(dataset) - 1, n).round().astype(int)).tolist()
-    loader = torch.utils.data.DataLoader(torch.utils.data.Subset(dataset, index), batch_size=cfg.data.batch_size,
-                                         collate_fn=collate, num_workers=cfg.data.num_workers)
+    loader = build_dataloader(torch.utils.data.Subset(dataset, index), cfg.data.batch_size, cfg.data.num_workers)
     batches = recalibrate_batchnorm(model, loader, lambda m, b: m(move_to_device(b, device)))
     logger.info("BatchNorm statistics re-estimated on %d unlabelled target frames (%d batches)", len(index), batches)
     return len(index)

@@ -21,7 +21,7 @@ from udga.adapters import (
     LocationPrefixes,
     LocationTargets,
     SSFLayer,
-    count_parameters,
+    adapter_counts,
     frozen_batchnorms,
     inject_adapters,
     lr_scale,
@@ -170,7 +170,7 @@ def test_exact_trainable_set():
     assert got == conv | lin
     assert {id(p) for p in trainable_parameters(model)} == {id(p) for n, p in model.named_parameters() if n in got}
     assert frozen_batchnorms(model) == ["1"]
-    counts = count_parameters(model)
+    counts = adapter_counts(model)
     assert counts["trainable"] == counts["adapter"] == sum(p.numel() for n, p in model.named_parameters() if n in got)
 
 
@@ -243,7 +243,7 @@ def test_parameter_table_sums_and_locations():
     cfg = AdapterConfig(method="adapter")
     setup_adaptation(model, cfg)
     rows = parameter_table(model, cfg)
-    counts = count_parameters(model)
+    counts = adapter_counts(model)
     assert rows["all"]["total"] == counts["total"] and rows["all"]["trainable"] == counts["trainable"]
     assert rows["other"]["total"] == 0  # every toy parameter lies in a location
     for loc in LOCATIONS:

@@ -206,10 +206,10 @@ def test_ema_weights_are_evaluated_and_checkpointed(tmp_path):
     torch.testing.assert_close(ckpt["ema"]["module"]["body.0.weight"], ema.body[0].weight)
 
 
-def test_markdown_table_has_machine_and_rows():
-    from udga.engine.benchmark import machine_description, markdown_table
+def test_benchmark_markdown_has_machine_and_rows():
+    from udga.engine.benchmark import benchmark_markdown, machine_description
 
-    text = markdown_table([("train cpu_small", "samples_per_s", 1.23456)], machine_description(), "bench")
+    text = benchmark_markdown([("train cpu_small", "samples_per_s", 1.23456)], machine_description(), "bench")
     assert text.startswith("## bench") and "cores" in text and "| train cpu_small | samples_per_s | 1.235 |" in text
 
 

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from udga.engine.workdir import default_work_dir, prepare_work_dir, record_environment, sha256_file
+from udga.engine.workdir import default_work_dir, prepare_work_dir, record_environment
+from udga.utils.files import sha256_file
 
 
 def test_default_work_dir_keeps_the_configs_subfolder():

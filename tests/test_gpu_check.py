@@ -135,7 +135,7 @@ def test_render_and_write_a_report_dict(tmp_path):
               "environment": {"torch": "2.9.0", "cuda": "12.8", "cudnn": 91002},
               "steps": {"synthetic": {"status": "failed", "rc": 1, "seconds": 3, "ok": False}}}
     table = gpu_check.render_table(report)
-    assert table == ("## GPU check (2026-12-16 10:00 UTC): FAILED\n\n| check | result | detail |\n| --- | --- | --- |\n"
+    assert table == ("## GPU check (2026-12-16 10:00 UTC): FAILED\n\n| check | result | detail |\n|---|---|---|\n"
                      "| environment | - | torch 2.9.0, CUDA 12.8, cuDNN 91002, no GPU |\n| synthetic | failed (3 s) |  |\n")
     path = gpu_check.write_report(report, tmp_path / "new" / "dir")
     assert path == tmp_path / "new" / "dir" / "gpu_check.json" and json.loads(path.read_text()) == report

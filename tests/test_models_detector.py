@@ -10,7 +10,8 @@ import torch
 
 from udga.config import load_config
 from udga.geometry import camera_to_ego_from_mount
-from udga.models import build_detector, count_parameters
+from udga.models import build_detector
+from udga.utils.tensors import parameter_counts
 from udga.models.backbone import ImageEncoder
 from udga.models.config import (
     BackboneConfig,
@@ -70,7 +71,7 @@ def test_presets_load_and_build():
     assert cfg.model.input_size == tuple(cfg.data.input_size)
     assert cfg.data.depth_stride == cfg.model.backbone.out_stride  # lidar_depth on the depth-map cells
     model = build_detector(cfg.model)
-    assert model.lift_splat.grid == (64, 64) and count_parameters(model) > 1e6
+    assert model.lift_splat.grid == (64, 64) and parameter_counts(model)["total"] > 1e6
     r50 = load_config(ROOT / "configs/model/bevdepth_r50.yaml").model
     assert r50.backbone.depth == 50 and r50.input_size == (256, 704) and r50.head.heads["reg"] == (2, 2)
 

@@ -44,7 +44,7 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
-    from udga.engine.benchmark import machine_description, markdown_table
+    from udga.engine.benchmark import benchmark_markdown, machine_description
     from udga.engine.benchmark_rows import PRESETS, BenchOptions, collect_rows, selected_groups
     from udga.engine.distributed import resolve_device
 
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
         Path(args.json).write_text(json.dumps({"title": title, "machine": machine, "rows": [list(r) for r in rows]},
                                               indent=1, default=str) + "\n", encoding="utf-8")
     rows = collect_rows(opts, write_json if args.json else None)
-    table = markdown_table(rows, machine, title)
+    table = benchmark_markdown(rows, machine, title)
     sys.stdout.write(table)
     if not args.no_append:
         out = Path(args.out)

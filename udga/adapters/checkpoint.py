@@ -38,10 +38,10 @@ from udga.adapters.layer import AdapterLayer
 from udga.adapters.recal import BASE_LAYER, bn_statistics, install_statistics, source_statistics
 from udga.adapters.ssf import SSFLayer, fold_ssf
 from udga.utils import get_logger
+from udga.utils.files import sha256_file
 
 __all__ = [
     "FORMAT",
-    "sha256_file",
     "base_fingerprint",
     "adapter_state_dict",
     "load_adapter_state_dict",
@@ -62,15 +62,6 @@ MERGED_FORMAT = "udga-merged-v1"
 
 class BaseMismatchError(ValueError):
     """The adapter checkpoint was trained on a different base model."""
-
-
-def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
-    """SHA-256 hex digest of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _adapter_tensor_names(model: nn.Module) -> dict[str, torch.Tensor]:

@@ -17,13 +17,14 @@ from udga.adapters.config import AdapterConfig
 from udga.adapters.inject import adapter_named_parameters, inject_adapters, wrapper_modules
 from udga.adapters.layer import AdapterLayer
 from udga.utils import get_logger
+from udga.utils.tensors import parameter_counts
 
 __all__ = [
     "mark_only_adapters_trainable",
     "set_frozen_bn_eval",
     "frozen_batchnorms",
     "trainable_parameters",
-    "count_parameters",
+    "adapter_counts",
     "setup_adaptation",
     "lr_scale",
 ]
@@ -65,7 +66,7 @@ def set_frozen_bn_eval(model: nn.Module) -> int:
 def mark_only_adapters_trainable(model: nn.Module) -> dict[str, int | float]:
     """Freeze everything but the adapters (incl. BatchNorm statistics of frozen parts).
 
-    Returns :func:`count_parameters` of the result and logs it. Raises ValueError when
+    Returns :func:`adapter_counts` of the result and logs it. Raises ValueError when
     ``model`` holds no adapters.
     """
     if next(wrapper_modules(model), None) is None:
@@ -82,7 +83,7 @@ def mark_only_adapters_trainable(model: nn.Module) -> dict[str, int | float]:
                 module.register_forward_pre_hook(_frozen_bn_pre_hook)
                 setattr(module, _HOOKED_ATTR, True)
     set_frozen_bn_eval(model)
-    counts = count_parameters(model)
+    counts = adapter_counts(model)
     log.info(
         "adapters: trainable %d / total %d parameters (%.1f%%); %d frozen BatchNorms kept in eval mode",
         counts["trainable"], counts["total"], 100.0 * counts["trainable_fraction"], len(frozen_batchnorms(model)),
@@ -95,12 +96,13 @@ def trainable_parameters(model: nn.Module) -> list[nn.Parameter]:
     return [p for p in model.parameters() if p.requires_grad]
 
 
-def count_parameters(model: nn.Module) -> dict[str, int | float]:
-    """``total``, ``trainable``, ``adapter`` parameter counts and ``trainable_fraction``."""
-    total = sum(p.numel() for p in model.parameters())
-    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
-    adapter = sum(p.numel() for _, p in adapter_named_parameters(model))
-    return {"total": total, "trainable": trainable, "adapter": adapter, "trainable_fraction": trainable / max(total, 1)}
+def adapter_counts(model: nn.Module) -> dict[str, int | float]:
+    """:func:`udga.utils.tensors.parameter_counts` (``total``, ``trainable``) with the ``adapter``
+    parameter count and the ``trainable_fraction``."""
+    counts: dict[str, int | float] = dict(parameter_counts(model))
+    counts["adapter"] = sum(p.numel() for _, p in adapter_named_parameters(model))
+    counts["trainable_fraction"] = counts["trainable"] / max(counts["total"], 1)
+    return counts
 
 
 def setup_adaptation(model: nn.Module, cfg: AdapterConfig) -> list[str]:
@@ -114,7 +116,7 @@ def setup_adaptation(model: nn.Module, cfg: AdapterConfig) -> list[str]:
     else:
         for p in model.parameters():
             p.requires_grad_(True)
-        counts = count_parameters(model)
+        counts = adapter_counts(model)
         log.info("adapters: method %s, all %d parameters trainable", cfg.method, counts["total"])
     return names
 

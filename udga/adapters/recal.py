@@ -113,7 +113,8 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Any], forward: Cal
 def bnstats_state_dict(model: nn.Module, base_checkpoint: Optional[str | os.PathLike] = None, frames: int = 0) -> dict[str, Any]:
     """A statistics-only checkpoint of a recalibrated model (no adapters): the statistics, the base's
     file hash and fingerprint (of its source statistics) and the number of frames used."""
-    from udga.adapters.checkpoint import base_fingerprint, sha256_file
+    from udga.adapters.checkpoint import base_fingerprint
+    from udga.utils.files import sha256_file
 
     if source_statistics(model) is None:
         raise ValueError("bnstats_state_dict: the model was not recalibrated (call recalibrate_batchnorm first)")

@@ -12,7 +12,7 @@ from udga.adapters.config import LOCATIONS, AdapterConfig
 from udga.adapters.freeze import setup_adaptation
 from udga.adapters.inject import adapter_named_parameters, location_of
 
-__all__ = ["parameter_table", "format_parameter_table", "method_parameter_counts"]
+__all__ = ["parameter_table", "method_parameter_counts"]
 
 
 def parameter_table(model: nn.Module, cfg: AdapterConfig) -> dict[str, dict[str, int]]:
@@ -32,15 +32,6 @@ def parameter_table(model: nn.Module, cfg: AdapterConfig) -> dict[str, dict[str,
         row["adapter"] += p.numel() if id(p) in adapter_ids else 0
     rows["all"] = {k: sum(r[k] for r in rows.values()) for k in ("total", "trainable", "adapter")}
     return rows
-
-
-def format_parameter_table(rows: dict[str, dict[str, int]]) -> str:
-    """A Markdown table of :func:`parameter_table` (counts in millions)."""
-    lines = ["| location | trainable (M) | total (M) | adapter (M) | trainable % |", "| --- | --- | --- | --- | --- |"]
-    for loc, r in rows.items():
-        pct = 100.0 * r["trainable"] / r["total"] if r["total"] else 0.0
-        lines.append(f"| {loc} | {r['trainable'] / 1e6:.2f} | {r['total'] / 1e6:.2f} | {r['adapter'] / 1e6:.2f} | {pct:.1f} |")
-    return "\n".join(lines)
 
 
 def method_parameter_counts(

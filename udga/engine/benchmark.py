@@ -7,7 +7,7 @@
 - :func:`benchmark_dg_overhead`: the L_ov + L_p share of a training step (DG losses on vs off);
 - :func:`benchmark_data_loading`: samples/s of the real dataset + DataLoader by worker count;
 - :func:`adapter_parameter_counts`: trainable / total parameters per location of a preset;
-- :func:`machine_description` and :func:`markdown_table` for ``docs/benchmarks.md``.
+- :func:`machine_description` and :func:`benchmark_markdown` for ``docs/benchmarks.md``.
 
 ``tools/benchmark.py`` adds the other packages' functions (detector-only step, voxel_pool vs
 QuickCumsum, evaluation, DG losses, synthetic generation). No assertions: these are measurements.
@@ -24,11 +24,13 @@ from typing import Any, Callable, Optional, Sequence
 import torch
 
 from udga.utils import get_logger
+from udga.utils.markdown import markdown_table
+from udga.utils.tensors import parameter_counts
 
 logger = get_logger(__name__)
 
 __all__ = ["benchmark_training", "benchmark_training_isolated", "benchmark_dg_overhead", "benchmark_data_loading",
-           "adapter_parameter_counts", "machine_description", "markdown_table"]
+           "adapter_parameter_counts", "machine_description", "benchmark_markdown"]
 
 
 def _sync(device: torch.device) -> None:
@@ -124,7 +126,7 @@ def benchmark_training(cfg: Any, device: str = "cpu", steps: int = 5, warmup: in
     times = [run(loss_fn, batch) for _ in range(warmup + steps)][warmup:]
     step = _median(times)
     return {"samples_per_s": B / step, "step_ms": 1000 * step, "peak_mem_mib": _peak_memory_mib(dev),
-            "baseline_mem_mib": baseline, "params_m": sum(p.numel() for p in model.parameters()) / 1e6, "amp": amp,
+            "baseline_mem_mib": baseline, "params_m": parameter_counts(model)["total"] / 1e6, "amp": amp,
             "batch_size": B, "input": list(cfg.model.input_size), "cameras": cfg.model.num_cameras, "device": str(dev)}
 
 
@@ -260,8 +262,8 @@ def _fmt(value: Any) -> str:
     return str(value)
 
 
-def markdown_table(rows: Sequence[tuple[str, str, Any]], machine: dict[str, Any], title: str) -> str:
+def benchmark_markdown(rows: Sequence[tuple[str, str, Any]], machine: dict[str, Any], title: str) -> str:
     """Rows ``(benchmark, metric, value)`` as a markdown section with the machine description."""
-    head = [f"## {title}", "", "Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items() if v is not None), "",
-            "| benchmark | metric | value |", "| --- | --- | --- |"]
-    return "\n".join(head + [f"| {b} | {m} | {_fmt(v)} |" for b, m, v in rows]) + "\n"
+    head = [f"## {title}", "", "Machine: " + ", ".join(f"{k} {v}" for k, v in machine.items() if v is not None), ""]
+    table = markdown_table(["benchmark", "metric", "value"], [(b, m, _fmt(v)) for b, m, v in rows])
+    return "\n".join(head + [table]) + "\n"

@@ -1,7 +1,7 @@
 """The rows of ``tools/benchmark.py``: each packages' benchmark function, run and tabulated.
 
 Every function takes :class:`BenchOptions` and returns ``[(benchmark, metric, value), ...]``
-rows for :func:`udga.engine.benchmark.markdown_table`.
+rows for :func:`udga.engine.benchmark.benchmark_markdown`.
 """
 
 from __future__ import annotations

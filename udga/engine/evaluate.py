@@ -24,6 +24,7 @@ from udga.evaluation import FrameBoxes, export_results
 from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
 from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
+from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 
@@ -187,7 +188,7 @@ def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[
     the latest ``metrics_<domain>.json`` in the work dir (usable as ``--dt`` / ``--oracle``).
     """
     from udga.data import collate
-    from udga.evaluation import build_protocol, write_json
+    from udga.evaluation import build_protocol
 
     protocol = build_protocol(cfg.eval)
     opts = _eval_options(cfg)
@@ -271,7 +272,7 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.distributed import cleanup_distributed, init_distributed
     from udga.engine.run import build_model, check_consistency
-    from udga.evaluation import build_protocol, write_json
+    from udga.evaluation import build_protocol
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)

@@ -26,6 +26,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any, Optional
 
+from udga.utils.markdown import markdown_table
+
 __all__ = ["STEPS", "SCHEMA", "environment", "read_step", "pytest_summary", "benchmark_summary", "torchrun_summary",
            "build_report", "render_table", "write_report"]
 
@@ -199,16 +201,15 @@ def render_table(report: dict[str, Any]) -> str:
     """The report as one markdown table: environment, each step, then every benchmark row."""
     env = report.get("environment", {})
     gpu = f"{env.get('gpu')} ({env.get('gpu_memory_gib')} GiB)" if env.get("gpu") else "no GPU"
-    lines = [f"## GPU check ({report.get('date', '')}): {'OK' if report.get('ok') else 'FAILED'}", "",
-             "| check | result | detail |", "| --- | --- | --- |",
-             f"| environment | - | torch {env.get('torch')}, CUDA {env.get('cuda')}, cuDNN {env.get('cudnn')}, {gpu} |"]
+    rows = [["environment", "-", f"torch {env.get('torch')}, CUDA {env.get('cuda')}, cuDNN {env.get('cudnn')}, {gpu}"]]
     for name, step in report.get("steps", {}).items():
         result = ("ok" if step.get("ok") else step["status"] if step["status"] != "ok" else "failed")
         secs = f" ({step['seconds']} s)" if step.get("seconds") is not None else ""
-        lines.append(f"| {name} | {result}{secs} | {_fmt(_step_detail(name, step))} |")
+        rows.append([name, f"{result}{secs}", _fmt(_step_detail(name, step))])
     for bench, metric, value in report.get("steps", {}).get("benchmark", {}).get("rows", []):
-        lines.append(f"| {_fmt(bench)} | {_fmt(value)} | {_fmt(metric)} |")
-    return "\n".join(lines) + "\n"
+        rows.append([_fmt(bench), _fmt(value), _fmt(metric)])
+    title = f"## GPU check ({report.get('date', '')}): {'OK' if report.get('ok') else 'FAILED'}"
+    return f"{title}\n\n{markdown_table(['check', 'result', 'detail'], rows)}\n"
 
 
 def write_report(report: dict[str, Any], out_dir: str | os.PathLike) -> Path:

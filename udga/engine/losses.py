@@ -14,8 +14,9 @@ from torch import nn
 
 from udga.engine.checkpoint import unwrap_model
 from udga.losses.objective import weigh_terms
+from udga.utils.tensors import denormalize
 
-__all__ = ["compose_terms", "make_detector_loss_fn", "denormalize", "depth_entropy_frac", "grad_shares"]
+__all__ = ["compose_terms", "make_detector_loss_fn", "depth_entropy_frac", "grad_shares"]
 
 
 def compose_terms(det_terms: Mapping[str, torch.Tensor], dg_terms: Mapping[str, torch.Tensor],
@@ -30,13 +31,6 @@ def compose_terms(det_terms: Mapping[str, torch.Tensor], dg_terms: Mapping[str, 
     for name in set(det_terms) & set(dg_terms):
         raise KeyError(f"loss term {name!r} is produced by both the detector and the DG losses")
     return weigh_terms({**det_terms, **dg_terms}, weights)
-
-
-def denormalize(imgs: torch.Tensor, mean: Sequence[float], std: Sequence[float]) -> torch.Tensor:
-    """Network-input images ``[B, N, 3, H, W]`` back to RGB in [0, 1]."""
-    m = imgs.new_tensor(list(mean)).view(1, 1, 3, 1, 1)
-    s = imgs.new_tensor(list(std)).view(1, 1, 3, 1, 1)
-    return (imgs * s + m).clamp(0.0, 1.0)
 
 
 def make_detector_loss_fn(dg_losses: Optional[Any], weights: Mapping[str, float],

@@ -22,9 +22,9 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from udga.engine.runlog import write_json
-from udga.engine.workdir import read_status, sha256_file
+from udga.engine.workdir import read_status
 from udga.utils import get_logger
+from udga.utils.files import sha256_file, write_json
 
 logger = get_logger(__name__)
 

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Optional, Sequence
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.evaluation.metrics import closed_gap
 from udga.utils import get_logger
+from udga.utils.markdown import markdown_table
 
 logger = get_logger(__name__)
 
@@ -340,14 +341,11 @@ def format_text_table(table: Mapping[str, Any]) -> str:
     return "\n".join([line(head), "  ".join("-" * w for w in widths), *(line(r) for r in cells)])
 
 
-def markdown_table(table: Mapping[str, Any]) -> str:
-    """A GitHub markdown table of a results file, then its pending rows."""
+def results_markdown(table: Mapping[str, Any]) -> str:
+    """A results file as a GitHub markdown table, then its pending rows (row name and command)."""
     head, cells = table_cells(table)
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    lines += ["| " + " | ".join(r) + " |" for r in cells]
-    for p in table.get("pending", []):
-        lines.append(f"| {p['row']} | pending: `{p['command']}` |" + " |" * (len(head) - 2))
-    return "\n".join(lines)
+    pending = [[p["row"], f"pending: `{p['command']}`"] for p in table.get("pending", [])]
+    return markdown_table(head, cells + pending)
 
 
 def _provenance(table: Mapping[str, Any]) -> str:
@@ -367,14 +365,15 @@ def releases_markdown(manifest: Mapping[str, Any], folder: str) -> str:
     lines = [f"## Shipped checkpoints ({total / 1e6:.1f} MB in all, in `{folder}`)\n",
              "Made by `scripts/reproduce_synthetic.sh` (stage `ship`) from the runs of the tables above; "
              "`scripts/quickstart.sh` adapts and evaluates from them unless given `--from-scratch`, and "
-             "checks every file against this SHA-256 first.\n",
-             "| Name | File | MB | SHA-256 | Step | Seed | Commit | Command |", "|---|---|---|---|---|---|---|---|"]
+             "checks every file against this SHA-256 first.\n"]
+    rows = []
     for name in sorted(files):
         e = files[name]
         commit = (e.get("commit") or "?")[:10] + (" (dirty)" if e.get("git_dirty") else "")
-        lines.append(f"| {name} | `{e['file']}` | {e['bytes'] / 1e6:.1f} | `{e['sha256']}` | {e.get('step')} | "
-                     f"{e.get('seed')} | {commit} | `{e.get('command')}` |")
-    return "\n".join(lines) + "\n"
+        rows.append([name, f"`{e['file']}`", f"{e['bytes'] / 1e6:.1f}", f"`{e['sha256']}`", e.get("step"), e.get("seed"), commit,
+                     f"`{e.get('command')}`"])
+    head = ["Name", "File", "MB", "SHA-256", "Step", "Seed", "Commit", "Command"]
+    return "\n".join(lines + [markdown_table(head, rows)]) + "\n"
 
 
 def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_links: Sequence[str] = (),
@@ -387,7 +386,7 @@ def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_l
         parts.append(f"Source file: `results/synthetic/{t['table']}.json`. {_provenance(t)}\n")
         if t.get("note"):
             parts.append(t["note"].rstrip() + "\n")
-        parts.append(markdown_table(t) + "\n")
+        parts.append(results_markdown(t) + "\n")
     if releases:
         parts.append(releases)
     for link in img_links:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import sys
-from dataclasses import replace
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
@@ -28,11 +27,12 @@ from udga.engine.workdir import (
     prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )
 from udga.utils import get_logger, seed_everything
+from udga.utils.tensors import parameter_counts
 
 logger = get_logger(__name__)
 
 __all__ = ["train", "adapt", "setup", "check_consistency", "check_data_roots", "build_model", "train_dataset",
-           "build_trainer", "resume_trainer", "parameter_counts"]
+           "build_trainer", "resume_trainer"]
 
 
 def check_consistency(cfg: Any, training: bool = True) -> None:
@@ -254,12 +254,6 @@ def train(config: str, overrides: Sequence[str] = (), resume: bool | str = False
         cleanup_distributed()
 
 
-def parameter_counts(model: nn.Module) -> dict[str, int]:
-    """``total`` and ``trainable`` parameters (the tables' "trainable parameters" column)."""
-    return {"total": sum(p.numel() for p in model.parameters()),
-            "trainable": sum(p.numel() for p in model.parameters() if p.requires_grad)}
-
-
 def _lr_record(cfg: Any, trainer: Trainer) -> dict[str, float]:
     """env.json's learning rates: the config's ``optim.lr``, the scale applied and the optimizer's peak lr."""
     return {"lr_config": cfg.optim.lr, "lr_scale": trainer.lr_effective / cfg.optim.lr if cfg.optim.lr else 1.0,
@@ -342,7 +336,7 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
     ``ignore_base_mismatch``: on resume, load adapters saved against another base (a warning).
     """
     from udga.adapters import lr_scale, save_adapter_checkpoint, setup_adaptation
-    from udga.engine.workdir import sha256_file
+    from udga.utils.files import sha256_file
 
     keys, base_path = _adapt_overrides(config, split, base, overrides)
     cfg, ctx, work_dir, resume = setup(config, keys, resume)

@@ -17,33 +17,16 @@ from typing import Any, Mapping
 import numpy as np
 
 from udga.utils import get_logger
+from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 
-__all__ = ["RunLogger", "write_json", "log_steps"]
-
-
-def write_json(obj: Any, path: str | os.PathLike) -> Path:
-    """Write ``obj`` as indented JSON atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=False, default=_plain) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+__all__ = ["RunLogger", "log_steps"]
 
 
 def log_steps(step: int, total: int, interval: int) -> bool:
     """Whether optimizer step ``step`` (1-based) of ``total`` gets a log record."""
     return step % max(1, interval) == 0 or step == total
-
-
-def _plain(obj: Any) -> Any:
-    if isinstance(obj, (np.floating, np.integer)):
-        return obj.item()
-    if isinstance(obj, Path):
-        return str(obj)
-    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
 class RunLogger:

@@ -31,9 +31,10 @@ from udga.engine.ema import ModelEMA
 from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.losses import grad_shares
 from udga.engine.optim import build_optimizer, build_scheduler
-from udga.engine.runlog import RunLogger, log_steps, write_json
+from udga.engine.runlog import RunLogger, log_steps
 from udga.engine.sampler import EpochSeededDataset, ResumableSampler
 from udga.utils import get_logger
+from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 

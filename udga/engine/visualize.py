@@ -19,7 +19,7 @@ import numpy as np
 
 from udga.geometry import box_corners, invert_transform, project_points, transform_points
 
-__all__ = ["GT_COLOR", "PRED_COLOR", "denormalize_images", "draw_multiview", "draw_bev", "draw_depth",
+__all__ = ["GT_COLOR", "PRED_COLOR", "uint8_images", "draw_multiview", "draw_bev", "draw_depth",
            "export_glb", "tile"]
 
 GT_COLOR = (0, 200, 0)  # green (RGB)
@@ -28,10 +28,13 @@ _EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4)
           (0, 5), (1, 4)]  # the last two cross the front face
 
 
-def denormalize_images(imgs: np.ndarray, mean: Sequence[float], std: Sequence[float]) -> np.ndarray:
-    """Network input ``[N, 3, H, W]`` (normalised, [0, 1] scale) -> uint8 ``[N, H, W, 3]``."""
-    x = imgs.transpose(0, 2, 3, 1) * np.asarray(std, dtype=np.float32) + np.asarray(mean, dtype=np.float32)
-    return np.clip(x * 255.0, 0, 255).astype(np.uint8)
+def uint8_images(imgs, mean: Sequence[float], std: Sequence[float]) -> np.ndarray:
+    """Network input ``[N, 3, H, W]`` (a tensor, normalised) -> uint8 ``[N, H, W, 3]`` RGB for drawing
+    (:func:`udga.utils.tensors.denormalize`, then x 255)."""
+    from udga.utils.tensors import denormalize
+
+    rgb = denormalize(imgs.detach().float().cpu(), mean, std)  # [N, 3, H, W] in [0, 1]
+    return (rgb * 255.0).permute(0, 2, 3, 1).numpy().astype(np.uint8)
 
 
 def tile(images: Sequence[np.ndarray], cols: int = 3) -> np.ndarray:
@@ -197,7 +200,7 @@ def render_sample(model, batch: dict, classes: Sequence[str], img_mean: Sequence
         preds = model(batch)
         dets = model.predict(batch, preds)
     cpu = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
-    images = denormalize_images(cpu(batch["imgs"][b]), img_mean, img_std)
+    images = uint8_images(batch["imgs"][b], img_mean, img_std)
     K, c2e, aug, bev = cpu(batch["intrinsics"][b]), cpu(batch["cam2ego"][b]), cpu(batch["img_aug"][b]), cpu(batch["bev_aug"][b])
     gt = cpu(batch["gt_boxes"][b]).reshape(-1, 7)
     pred = cpu(dets[b]["boxes"]).reshape(-1, 7)
@@ -256,7 +259,7 @@ def visualize_frame(config: str, checkpoint: Optional[str] = None, overrides: Se
                                cfg.model.bev_range)
         pred = images.pop("_pred", None)
     else:
-        imgs = denormalize_images(batch["imgs"][0].cpu().numpy(), cfg.data.img_mean, cfg.data.img_std)
+        imgs = uint8_images(batch["imgs"][0], cfg.data.img_mean, cfg.data.img_std)
         c = lambda k: batch[k][0].cpu().numpy()  # noqa: E731
         images = {"multiview": draw_multiview(imgs, c("intrinsics"), c("cam2ego"), c("img_aug"), c("bev_aug"),
                                               batch["gt_boxes"][0].numpy(), None, [cam.name for cam in record.cameras]),

@@ -25,7 +25,6 @@ _EXPORTS = {
     "export_results": "results_io",
     "import_results": "results_io",
     "read_json": "results_io",
-    "write_json": "results_io",
     "score_results_file": "runner",
 }
 
@@ -48,7 +47,6 @@ __all__ = [
     "export_results",
     "import_results",
     "read_json",
-    "write_json",
     "score_results_file",
 ]
 

@@ -20,7 +20,7 @@ from udga.evaluation.boxes import FrameBoxes, validate_frame
 from udga.geometry import normalize_quaternion, quat_to_rotmat, rotmat_to_quat, rotmat_to_yaw, yaw_to_quat
 from udga.utils import get_logger
 
-__all__ = ["DETECTION_NAMES", "DEFAULT_META", "read_json", "write_json", "export_results", "import_results"]
+__all__ = ["DETECTION_NAMES", "DEFAULT_META", "read_json", "export_results", "import_results"]
 
 _LOG = get_logger(__name__)
 PathLike = Union[str, Path]
@@ -42,24 +42,6 @@ def read_json(path: PathLike, what: str = "JSON file") -> Any:
     except json.JSONDecodeError as err:
         raise ValueError(f"{what} {path}: malformed JSON at line {err.lineno} column {err.colno} "
                          f"(char {err.pos}): {err.msg}") from None
-
-
-def _nan_to_none(obj: Any) -> Any:
-    if isinstance(obj, float) and math.isnan(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _nan_to_none(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_nan_to_none(v) for v in obj]
-    return obj
-
-
-def write_json(obj: Any, path: PathLike) -> None:
-    """Write strict JSON (NaN becomes null), creating the folder."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(_nan_to_none(obj), f, indent=2, allow_nan=False)
 
 
 def _pose(ego2global: Mapping[str, np.ndarray], fid: str) -> np.ndarray:

@@ -19,8 +19,9 @@ from udga.evaluation.bootstrap import bootstrap_record, bootstrap_table, paired_
 from udga.evaluation.config import EvalConfig
 from udga.evaluation.depth import DepthSums, depth_abs_rel_draws, summarize_depth
 from udga.evaluation.metrics import EvalProtocol, MatchTable, add_closed_gap, evaluate_table, match_table
-from udga.evaluation.results_io import DETECTION_NAMES, import_results, read_json, write_json
+from udga.evaluation.results_io import DETECTION_NAMES, import_results, read_json
 from udga.utils import get_logger
+from udga.utils.files import write_json
 
 __all__ = ["load_ground_truth", "score", "score_results_file", "BootstrapSettings"]
 

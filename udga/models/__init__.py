@@ -8,8 +8,8 @@ from __future__ import annotations
 
 from udga.utils.lazy import lazy_exports
 
-_EXPORTS = {"build_detector": "build", "count_parameters": "build", "BEVDepthDetector": "detector"}
+_EXPORTS = {"build_detector": "build", "BEVDepthDetector": "detector"}
 
-__all__ = ["build_detector", "BEVDepthDetector", "count_parameters"]
+__all__ = ["build_detector", "BEVDepthDetector"]
 
 __getattr__ = lazy_exports(__name__, _EXPORTS)

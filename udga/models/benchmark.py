@@ -14,8 +14,9 @@ import time
 import torch
 
 from udga.geometry import camera_to_ego_from_mount
-from udga.models.build import build_detector, count_parameters
+from udga.models.build import build_detector
 from udga.models.config import ModelConfig
+from udga.utils.tensors import parameter_counts
 
 __all__ = ["benchmark_train_step", "random_batch"]
 
@@ -64,6 +65,6 @@ def benchmark_train_step(cfg: ModelConfig, batch_size: int = 1, steps: int = 5, 
             torch.cuda.synchronize(device)
         if i >= warmup:
             times.append(time.perf_counter() - start)
-    return {"step_s": statistics.median(times), "params_m": count_parameters(model) / 1e6,
+    return {"step_s": statistics.median(times), "params_m": parameter_counts(model)["total"] / 1e6,
             "threads": torch.get_num_threads(), "batch_size": batch_size, "cameras": cfg.num_cameras,
             "input_size": list(cfg.input_size)}

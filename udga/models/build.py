@@ -10,15 +10,11 @@ from udga.models.detector import BEVDepthDetector
 from udga.models.head import CenterPointHead
 from udga.models.view_transform import LiftSplat, num_depth_bins
 from udga.utils import get_logger
+from udga.utils.tensors import parameter_counts
 
-__all__ = ["build_detector", "count_parameters"]
+__all__ = ["build_detector"]
 
 logger = get_logger(__name__)
-
-
-def count_parameters(module) -> int:
-    """Number of parameters (trainable or not)."""
-    return sum(p.numel() for p in module.parameters())
 
 
 def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
@@ -52,8 +48,7 @@ def build_detector(cfg: ModelConfig) -> BEVDepthDetector:
     )
     model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, cfg.input_size,
                              cfg.depth_bins, cfg.prev_depth)
-    total = count_parameters(model)
-    trainable = sum(p.numel() for p in model.parameters() if p.requires_grad)
+    counts = parameter_counts(model)
     logger.info("built BEVDepth detector: ResNet-%d (%d stages), %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",
-                bb.depth, bb.num_stages, D, lift.grid[0], lift.grid[1], total / 1e6, trainable / 1e6)
+                bb.depth, bb.num_stages, D, lift.grid[0], lift.grid[1], counts["total"] / 1e6, counts["trainable"] / 1e6)
     return model

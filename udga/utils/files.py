@@ -1,0 +1,52 @@
+"""Files every layer writes or checks: strict JSON written atomically, a file's SHA-256."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+__all__ = ["write_json", "sha256_file"]
+
+
+def _plain(obj: Any) -> Any:
+    """``obj`` as strict-JSON data: NumPy scalars and arrays become Python numbers and lists, paths
+    strings, tuples lists, and non-finite floats (NaN, inf) ``None`` (JSON has no NaN)."""
+    if hasattr(obj, "tolist") and type(obj).__module__ == "numpy":  # np.float32(1.0), np.int64(3), arrays
+        obj = obj.tolist()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(obj: Any, path: str | os.PathLike) -> Path:
+    """Write ``obj`` as indented strict JSON (NaN and inf become null), atomically (a reader never sees
+    half a file), creating the folder; returns the path. Raises TypeError naming what is not JSON data."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        text = json.dumps(_plain(obj), indent=2, allow_nan=False)
+    except TypeError as err:
+        raise TypeError(f"write_json({path}): {err}") from None
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text + "\n", encoding="utf-8")
+    os.replace(tmp, path)
+    return path
+
+
+def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
+    """Hex SHA-256 of a file's bytes (read ``chunk`` bytes at a time)."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        while block := handle.read(chunk):
+            digest.update(block)
+    return digest.hexdigest()

@@ -80,8 +80,8 @@ def _depth_sums(preds: Mapping[str, Any], batch: Mapping[str, Any], depth_range:
 @torch.no_grad()
 def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Callable], ctx: DistContext,
                     classes: Sequence[str], batch_size: int = 1, num_workers: int = 0, max_frames: Optional[int] = None,
-                    amp_dtype: Optional[torch.dtype] = None, depth_range: Optional[tuple[float, float]] = None) -> Predictions:
-    """Run the model over ``dataset`` (each rank its shard) and gather every rank's frames.
+                    depth_range: Optional[tuple[float, float]] = None) -> Predictions:
+    """Run the model over ``dataset`` (each rank its shard, in fp32) and gather every rank's frames.
 
     With ``depth_range`` (dmin, dmax of the depth bins) and a model whose predictions hold
     ``depth`` and ``depth_probs``, the per-frame depth sums against the batch's LiDAR depth are kept too.
@@ -96,10 +96,8 @@ def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Cal
     depth: dict[str, DepthSums] = {}
     for batch in loader:
         batch = move_to_device(batch, ctx.device)
-        ctx_amp = torch.autocast("cuda", dtype=amp_dtype) if amp_dtype is not None else torch.autocast("cpu", enabled=False)
-        with ctx_amp:
-            preds = model(batch)
-            dets = model.predict(batch, preds)
+        preds = model(batch)
+        dets = model.predict(batch, preds)
         boxes.update(predictions_to_frames(dets, batch, classes))
         if depth_range is not None and "depth_probs" in preds and "lidar_depth" in batch:
             depth.update(_depth_sums(preds, batch, depth_range))

@@ -7,8 +7,10 @@ import math
 import pytest
 import torch
 
+from udga.config import ConfigError, load_config
 from udga.geometry import wrap_angle
 from udga.models.centerpoint_utils import circle_nms, gaussian_focal_loss, gaussian_radius
+from udga.models.config import HeadConfig
 from udga.models.detector import undo_bev_aug
 from udga.models.head import CenterPointHead
 
@@ -126,13 +128,18 @@ def test_circle_nms_suppresses_close_centres():
     assert circle_nms(centres, scores, 1.0).tolist() == [1, 3]
 
 
-def test_vel_head_needs_velocities():
-    head = _head(tasks=((0,),), heads={**HEADS, "vel": (2, 2)}, code_weights=[1.0] * 8 + [0.2, 0.2])
-    boxes, labels = _boxes()
-    out = head(torch.randn(1, 16, GRID[1], GRID[0]))
-    with pytest.raises(ValueError, match="gt_velocities"):
-        head.loss(out, [boxes], [labels])
-    assert set(head.loss(out, [boxes], [labels], [torch.zeros(4, 2)])) == {"loss_heatmap", "loss_bbox"}
+def test_a_vel_head_is_rejected_naming_the_key(tmp_path):
+    """The batch carries no velocity targets: a 'vel' head is an error in the config and in the head."""
+    with pytest.raises(ValueError, match=r"model.head.heads: 'vel' is not supported.*no velocity targets"):
+        HeadConfig(heads={**HEADS, "vel": (2, 2)})
+    cfg = tmp_path / "vel.yaml"
+    cfg.write_text("model:\n  head:\n    heads: {reg: [2, 2], height: [1, 2], dim: [3, 2], rot: [2, 2], vel: [2, 2]}\n")
+    with pytest.raises(ConfigError, match=r"model.head.*vel.yaml.*'vel' is not supported"):
+        load_config(cfg)
+    with pytest.raises(ValueError, match="'vel' is not supported"):
+        _head(tasks=((0,),), heads={**HEADS, "vel": (2, 2)})
+    with pytest.raises(ValueError, match=r"unknown \['speed'\], missing \['rot'\]"):
+        HeadConfig(heads={"reg": (2, 2), "height": (1, 2), "dim": (3, 2), "speed": (2, 2)})
 
 
 @pytest.mark.parametrize("angle,scale,flip", [(0.0, 1.0, False), (0.7, 1.05, False), (-2.5, 0.95, True)])

@@ -37,15 +37,14 @@ def _to_numpy(x: Any) -> np.ndarray:
 
 def predictions_to_frames(dets: Sequence[Mapping[str, Any]], batch: Mapping[str, Any],
                           classes: Sequence[str]) -> dict[str, FrameBoxes]:
-    """``model.predict`` output, per sample ``{"boxes" [M, 7], "scores" [M], "labels" [M]
-    (, "velocities" [M, 2])}`` in the key-frame ego frame -> ``{frame_id: FrameBoxes}``."""
+    """``model.predict`` output, per sample ``{"boxes" [M, 7], "scores" [M], "labels" [M]}`` in the
+    key-frame ego frame -> ``{frame_id: FrameBoxes}`` (velocities unknown: NaN)."""
     out = {}
     for b, det in enumerate(dets):
         boxes = _to_numpy(det["boxes"]).astype(np.float64).reshape(-1, 7)
         labels = _to_numpy(det["labels"]).astype(np.int64).reshape(-1)
-        vel = _to_numpy(det["velocities"]).astype(np.float64).reshape(-1, 2) if "velocities" in det else None
         out[batch["meta"][b]["frame_id"]] = FrameBoxes(boxes, [classes[int(k)] for k in labels],
-                                                       _to_numpy(det["scores"]).reshape(-1), velocities=vel)
+                                                       _to_numpy(det["scores"]).reshape(-1))
     return out
 
 

@@ -7,8 +7,7 @@ its heatmap peak is the cell ``(floor(v), floor(u))`` and its ``reg`` target is
 ``(u - floor(u), v - floor(v))``.
 
 Regression code per object, in the order of the heads dict: ``reg`` (2), ``height`` (z of the
-geometric centre, 1), ``dim`` (log l, w, h, 3), ``rot`` (sin a, cos a, 2), ``vel``
-(vx, vy, 2). With ``yaw_frame`` ``ego`` the angle a is the yaw; with ``view`` it is the
+geometric centre, 1), ``dim`` (log l, w, h, 3), ``rot`` (sin a, cos a, 2). With ``yaw_frame`` ``ego`` the angle a is the yaw; with ``view`` it is the
 observation angle ``yaw - azimuth`` of the peak cell (its centre's bearing from the ego origin),
 the angle that a car's appearance determines (monocular detectors regress it): the same
 rear view means heading +x ahead of the ego and -x behind it, and a translation-equivariant
@@ -18,12 +17,11 @@ head can only learn the one that does not depend on where the cell is.
 from __future__ import annotations
 
 import math
-from typing import Optional, Sequence
+from typing import Sequence
 
 import torch
 
 __all__ = [
-    "HEAD_NAMES",
     "YAW_FRAMES",
     "cell_azimuth",
     "gaussian_radius",
@@ -36,9 +34,7 @@ __all__ = [
     "circle_nms",
 ]
 
-HEAD_NAMES = ("reg", "height", "dim", "rot", "vel")
 YAW_FRAMES = ("ego", "view")
-_HEAD_CHANNELS = {"reg": 2, "height": 1, "dim": 3, "rot": 2, "vel": 2}
 
 
 def gaussian_radius(height: float, width: float, min_overlap: float) -> float:
@@ -74,8 +70,8 @@ def cell_azimuth(ix: torch.Tensor, iy: torch.Tensor, bev_range: float, res: floa
     return torch.atan2(-bev_range + (iy.float() + 0.5) * res, -bev_range + (ix.float() + 0.5) * res)
 
 
-def encode_codes(boxes: torch.Tensor, velocities: Optional[torch.Tensor], heads: Sequence[str],
-                 bev_range: float, res: float, yaw_frame: str = "ego") -> tuple[torch.Tensor, torch.Tensor]:
+def encode_codes(boxes: torch.Tensor, heads: Sequence[str], bev_range: float, res: float,
+                 yaw_frame: str = "ego") -> tuple[torch.Tensor, torch.Tensor]:
     """Boxes [M, 7] (augmented ego frame) -> (cells [M, 2] int64 (ix, iy), codes [M, sum(channels)])."""
     u = (boxes[:, 0] + bev_range) / res
     v = (boxes[:, 1] + bev_range) / res
@@ -87,15 +83,10 @@ def encode_codes(boxes: torch.Tensor, velocities: Optional[torch.Tensor], heads:
         "dim": torch.log(boxes[:, 3:6].clamp(min=1e-3)),
         "rot": torch.stack([torch.sin(angle), torch.cos(angle)], -1),
     }
-    if "vel" in heads:
-        if velocities is None:
-            raise ValueError("the head has a 'vel' output but the batch has no 'gt_velocities'")
-        parts["vel"] = velocities[:, :2]
     return cells, torch.cat([parts[name] for name in heads], -1)
 
 
-def sample_targets(boxes: torch.Tensor, labels: torch.Tensor, velocities: Optional[torch.Tensor],
-                   task_classes: Sequence[int], heads: Sequence[str], grid: tuple[int, int], bev_range: float,
+def sample_targets(boxes: torch.Tensor, labels: torch.Tensor, task_classes: Sequence[int], heads: Sequence[str], grid: tuple[int, int], bev_range: float,
                    res: float, overlap: float, min_radius: int, yaw_frame: str = "ego") -> dict[str, torch.Tensor]:
     """Targets of one sample and one task.
 
@@ -112,8 +103,7 @@ def sample_targets(boxes: torch.Tensor, labels: torch.Tensor, velocities: Option
     lookup = {int(c): k for k, c in enumerate(task_classes)}
     chans = torch.tensor([lookup.get(int(l), -1) for l in labels.tolist()], dtype=torch.long, device=device)
     keep = chans >= 0
-    cells, codes = encode_codes(boxes[keep].float(), None if velocities is None else velocities[keep].float(), heads, bev_range, res,
-                                yaw_frame)
+    cells, codes = encode_codes(boxes[keep].float(), heads, bev_range, res, yaw_frame)
     chans = chans[keep]
     inside = (cells[:, 0] >= 0) & (cells[:, 0] < X) & (cells[:, 1] >= 0) & (cells[:, 1] < Y)
     cells, codes, chans, sizes = cells[inside], codes[inside], chans[inside], boxes[keep][inside, 3:5]
@@ -163,10 +153,10 @@ def circle_nms(centres: torch.Tensor, scores: torch.Tensor, radius: float) -> to
 def decode_task(outputs: dict[str, torch.Tensor], task_classes: Sequence[int], heads: Sequence[str], bev_range: float,
                 res: float, top_k: int, score_threshold: float, post_center_range: Sequence[float],
                 nms_radius: float, yaw_frame: str = "ego") -> dict[str, torch.Tensor]:
-    """One sample, one task: maps ``{heatmap [K, Y, X], reg, height, dim, rot, (vel) [c, Y, X]}`` -> boxes.
+    """One sample, one task: maps ``{heatmap [K, Y, X], reg, height, dim, rot [c, Y, X]}`` -> boxes.
 
     Returns:
-        dict ``boxes`` [M, 7] (or [M, 9] with vel) augmented ego frame, ``scores`` [M], ``labels`` [M] int64.
+        dict ``boxes`` [M, 7] augmented ego frame, ``scores`` [M], ``labels`` [M] int64.
     """
     heat = torch.sigmoid(outputs["heatmap"].float())
     K, Y, X = heat.shape
@@ -179,10 +169,7 @@ def decode_task(outputs: dict[str, torch.Tensor], task_classes: Sequence[int], h
     yaw = torch.atan2(get["rot"][:, 0], get["rot"][:, 1])
     if yaw_frame == "view":
         yaw = torch.remainder(yaw + cell_azimuth(ix, iy, bev_range, res) + math.pi, 2 * math.pi) - math.pi
-    cols = [x[:, None], y[:, None], get["height"], torch.exp(get["dim"]), yaw[:, None]]
-    if "vel" in heads:
-        cols.append(get["vel"])
-    boxes = torch.cat(cols, -1)
+    boxes = torch.cat([x[:, None], y[:, None], get["height"], torch.exp(get["dim"]), yaw[:, None]], -1)
     lo = torch.tensor(post_center_range[:3], device=boxes.device)
     hi = torch.tensor(post_center_range[3:], device=boxes.device)
     keep = (scores >= score_threshold) & (boxes[:, :3] >= lo).all(-1) & (boxes[:, :3] <= hi).all(-1)

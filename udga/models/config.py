@@ -41,6 +41,19 @@ class BEVEncoderConfig:
     stem: bool = True  # 7x7 stride-2 conv stem before the stages (BEVDepth); the first stage then runs at stride 2
 
 
+HEAD_NAMES = ("reg", "height", "dim", "rot")  # the regression heads, in code order; every one is required
+
+
+def check_head_names(heads: dict[str, tuple[int, int]]) -> None:
+    """Raise a ValueError naming ``model.head.heads`` unless it has exactly the :data:`HEAD_NAMES`."""
+    if "vel" in heads:
+        raise ValueError("model.head.heads: 'vel' is not supported: the batch carries no velocity targets "
+                         f"(no gt_velocities); remove it (allowed: {list(HEAD_NAMES)})")
+    unknown, missing = sorted(set(heads) - set(HEAD_NAMES)), sorted(set(HEAD_NAMES) - set(heads))
+    if unknown or missing:
+        raise ValueError(f"model.head.heads: unknown {unknown}, missing {missing}; allowed {list(HEAD_NAMES)}")
+
+
 @dataclass
 class HeadConfig:
     """CenterPoint head: task groups, separate regression heads, targets, loss weights, decoding."""
@@ -48,7 +61,7 @@ class HeadConfig:
     tasks: list[list[int]] = field(default_factory=lambda: [[0]])  # class groups sharing one head; entries index data.classes
     heads: dict[str, tuple[int, int]] = field(
         default_factory=lambda: {"reg": (2, 2), "height": (1, 2), "dim": (3, 2), "rot": (2, 2)}
-    )  # name -> (channels, convs); allowed names reg, height, dim, rot, vel (vel needs batch['gt_velocities'])
+    )  # name -> (channels, convs) of each regression head: exactly reg, height, dim, rot (no vel: the batch has no velocity targets)
     shared_channels: int = 64  # channels of the shared 3x3 conv over the BEV features
     head_channels: int = 64  # channels of the hidden convs of every separate head
     heatmap_bias: float = -2.19  # initial bias of the heatmap logits (prior ~0.1)
@@ -56,7 +69,7 @@ class HeadConfig:
     min_radius: int = 2  # smallest gaussian radius, cells
     heatmap_weight: float = 1.0  # weight of the gaussian focal loss -> loss_heatmap
     bbox_weight: float = 0.25  # weight of the L1 regression loss -> loss_bbox
-    code_weights: Optional[list[float]] = None  # per regression channel (reg, height, dim, rot, vel order); None: all 1
+    code_weights: Optional[list[float]] = None  # per regression channel (reg, height, dim, rot order); None: all 1
     focal_alpha: float = 2.0  # gaussian focal loss exponent on (1 - p) at positives / p at negatives
     focal_gamma: float = 4.0  # gaussian focal loss exponent on (1 - target) at negatives
     top_k: int = 500  # decode: candidates per sample and task before thresholding
@@ -69,6 +82,9 @@ class HeadConfig:
     # rot regresses the yaw (ego, CenterPoint) or the observation angle yaw - bearing of the peak cell (view):
     # the angle appearance gives, the same for a rear view ahead of and behind the ego (centerpoint_utils)
     yaw_frame: Literal["ego", "view"] = "ego"
+
+    def __post_init__(self) -> None:
+        check_head_names(self.heads)
 
 
 

@@ -45,10 +45,10 @@ def lidar_depth_loss(depth_logits: torch.Tensor, lidar_depth: torch.Tensor, dept
 
 
 def undo_bev_aug(boxes: torch.Tensor, bev_aug: torch.Tensor) -> torch.Tensor:
-    """Boxes [M, 7 (+2 vel)] in the augmented ego frame -> the key-frame ego frame, given bev_aug [4, 4].
+    """Boxes [M, 7] in the augmented ego frame -> the key-frame ego frame, given bev_aug [4, 4].
 
     ``bev_aug`` may rotate about z, scale and flip; centres go through its inverse, sizes are
-    divided by the scale, yaw (and velocity) follow the inverse planar map.
+    divided by the scale, yaw follows the inverse planar map.
     """
     inv = torch.linalg.inv(bev_aug.double())
     A = inv[:2, :2]
@@ -58,10 +58,7 @@ def undo_bev_aug(boxes: torch.Tensor, bev_aug: torch.Tensor) -> torch.Tensor:
     dims = boxes[:, 3:6].double() * torch.stack([sxy, sxy, sz])
     heading = torch.stack([torch.cos(boxes[:, 6].double()), torch.sin(boxes[:, 6].double())], -1) @ A.t()  # [M, 2]
     yaw = wrap_angle(torch.atan2(heading[:, 1], heading[:, 0]))
-    cols = [centres, dims, yaw[:, None]]
-    if boxes.shape[1] > 7:
-        cols.append(boxes[:, 7:9].double() @ A.t())
-    return torch.cat(cols, -1).to(boxes.dtype)
+    return torch.cat([centres, dims, yaw[:, None]], -1).to(boxes.dtype)
 
 
 class BEVDepthDetector(nn.Module):
@@ -171,8 +168,7 @@ class BEVDepthDetector(nn.Module):
         """Unweighted ``loss_heatmap``, ``loss_bbox`` (L_det, labelled samples only) and, with ``depth_loss``,
         ``loss_depth`` (L_d against ``batch["lidar_depth"]``); Eq. 8's λ are applied by ``udga.losses.objective``."""
         mask = batch.get("labelled")
-        losses = self.head.loss(preds["task_outputs"], batch["gt_boxes"], batch["gt_labels"],
-                                batch.get("gt_velocities"), sample_mask=mask)
+        losses = self.head.loss(preds["task_outputs"], batch["gt_boxes"], batch["gt_labels"], sample_mask=mask)
         if depth_loss:
             if "lidar_depth" not in batch:
                 raise KeyError("L_d (loss.depth_weight > 0) needs batch['lidar_depth'], which this batch lacks")
@@ -184,7 +180,7 @@ class BEVDepthDetector(nn.Module):
 
     @torch.no_grad()
     def predict(self, batch: dict[str, Any], preds: Optional[dict[str, Any]] = None) -> list[dict[str, torch.Tensor]]:
-        """Per sample ``{boxes [M, 7], scores [M], labels [M]}`` (+ ``velocities`` [M, 2] with a vel head).
+        """Per sample ``{boxes [M, 7], scores [M], labels [M]}``.
 
         Boxes are in the key-frame ego frame: the batch's ``bev_aug`` is undone.
         """
@@ -192,8 +188,5 @@ class BEVDepthDetector(nn.Module):
         out = []
         for b, det in enumerate(self.head.decode(preds["task_outputs"])):
             boxes = undo_bev_aug(det["boxes"], batch["bev_aug"][b])
-            item = {"boxes": boxes[:, :7], "scores": det["scores"], "labels": det["labels"]}
-            if boxes.shape[1] > 7:
-                item["velocities"] = boxes[:, 7:9]
-            out.append(item)
+            out.append({"boxes": boxes, "scores": det["scores"], "labels": det["labels"]})
         return out

@@ -12,13 +12,13 @@ from torch import nn
 
 from udga.models.blocks import conv_bn_relu
 from udga.models.centerpoint_utils import (
-    HEAD_NAMES,
     YAW_FRAMES,
     decode_task,
     gaussian_focal_loss,
     sample_regression_l1,
     sample_targets,
 )
+from udga.models.config import HEAD_NAMES, check_head_names
 
 __all__ = ["CenterPointHead"]
 
@@ -46,12 +46,12 @@ class _SeparateHead(nn.Module):
 
 
 class CenterPointHead(nn.Module):
-    """BEV features [B, C, Y, X] -> per task ``{heatmap [B, K_t, Y, X], reg, height, dim, rot[, vel]}``.
+    """BEV features [B, C, Y, X] -> per task ``{heatmap [B, K_t, Y, X], reg, height, dim, rot}``.
 
     Args:
         in_channels: BEV feature channels.
         tasks: class groups (label indices) sharing one separate head.
-        heads: regression outputs name -> (channels, convs); names from reg, height, dim, rot, vel.
+        heads: regression outputs name -> (channels, convs): exactly reg, height, dim, rot.
         grid, bev_range, res: the BEV grid (X, Y), half extent and cell size, metres.
         The rest: see :class:`udga.models.config.HeadConfig`.
     """
@@ -67,10 +67,7 @@ class CenterPointHead(nn.Module):
         super().__init__()
         if yaw_frame not in YAW_FRAMES:
             raise ValueError(f"model.head.yaw_frame must be one of {list(YAW_FRAMES)}, got {yaw_frame!r}")
-        unknown = sorted(set(heads) - set(HEAD_NAMES))
-        missing = sorted({"reg", "height", "dim", "rot"} - set(heads))
-        if unknown or missing:
-            raise ValueError(f"model.head.heads: unknown {unknown}, missing {missing}; allowed {list(HEAD_NAMES)}")
+        check_head_names(heads)
         if len(nms_radius) != len(tasks):
             raise ValueError(f"model.head.nms_radius has {len(nms_radius)} entries for {len(tasks)} tasks")
         self.heads = [n for n in HEAD_NAMES if n in heads]  # regression code order
@@ -100,26 +97,23 @@ class CenterPointHead(nn.Module):
             return [head(x) for head in self.task_heads]
 
     # ------------------------------------------------------------------ targets and loss
-    def get_targets(self, gt_boxes: Sequence[torch.Tensor], gt_labels: Sequence[torch.Tensor],
-                    gt_velocities: Optional[Sequence[torch.Tensor]] = None) -> list[list[dict[str, torch.Tensor]]]:
+    def get_targets(self, gt_boxes: Sequence[torch.Tensor], gt_labels: Sequence[torch.Tensor]) -> list[list[dict[str, torch.Tensor]]]:
         """targets[b][t] from :func:`sample_targets` for every sample b and task t."""
         out = []
         for b, (boxes, labels) in enumerate(zip(gt_boxes, gt_labels)):
             if boxes.dim() != 2 or boxes.shape[-1] < 7 or labels.shape[0] != boxes.shape[0]:
                 raise ValueError(f"sample {b}: gt_boxes {tuple(boxes.shape)} must be [M, 7] with gt_labels [M], got labels {tuple(labels.shape)}")
-            vel = None if gt_velocities is None else gt_velocities[b]
-            out.append([sample_targets(boxes, labels, vel, t, **self.target_args) for t in self.tasks])
+            out.append([sample_targets(boxes, labels, t, **self.target_args) for t in self.tasks])
         return out
 
     def loss(self, outputs: list[dict[str, torch.Tensor]], gt_boxes: Sequence[torch.Tensor],
-             gt_labels: Sequence[torch.Tensor], gt_velocities: Optional[Sequence[torch.Tensor]] = None,
-             sample_mask: Optional[torch.Tensor] = None) -> dict[str, torch.Tensor]:
+             gt_labels: Sequence[torch.Tensor], sample_mask: Optional[torch.Tensor] = None) -> dict[str, torch.Tensor]:
         """``loss_heatmap`` (focal, / positives) and ``loss_bbox`` (L1, / objects), weighted, summed over tasks.
 
         Only samples with ``sample_mask`` True (default all) contribute; none -> zero losses with a graph.
         """
         with torch.autocast(device_type=outputs[0]["heatmap"].device.type, enabled=False):
-            targets = self.get_targets(gt_boxes, gt_labels, gt_velocities)
+            targets = self.get_targets(gt_boxes, gt_labels)
             B = len(targets)
             use = [True] * B if sample_mask is None else [bool(m) for m in sample_mask.tolist()]
             zero = sum(o["heatmap"].sum() for o in outputs) * 0.0
@@ -142,7 +136,7 @@ class CenterPointHead(nn.Module):
     # ------------------------------------------------------------------ decoding
     @torch.no_grad()
     def decode(self, outputs: list[dict[str, torch.Tensor]]) -> list[dict[str, torch.Tensor]]:
-        """Per sample ``{boxes [M, 7 (+2 vel)], scores [M], labels [M]}`` in the augmented ego frame."""
+        """Per sample ``{boxes [M, 7], scores [M], labels [M]}`` in the augmented ego frame."""
         B = outputs[0]["heatmap"].shape[0]
         results = []
         for b in range(B):

@@ -229,13 +229,13 @@ def test_frozen_batchnorm_survives_deepcopy_and_repeated_marking():
     assert torch.equal(twin.head["shared"][1].running_mean, rm)
 
 
-def test_full_ft_and_none_inject_nothing_and_train_everything():
-    for method in ("full_ft", "none"):
-        model = make_toy()
-        for p in model.parameters():
-            p.requires_grad_(False)
-        assert setup_adaptation(model, AdapterConfig(method=method)) == []
-        assert all(p.requires_grad for p in model.parameters())
+def test_full_ft_injects_nothing_and_trains_everything():
+    model = make_toy()
+    for p in model.parameters():
+        p.requires_grad_(False)
+    assert AdapterConfig().method == "full_ft"  # the default: pre-training never injects
+    assert setup_adaptation(model, AdapterConfig(method="full_ft")) == []
+    assert all(p.requires_grad for p in model.parameters())
 
 
 def test_parameter_table_sums_and_locations():
@@ -333,3 +333,26 @@ def test_cuda_identity_and_autocast():
         out = model(batch)
     sum(v.float().square().mean() for v in out.values()).backward()
     assert all(p.grad is not None and torch.isfinite(p.grad).all() for p in trainable_parameters(model))
+
+
+def test_retired_method_none_is_an_error_in_a_user_config_and_full_ft_in_history(tmp_path, caplog):
+    """``adapters.method: none`` trained like ``full_ft``; configs and checkpoints of older runs still load."""
+    import logging
+
+    from udga.config import ConfigError, config_from_dict, config_to_dict, load_config
+
+    user = tmp_path / "pre.yaml"
+    user.write_text("adapters:\n  method: none\n")
+    with pytest.raises(ConfigError, match=r"'adapters.method' \(from .*pre.yaml\): 'none' is retired: use 'full_ft'"):
+        load_config(user)
+    with pytest.raises(ConfigError, match=r"adapters.method.*must be one of \['adapter', 'ssf', 'full_ft'\]"):
+        load_config(user, ["adapters.method=nothing"])
+    with caplog.at_level(logging.INFO, logger="udga.config"):
+        assert load_config(user, history=True).adapters.method == "full_ft"
+    assert "adapters.method=none read as full_ft" in caplog.text
+    tree = config_to_dict(load_config(user, history=True))
+    tree["adapters"]["method"] = "none"  # what checkpoints of older versions store
+    assert config_from_dict(tree).adapters == AdapterConfig()
+    assert tree["adapters"]["method"] == "none"  # the caller's tree is not edited
+    with pytest.raises(ConfigError, match="retired"):
+        config_from_dict(tree, history=False)

@@ -24,7 +24,8 @@ def test_task_config_loads_and_its_sections_agree(path):
 @pytest.mark.parametrize("path", ADAPT, ids=lambda p: str(p.relative_to(ROOT)))
 def test_adaptation_config_points_at_its_dg_run(path):
     cfg = load_config(path)
-    assert cfg.data.train_domain == "target" and cfg.adapters.method != "none"
+    method = {"_udga": "adapter", "_adapter": "adapter", "_ssf": "ssf", "_fullft": "full_ft"}[path.stem[path.stem.rindex("_"):]]
+    assert cfg.data.train_domain == "target" and cfg.adapters.method == method
     assert (ROOT / cfg.train.init_config).is_file()
     assert Path(cfg.train.init_checkpoint) == default_work_dir(cfg.train.init_config) / "latest.pt"
     dg = load_config(ROOT / cfg.train.init_config)

@@ -118,7 +118,7 @@ def adapter_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | No
     """
     cfg = adapter_config_of(model)
     if cfg is None or next(wrapper_modules(model), None) is None:
-        raise ValueError("adapter_state_dict: the model holds no adapters (method none/full_ft: save the whole model)")
+        raise ValueError("adapter_state_dict: the model holds no adapters (method full_ft: save the whole model)")
     out = {
         "format": FORMAT,
         "config": config_to_dict(cfg),

@@ -2,12 +2,13 @@
 
 Methods (the paper's Tab. 1 rows, Sec. 3.4):
 
-- ``none``: no injection, everything trainable (source pre-training).
 - ``adapter``: LEDA bottleneck adapters in parallel with the targeted blocks; only they train.
   The paper's "Adapter" baseline is this method with ``loss.overlap_weight = loss.photometric_weight = 0``
   (a loss-weight difference only); "Ours" is this method with the depth losses on.
 - ``ssf``: SSF (Liu et al. 2022), a per-channel scale and shift after each targeted op.
-- ``full_ft``: no injection, everything trainable (the "Full FT" baseline).
+- ``full_ft``: no injection, everything trainable: the "Full FT" baseline, and the default (source
+  pre-training, which never injects). An older ``none`` did the same; it is retired
+  (``udga.config.RETIRED_VALUES``).
 
 Structure presets (appendix table "Comparison with various adapter structures"); the
 letters read as size versions (the paper: "Adapter-B, and Adapter-S denotes base, and small
@@ -91,7 +92,7 @@ class LocationPrefixes:
 class AdapterConfig:
     """Label-efficient domain adaptation: which parameter-efficient method, and where."""
 
-    method: Literal["none", "adapter", "ssf", "full_ft"] = "none"  # none: no injection (pre-training)
+    method: Literal["adapter", "ssf", "full_ft"] = "full_ft"  # full_ft: no injection, all trainable (pre-training, the Full FT baseline)
     preset: str = "udga"  # adapter structure preset (udga, adapter_h, adapter_b, adapter_s, adapter_t)
     reduction: int = 4  # channel reduction of the bottleneck: hidden = C_in // reduction (x preset multiplier)
     r: int = 2  # spatial rescale ratio of φ_down: the bottleneck runs at [H/r, W/r]

@@ -108,7 +108,7 @@ def adapter_counts(model: nn.Module) -> dict[str, int | float]:
 def setup_adaptation(model: nn.Module, cfg: AdapterConfig) -> list[str]:
     """Apply ``cfg.method`` to ``model``: inject and freeze (adapter, ssf) or train everything.
 
-    Returns the wrapped module names (``[]`` for none / full_ft) and logs the counts.
+    Returns the wrapped module names (``[]`` for full_ft) and logs the counts.
     """
     names = inject_adapters(model, cfg)
     if cfg.method in ("adapter", "ssf"):

@@ -176,11 +176,11 @@ def _build_wrapper(name: str, block: nn.Module, cfg: AdapterConfig) -> nn.Module
 def inject_adapters(model: nn.Module, cfg: AdapterConfig) -> list[str]:
     """Wrap the targeted modules of ``model`` in place; returns the wrapped module names.
 
-    ``method`` none / full_ft injects nothing (returns ``[]``). Injecting into a model that
+    ``method`` full_ft injects nothing (returns ``[]``). Injecting into a model that
     already holds adapters is an error. The config is kept on the model (``CONFIG_ATTR``)
     for :func:`udga.adapters.adapter_state_dict`.
     """
-    if cfg.method in ("none", "full_ft"):
+    if cfg.method == "full_ft":
         log.info("adapters: method %s, nothing injected", cfg.method)
         return []
     if not cfg.targets:

@@ -22,8 +22,15 @@ from udga.config.loader import (
     retire_keys,
     to_tree,
 )
+from udga.config.loader import _fail as _key_error
 
 logger = logging.getLogger(__name__)  # stdlib: config sits below udga.utils
+
+# values that existed once, with the value that now does the same: an error in a user's config, replaced
+# (and logged) in an older run's resolved config
+RETIRED_VALUES = {
+    "adapters.method": {"none": "full_ft"},  # both injected nothing and trained everything
+}
 
 __all__ = [
     "ConfigError",
@@ -42,7 +49,8 @@ def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None,
         path: the YAML file.
         overrides: ``["optim.lr=1e-4", "data.source.root=/data/nuscenes"]``.
         history: the file is an older run's resolved ``config.yaml``: keys retired since
-            (``schema.RETIRED_KEYS``) are dropped with a log line instead of being an error.
+            (``schema.RETIRED_KEYS``) are dropped and retired values (:data:`RETIRED_VALUES`) replaced,
+            with a log line, instead of being an error.
     Returns:
         :class:`udga.config.schema.Config`.
     Raises:
@@ -55,18 +63,37 @@ def load_config(path: str | os.PathLike, overrides: Sequence[str] | None = None,
     tree = read_yaml_tree(path, sources)
     apply_overrides(tree, list(overrides or []), sources)
     _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), str(path))
+    _retire_values(tree, sources, history, str(path))
     return from_tree(Config, tree, sources)
 
 
 def config_from_dict(tree: dict[str, Any], origin: str = "<dict>", history: bool = True):
     """Rebuild a :class:`Config` from :func:`config_to_dict` output (e.g. from a checkpoint); a stored
-    config is history by default: keys retired since it was written are dropped (and logged)."""
+    config is history by default: keys retired since it was written are dropped and retired values
+    replaced (and logged)."""
     from udga.config.schema import RETIRED_KEYS, Config
 
     tree = {k: (dict(v) if isinstance(v, dict) else v) for k, v in tree.items()}  # retire_keys edits sections
     sources = {key: origin for key in tree}
     _log_dropped(retire_keys(tree, RETIRED_KEYS, sources, history), origin)
+    _retire_values(tree, sources, history, origin)
     return from_tree(Config, tree, sources)
+
+
+def _retire_values(tree: dict[str, Any], sources: dict[str, str], history: bool, origin: str) -> None:
+    """With ``history``, replace the :data:`RETIRED_VALUES` of ``tree`` by what does the same now (``tree``
+    gets a new section; the old one is not edited); else raise a ConfigError naming the key, its file and
+    the replacement."""
+    for dotted, retired in RETIRED_VALUES.items():
+        section, key = dotted.split(".")
+        node = tree.get(section)
+        value = node.get(key) if isinstance(node, dict) else None
+        if not isinstance(value, str) or value not in retired:
+            continue
+        if not history:
+            raise _key_error(dotted, sources, f"{value!r} is retired: use {retired[value]!r}, which does the same")
+        tree[section] = {**node, key: retired[value]}
+        logger.info("%s: retired value %s=%s read as %s (recorded by an older version)", origin, dotted, value, retired[value])
 
 
 def _log_dropped(keys: Sequence[str], origin: str) -> None:

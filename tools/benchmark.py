@@ -17,7 +17,6 @@ evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -47,6 +46,7 @@ def main(argv=None) -> int:
     from udga.engine.benchmark import benchmark_markdown, machine_description
     from udga.engine.benchmark_rows import PRESETS, BenchOptions, collect_rows, selected_groups
     from udga.engine.distributed import resolve_device
+    from udga.utils.files import write_json
 
     resolve_device(args.device)  # --device cuda without CUDA is a clear error
     unknown = set(args.presets.split(",")) - set(PRESETS)
@@ -58,10 +58,9 @@ def main(argv=None) -> int:
     machine = machine_description(args.device)
     title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "")
 
-    def write_json(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows
-        Path(args.json).write_text(json.dumps({"title": title, "machine": machine, "rows": [list(r) for r in rows]},
-                                              indent=1, default=str) + "\n", encoding="utf-8")
-    rows = collect_rows(opts, write_json if args.json else None)
+    def save_rows(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows
+        write_json({"title": title, "machine": machine, "rows": [list(r) for r in rows]}, args.json)
+    rows = collect_rows(opts, save_rows if args.json else None)
     table = benchmark_markdown(rows, machine, title)
     sys.stdout.write(table)
     if not args.no_append:

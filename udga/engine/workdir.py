@@ -16,7 +16,7 @@ from typing import Any
 
 from udga.config import dump_yaml
 from udga.utils import get_logger
-from udga.utils.files import sha256_file
+from udga.utils.files import sha256_file, write_json
 
 logger = get_logger(__name__)
 
@@ -137,8 +137,4 @@ def record_environment(work_dir: str | os.PathLike, argv: list[str], world_size:
         "argv": list(argv), "world_size": world_size, "splits": splits, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **(extra or {}),
     }
-    path = work_dir / "env.json"
-    tmp = path.with_name(".env.json.tmp")
-    tmp.write_text(json.dumps(env, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_json(env, work_dir / "env.json")

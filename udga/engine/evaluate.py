@@ -15,8 +15,9 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import Dataset
 
+from udga.data.build import build_dataloader
 from udga.engine.distributed import DistContext, all_gather_objects
 from udga.engine.trainer import move_to_device
 from udga.engine.workdir import resolve_work_dir
@@ -24,6 +25,7 @@ from udga.evaluation import FrameBoxes, export_results
 from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
 from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
+from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 
@@ -36,15 +38,14 @@ def _to_numpy(x: Any) -> np.ndarray:
 
 def predictions_to_frames(dets: Sequence[Mapping[str, Any]], batch: Mapping[str, Any],
                           classes: Sequence[str]) -> dict[str, FrameBoxes]:
-    """``model.predict`` output, per sample ``{"boxes" [M, 7], "scores" [M], "labels" [M]
-    (, "velocities" [M, 2])}`` in the key-frame ego frame -> ``{frame_id: FrameBoxes}``."""
+    """``model.predict`` output, per sample ``{"boxes" [M, 7], "scores" [M], "labels" [M]}`` in the
+    key-frame ego frame -> ``{frame_id: FrameBoxes}`` (velocities unknown: NaN)."""
     out = {}
     for b, det in enumerate(dets):
         boxes = _to_numpy(det["boxes"]).astype(np.float64).reshape(-1, 7)
         labels = _to_numpy(det["labels"]).astype(np.int64).reshape(-1)
-        vel = _to_numpy(det["velocities"]).astype(np.float64).reshape(-1, 2) if "velocities" in det else None
         out[batch["meta"][b]["frame_id"]] = FrameBoxes(boxes, [classes[int(k)] for k in labels],
-                                                       _to_numpy(det["scores"]).reshape(-1), velocities=vel)
+                                                       _to_numpy(det["scores"]).reshape(-1))
     return out
 
 
@@ -79,26 +80,24 @@ def _depth_sums(preds: Mapping[str, Any], batch: Mapping[str, Any], depth_range:
 @torch.no_grad()
 def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Callable], ctx: DistContext,
                     classes: Sequence[str], batch_size: int = 1, num_workers: int = 0, max_frames: Optional[int] = None,
-                    amp_dtype: Optional[torch.dtype] = None, depth_range: Optional[tuple[float, float]] = None) -> Predictions:
-    """Run the model over ``dataset`` (each rank its shard) and gather every rank's frames.
+                    depth_range: Optional[tuple[float, float]] = None) -> Predictions:
+    """Run the model over ``dataset`` (each rank its shard, in fp32) and gather every rank's frames.
 
     With ``depth_range`` (dmin, dmax of the depth bins) and a model whose predictions hold
     ``depth`` and ``depth_probs``, the per-frame depth sums against the batch's LiDAR depth are kept too.
     """
     length = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     subset = torch.utils.data.Subset(dataset, range(length))
-    loader = DataLoader(subset, batch_size=batch_size, sampler=_Shard(length, ctx.rank, ctx.world_size),
-                        collate_fn=collate_fn, num_workers=num_workers)
+    loader = build_dataloader(subset, batch_size, num_workers, sampler=_Shard(length, ctx.rank, ctx.world_size),
+                              collate_fn=collate_fn)
     was_training = model.training
     model.eval()
     boxes: dict[str, FrameBoxes] = {}
     depth: dict[str, DepthSums] = {}
     for batch in loader:
         batch = move_to_device(batch, ctx.device)
-        ctx_amp = torch.autocast("cuda", dtype=amp_dtype) if amp_dtype is not None else torch.autocast("cpu", enabled=False)
-        with ctx_amp:
-            preds = model(batch)
-            dets = model.predict(batch, preds)
+        preds = model(batch)
+        dets = model.predict(batch, preds)
         boxes.update(predictions_to_frames(dets, batch, classes))
         if depth_range is not None and "depth_probs" in preds and "lidar_depth" in batch:
             depth.update(_depth_sums(preds, batch, depth_range))
@@ -187,7 +186,7 @@ def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[
     the latest ``metrics_<domain>.json`` in the work dir (usable as ``--dt`` / ``--oracle``).
     """
     from udga.data import collate
-    from udga.evaluation import build_protocol, write_json
+    from udga.evaluation import build_protocol
 
     protocol = build_protocol(cfg.eval)
     opts = _eval_options(cfg)
@@ -273,7 +272,7 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.distributed import cleanup_distributed, init_distributed
     from udga.engine.run import build_model, check_consistency
-    from udga.evaluation import build_protocol, write_json
+    from udga.evaluation import build_protocol
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)

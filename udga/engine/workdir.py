@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import importlib.metadata
 import json
 import os
@@ -17,6 +16,7 @@ from typing import Any
 
 from udga.config import dump_yaml
 from udga.utils import get_logger
+from udga.utils.files import sha256_file, write_json
 
 logger = get_logger(__name__)
 
@@ -114,15 +114,6 @@ def _versions() -> dict[str, str]:
     return versions
 
 
-def sha256_file(path: str | os.PathLike) -> str:
-    """Hex SHA-256 of a file's bytes."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as handle:
-        for chunk in iter(lambda: handle.read(1 << 20), b""):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
 def record_environment(work_dir: str | os.PathLike, argv: list[str], world_size: int = 1,
                        split_files: dict[str, str] | None = None, extra: dict[str, Any] | None = None) -> Path:
     """Write ``env.json``: git commit (and whether the tree was dirty), package versions, platform,
@@ -146,8 +137,4 @@ def record_environment(work_dir: str | os.PathLike, argv: list[str], world_size:
         "argv": list(argv), "world_size": world_size, "splits": splits, "time": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         **(extra or {}),
     }
-    path = work_dir / "env.json"
-    tmp = path.with_name(".env.json.tmp")
-    tmp.write_text(json.dumps(env, indent=2) + "\n", encoding="utf-8")
-    os.replace(tmp, path)
-    return path
+    return write_json(env, work_dir / "env.json")

@@ -106,7 +106,7 @@ else
   say "4/5 adapting DG with 5 % of the target labels: python tools/adapt.py --config ${CFG}_udga.yaml --split 5pct"
   mkdir -p "$UDGA"
   timed "$UDGA" "$PY" tools/adapt.py --config "${CFG}_udga.yaml" --split 5pct --base "$BASE" \
-    "train.work_dir=$WORK/udga" "${ROOTS[@]}" "${EXTRA[@]}" --auto-resume
+    "train.work_dir=$UDGA" "${ROOTS[@]}" "${EXTRA[@]}" --auto-resume
 fi
 
 NOAD=$UDGA/eval_val_no_adapters

@@ -68,10 +68,10 @@ adapt_row() {
   shift 5  # the rest: overrides of this row
   read -r src tgt <<< "$(rigs_of "$task")"
   local roots=("data.source.root=$DATA/$src" "data.target.root=$DATA/$tgt") cfg="configs/synthetic/${task}_$m.yaml"
-  local base="$W/${ROW_BASE:-dg}/latest.pt" name="$m${ROW_TAG:-}" dir="$W/$m${ROW_TAG:-}_$split"
+  local base="$W/${ROW_BASE:-dg}/latest.pt" dir="$W/$m${ROW_TAG:-}_$split"
   if finished "$dir"; then say "reusing $dir"; else
     say "$task: $row (python tools/adapt.py --config $cfg --split $split --base $base)"
-    timed "$dir" "$PY" tools/adapt.py --config "$cfg" --split "$split" --base "$base" "train.work_dir=$W/$name" \
+    timed "$dir" "$PY" tools/adapt.py --config "$cfg" --split "$split" --base "$base" "train.work_dir=$dir" \
       "${roots[@]}" "${EXTRA[@]}" "$@" --auto-resume
   fi
   local noad=()

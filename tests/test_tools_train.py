@@ -216,7 +216,7 @@ def adapt_run(world, base_run) -> Path:
     """A 2-step LEDA adaptation of ``base_run`` on the 5pct target split (its work dir)."""
     before = hashlib.sha256((base_run / "latest.pt").read_bytes()).hexdigest()
     run_tool("adapt.py", "--config", str(world / "udga.yaml"), "--split", "5pct", "--base", str(base_run / "latest.pt"),
-             *SMALL, f"train.work_dir={world / 'ad'}", "train.max_iters=2", "train.eval_domains=[]")
+             *SMALL, f"train.work_dir={world / 'ad_5pct'}", "train.max_iters=2", "train.eval_domains=[]")
     assert hashlib.sha256((base_run / "latest.pt").read_bytes()).hexdigest() == before
     return world / "ad_5pct"
 
@@ -315,7 +315,7 @@ def test_adapt_resume_on_a_changed_base_needs_ignore_base_mismatch(world, adapt_
     ckpt["model"][name] = ckpt["model"][name] + 0.5
     torch.save(ckpt, tmp_path / "other_base.pt")
     args = ["--config", str(world / "udga.yaml"), "--split", "5pct", "--base", str(tmp_path / "other_base.pt"), *SMALL,
-            f"train.work_dir={tmp_path / 'ad'}", "train.max_iters=2", "train.eval_domains=[]", "--resume"]
+            f"train.work_dir={tmp_path / 'ad_5pct'}", "train.max_iters=2", "train.eval_domains=[]", "--resume"]
     refused = run_tool("adapt.py", *args, check=False)
     assert refused.returncode == 2 and "different base model" in refused.stderr and "--ignore-base-mismatch" in refused.stderr
     forced = run_tool("adapt.py", *args, "--ignore-base-mismatch")
@@ -324,7 +324,7 @@ def test_adapt_resume_on_a_changed_base_needs_ignore_base_mismatch(world, adapt_
 
 def test_adapt_lr_scaling_is_applied_once_and_the_resolved_config_stays_unscaled(world, base_run, tmp_path):
     run_tool("adapt.py", "--config", str(world / "udga.yaml"), "--split", "5pct", "--base", str(base_run / "latest.pt"),
-             *SMALL, f"train.work_dir={tmp_path / 'ad'}", "train.max_iters=2", "train.eval_domains=[]",
+             *SMALL, f"train.work_dir={tmp_path / 'ad_5pct'}", "train.max_iters=2", "train.eval_domains=[]",
              "optim.lr=1e-3", "optim.warmup_iters=0", "optim.schedule=constant", "adapters.lr_scaling=inverse_sqrt")
     work = tmp_path / "ad_5pct"
     env = json.loads((work / "env.json").read_text())
@@ -495,7 +495,7 @@ def test_recalibration_tool_and_adaptation_option(world, base_run, tmp_path):
                        "--out", str(tmp_path / "x.pt"), *SMALL, check=False)
     assert missing.returncode == 2 and "nope.pt" in missing.stderr
     run_tool("adapt.py", "--config", str(world / "udga.yaml"), "--split", "5pct", "--base", str(base), *SMALL,
-             f"train.work_dir={tmp_path / 'ar'}", "train.max_iters=1", "train.eval_domains=[]", "adapters.recalibrate_frames=2")
+             f"train.work_dir={tmp_path / 'ar_5pct'}", "train.max_iters=1", "train.eval_domains=[]", "adapters.recalibrate_frames=2")
     adapter = torch.load(tmp_path / "ar_5pct" / "adapter.pt", weights_only=True)
     assert set(adapter["bn_statistics"]) == set(stats["statistics"])
 

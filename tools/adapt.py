@@ -6,7 +6,8 @@
 --split: 1pct, 5pct, 10pct, 25pct, 50pct, 100pct, or a token-list file (.json/.txt): the few-label
 split is this argument, not a config key (data.few_label.by / .seed say how a fraction is drawn).
 --base defaults to the config's train.init_checkpoint (the DG run's latest.pt); the base file
-is never written. Writes <work dir>_<split>/: adapter.pt (adapters only, with the base's
+is never written. Writes to train.work_dir when given (exactly that folder), else to
+work_dirs/<config stem>_<split>/: adapter.pt (adapters only, with the base's
 SHA-256), latest.pt, log.jsonl, tb/, metrics*.json, config.yaml, env.json, splits/.
 """
 

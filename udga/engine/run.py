@@ -18,6 +18,7 @@ from torch import nn
 from torch.utils.data import Dataset, Subset
 
 from udga.config import config_to_dict, load_config
+from udga.config.overrides import quote
 from udga.config.schema import RETIRED_KEYS
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state, unwrap_model
 from udga.engine.distributed import DistContext, barrier, cleanup_distributed, init_distributed
@@ -25,7 +26,7 @@ from udga.engine.evaluate import build_eval_sets, make_evaluate_fn
 from udga.engine.losses import make_detector_loss_fn
 from udga.engine.trainer import Trainer
 from udga.engine.workdir import (
-    prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
+    default_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )
 from udga.utils import get_logger, seed_everything
 from udga.utils.tensors import parameter_counts
@@ -316,14 +317,23 @@ def _split_files(work_dir: Path, split: Optional[str] = None) -> dict[str, str]:
 def _adapt_overrides(config: str, split: str, base: Optional[str], overrides: Sequence[str]) -> tuple[list[str], Path]:
     """The overrides that make ``config`` an adaptation run on ``split``, and the checked base file."""
     split_file(split)  # a missing split file is an error before anything is loaded
-    base_keys = [f"train.init_checkpoint={base}"] if base else []
+    base_keys = [f"train.init_checkpoint={quote(str(base))}"] if base else []
     pre = load_config(config, [*base_keys, *overrides])
     if not pre.train.init_checkpoint:
         raise CheckpointError("adaptation needs a base checkpoint: pass --base or set train.init_checkpoint")
     base_path = check_base(pre.train.init_checkpoint, pre.train.init_config)  # before any work dir is made
-    work = resolve_work_dir(pre, config)
-    work = work.with_name(f"{work.name}_{Path(split).stem}")
-    return ["data.train_domain=target", *base_keys, *overrides, f"train.work_dir={work}"], base_path
+    work = adapt_work_dir(pre, config, split)
+    return ["data.train_domain=target", *base_keys, *overrides, f"train.work_dir={quote(str(work))}"], base_path
+
+
+def adapt_work_dir(cfg: Any, config: str, split: str) -> Path:
+    """The adaptation run's folder: ``train.work_dir`` exactly as given, else the config's default
+    folder with the split's name appended (``work_dirs/lyft2nusc_udga_5pct``), so that the splits of
+    one config do not share a folder."""
+    if cfg.train.work_dir:
+        return Path(cfg.train.work_dir)
+    default = default_work_dir(config)
+    return default.with_name(f"{default.name}_{Path(split).stem}")
 
 
 def _adapter_hooks(base_path: Path, base_sha: str, ignore_base_mismatch: bool = False) -> dict[str, Callable]:

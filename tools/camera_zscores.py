@@ -18,25 +18,24 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", required=True, help="the run's YAML config (its data section names the rigs)")
+    add_config_arguments(parser, what="run's YAML config (its data section names the rigs)")
     parser.add_argument("--checkpoint", required=True, help="a whole-model checkpoint (latest.pt or a released .pt)")
-    parser.add_argument("overrides", nargs="*", help="dotted overrides, e.g. data.target.root=data/synthetic/nusc")
     parser.add_argument("--frames", type=int, default=4, help="val frames per domain")
     parser.add_argument("--out", default=None, help="also write the result as JSON")
     args = parser.parse_intermixed_args(argv)
-    overrides = split_overrides(parser, args.overrides)
+    config, overrides = config_and_overrides(parser, args)
     setup_logging()
     from udga.config import load_config
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.diagnose import camera_zscores
 
-    cfg = load_config(args.config, overrides)
+    cfg = load_config(config, overrides)
     ckpt = load_checkpoint(args.checkpoint)
     result = camera_zscores(cfg, ckpt.get("model", ckpt), frames=args.frames)
     for domain, r in result.items():

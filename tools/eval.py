@@ -8,7 +8,7 @@ Results mode (no model): score a nuScenes results JSON against a dataset's annot
 
 Model mode: predict with a checkpoint on each configured domain's split, then score.
 
-    python tools/eval.py --config C.yaml --checkpoint P.pt [key=value ...] [--split val]
+    python tools/eval.py C.yaml --checkpoint P.pt [key=value ...] [--split val]         (or --config C.yaml)
         [--domains target] [--out-dir D] [--dt M.json --oracle M.json] [--base B.pt] [--no-adapters]
         [--ignore-base-mismatch]
 
@@ -31,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from udga.config.loader import apply_overrides, from_tree  # noqa: E402
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.evaluation.config import EvalConfig  # noqa: E402
 from udga.evaluation.metrics import build_protocol, format_table  # noqa: E402
 from udga.evaluation.results_io import read_json  # noqa: E402
@@ -61,7 +61,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--allow-missing", action="store_true", help="score frames missing from the results as empty")
     p.add_argument("--allow-protocol-mismatch", action="store_true",
                    help="compute Closed Gap even when --dt/--oracle were scored under another protocol (a warning)")
-    p.add_argument("--config", help="model mode: the run's YAML config")
     p.add_argument("--checkpoint", help="model mode: full checkpoint, or adapter-only checkpoint (see --base)")
     p.add_argument("--base", help="model mode: base checkpoint of an adapter-only checkpoint")
     p.add_argument("--no-adapters", action="store_true", help="model mode: evaluate the base model without its adapters")
@@ -70,7 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domains", nargs="+", choices=["source", "target"], help="model mode: domains to score (default: all configured)")
     p.add_argument("--out-dir", help="model mode: folder for results/metrics (default: <the config's work dir>/eval_<split>, "
                                      "never beside the checkpoint)")
-    p.add_argument("overrides", nargs="*", help="model mode: dotted config overrides, e.g. data.batch_size=4")
+    add_config_arguments(p, what="model mode: the run's YAML config")
     return p
 
 
@@ -88,13 +87,13 @@ def protocol_overrides(args: argparse.Namespace) -> list[str]:
     return out
 
 
-def model_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+def model_mode(args: argparse.Namespace, parser: argparse.ArgumentParser, config: str, overrides: list[str]) -> int:
     from udga.engine.evaluate import evaluate_checkpoint
 
     if args.results or args.data_root or args.out or args.allow_missing:
         parser.error("--results/--data-root/--out/--allow-missing belong to results mode, not --config/--checkpoint")
-    overrides = [*split_overrides(parser, args.overrides), *protocol_overrides(args)]
-    results = evaluate_checkpoint(args.config, args.checkpoint, overrides, split=args.split, domains=args.domains,
+    overrides = [*overrides, *protocol_overrides(args)]
+    results = evaluate_checkpoint(config, args.checkpoint, overrides, split=args.split, domains=args.domains,
                                   out_dir=args.out_dir, dt=args.dt, oracle=args.oracle,
                                   no_adapters=args.no_adapters, base=args.base,
                                   ignore_base_mismatch=args.ignore_base_mismatch,
@@ -104,12 +103,12 @@ def model_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int
     return 0
 
 
-def results_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+def results_mode(args: argparse.Namespace, parser: argparse.ArgumentParser, overrides: list[str]) -> int:
     log = get_logger("tools.eval")
     if not args.results or not args.data_root:
         parser.error("results mode needs --results and --data-root (or --config and --checkpoint for model mode)")
-    if args.overrides:
-        parser.error(f"config overrides {args.overrides} need model mode (--config/--checkpoint)")
+    if overrides:
+        parser.error(f"config overrides {overrides} need model mode (CONFIG --checkpoint P)")
     if not Path(args.results).is_file():
         raise FileNotFoundError(f"results file not found: {args.results}")
     tree = apply_overrides({}, [o.removeprefix("eval.") for o in protocol_overrides(args)])
@@ -130,15 +129,16 @@ def results_mode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
 def main(argv=None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_intermixed_args(argv)
     setup_logging()
     if (args.dt is None) != (args.oracle is None):
         parser.error("Closed Gap needs both --dt and --oracle")
-    if args.config or args.checkpoint:
-        if not (args.config and args.checkpoint):
-            parser.error("model mode needs both --config and --checkpoint")
-        return model_mode(args, parser)
-    return results_mode(args, parser)
+    config, overrides = config_and_overrides(parser, args, required=False)
+    if config or args.checkpoint:
+        if not (config and args.checkpoint):
+            parser.error("model mode needs both a config (CONFIG or --config) and --checkpoint")
+        return model_mode(args, parser, config, overrides)
+    return results_mode(args, parser, overrides)
 
 
 if __name__ == "__main__":

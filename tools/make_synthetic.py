@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a check
 
 from udga.data.synthetic import available_rigs, generate, get_preset  # noqa: E402
 from udga.data.synthetic.presets import PRESETS, Preset  # noqa: E402
+from udga.engine.cli import run_cli  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
 NO_PRESET = Preset(scenes=0, frames=0, width=400, height=225, rigs=("nusc",))  # defaults without --preset
@@ -46,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
     preset = get_preset(args.preset) if args.preset else NO_PRESET
     pick = lambda value, default: default if value is None else value  # noqa: E731
     if args.preset is None and (args.scenes is None or args.frames is None):
-        raise SystemExit("give --scenes and --frames, or a --preset")
+        raise ValueError("give --scenes and --frames, or a --preset")
     rigs = args.rigs.split(",") if args.rigs else list(preset.rigs)
     start = time.time()
     summary = generate(
@@ -61,7 +62,4 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    try:
-        sys.exit(main())
-    except (ValueError, FileNotFoundError) as err:  # unknown rig/preset, bad sizes: the message lists the choices
-        sys.exit(f"make_synthetic: {err}")
+    sys.exit(run_cli(main))  # unknown rig / preset, bad sizes: one line listing the choices, exit code 2

@@ -26,7 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import torch  # noqa: E402
 
 from udga.config.overrides import quote  # noqa: E402
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 PHASES = ("udga.data", "udga.forward_loss", "udga.det_loss", "udga.dg_losses", "udga.backward", "udga.optimizer",
@@ -107,8 +107,7 @@ def format_report(r: dict) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("config", help="YAML config file")
-    p.add_argument("overrides", nargs="*", help="dotted overrides, e.g. data.num_workers=0")
+    add_config_arguments(p)
     p.add_argument("--steps", type=int, default=20, help="profiled optimizer steps")
     p.add_argument("--warmup", type=int, default=5, help="unprofiled steps first")
     p.add_argument("--top", type=int, default=25, help="operators listed")
@@ -116,8 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_intermixed_args(argv)
     if args.steps < 1 or args.warmup < 0:
         p.error("--steps must be >= 1 and --warmup >= 0")
+    config, overrides = config_and_overrides(p, args)
     setup_logging()
-    report = profile(args.config, split_overrides(p, args.overrides), args.steps, args.warmup, args.top)
+    report = profile(config, overrides, args.steps, args.warmup, args.top)
     print(format_report(report))
     if args.out:
         Path(args.out).write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")

@@ -19,24 +19,23 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", required=True, help="the base run's YAML config (its data.target names the frames)")
+    add_config_arguments(parser, what="base run's YAML config (its data.target names the frames)")
     parser.add_argument("--base", required=True, help="the whole-model checkpoint to recalibrate (latest.pt or a released .pt)")
     parser.add_argument("--frames", type=int, default=36, help="unlabelled target train frames, spread over the split")
     parser.add_argument("--out", required=True, help="the statistics file to write")
     parser.add_argument("--device", default=None, help="cpu, cuda or cuda:N (default: train.device)")
-    parser.add_argument("overrides", nargs="*", help="dotted overrides, e.g. data.target.root=data/synthetic/nusc")
     args = parser.parse_intermixed_args(argv)
-    overrides = split_overrides(parser, args.overrides)
+    config, overrides = config_and_overrides(parser, args)
     setup_logging()
     from udga.engine.recalibrate import recalibrate_checkpoint
 
-    out = recalibrate_checkpoint(args.config, args.base, args.frames, args.out, overrides, args.device)
+    out = recalibrate_checkpoint(config, args.base, args.frames, args.out, overrides, args.device)
     print(f"recalibrated statistics: {out}")
     return 0
 

@@ -21,14 +21,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("config", help="YAML config file")
-    parser.add_argument("overrides", nargs="*", help="dotted overrides, e.g. optim.lr=1e-4 train.max_iters=100")
+    add_config_arguments(parser)
     parser.add_argument("--resume", action="store_true", help="continue from <work_dir>/latest.pt")
     parser.add_argument("--auto-resume", action="store_true", help="resume when latest.pt exists, else start (scripts, pre-emption)")
     parser.add_argument("--device", default=None, help="shortcut for train.device (cpu, cuda, cuda:N, auto)")
@@ -37,7 +36,7 @@ def main(argv=None) -> int:
     parser.add_argument("--dry-run", action="store_true",
                         help="resolve and check the config and the dataset roots, write config.yaml; train nothing")
     args = parser.parse_intermixed_args(argv)
-    overrides = split_overrides(parser, args.overrides)
+    config, overrides = config_and_overrides(parser, args)
     if args.device:
         overrides.append(f"train.device={args.device}")
     setup_logging()
@@ -45,13 +44,13 @@ def main(argv=None) -> int:
     if args.multirun:
         from udga.engine.sweep import run_sweep
 
-        table = run_sweep(args.config, overrides, resume=resume, dry_run=args.dry_run)
+        table = run_sweep(config, overrides, resume=resume, dry_run=args.dry_run)
         if table:
             print(table)
         return 0
     from udga.engine.run import train
 
-    train(args.config, overrides, resume=resume, dry_run=args.dry_run)
+    train(config, overrides, resume=resume, dry_run=args.dry_run)
     return 0
 
 

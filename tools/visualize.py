@@ -16,13 +16,13 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine.cli import run_cli, split_overrides  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", required=True, help="YAML config (data and model sections are used)")
+    add_config_arguments(parser, what="YAML config (data and model sections are used)")
     parser.add_argument("--checkpoint", default=None, help="model, adaptation or adapter checkpoint (optional)")
     parser.add_argument("--base", default=None, help="base checkpoint of an adapter checkpoint")
     parser.add_argument("--no-adapters", action="store_true", help="draw the base model without its adapters")
@@ -34,13 +34,12 @@ def main(argv=None) -> int:
     parser.add_argument("--no-glb", action="store_true", help="skip the .glb scene")
     parser.add_argument("--ignore-base-mismatch", action="store_true",
                         help="load adapters trained on a different base checkpoint anyway (a warning instead of the error)")
-    parser.add_argument("overrides", nargs="*", help="dotted overrides, e.g. train.device=cpu")
     args = parser.parse_intermixed_args(argv)
-    overrides = split_overrides(parser, args.overrides)
+    config, overrides = config_and_overrides(parser, args)
     setup_logging()
     from udga.engine.visualize import visualize_frame
 
-    files = visualize_frame(args.config, args.checkpoint, overrides, args.domain, args.split, args.index, args.frame,
+    files = visualize_frame(config, args.checkpoint, overrides, args.domain, args.split, args.index, args.frame,
                             args.out, args.base, args.no_adapters, glb=not args.no_glb,
                             ignore_base_mismatch=args.ignore_base_mismatch)
     for path in files:

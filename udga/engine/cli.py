@@ -1,12 +1,22 @@
-"""Shared command-line parsing for the tools: a config path plus dotted overrides."""
+"""Shared command-line parsing for the tools: one convention for every tool that reads a config,
+
+    python tools/<tool>.py [CONFIG] [key=value ...] [--options]      (or --config CONFIG)
+
+the config first or anywhere among the overrides, which are hydra-grammar ``key=value`` items
+(:mod:`udga.config.overrides`); errors are one line and exit code 2 (:func:`run_cli`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 from typing import Callable, Optional, Sequence
 
 from udga.config import OVERRIDE_USAGE, ConfigError
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+CONFIG_SUFFIXES = (".yaml", ".yml")
 
 
 def split_overrides(parser: argparse.ArgumentParser, items: Sequence[str]) -> list[str]:
@@ -15,6 +25,60 @@ def split_overrides(parser: argparse.ArgumentParser, items: Sequence[str]) -> li
         if "=" not in item or item.startswith("="):
             parser.error(f"bad override {item!r}: {OVERRIDE_USAGE}")
     return list(items)
+
+
+def add_config_arguments(parser: argparse.ArgumentParser, default: Optional[str] = None, what: str = "YAML config") -> None:
+    """Add the convention's arguments: the positional ``[CONFIG] key=value ...`` list and ``--config``."""
+    shown = f" (default {default})" if default else ""
+    parser.add_argument("--config", dest="config_option", default=None, metavar="CONFIG",
+                        help=f"the {what}{shown}; also accepted as the first positional argument")
+    parser.add_argument("positional", nargs="*", metavar="[CONFIG] key=value",
+                        help=f"the {what}, then dotted overrides in hydra's grammar, e.g. optim.lr=1e-4 data.input_size=[128,352]")
+    parser.set_defaults(config_default=default)
+
+
+def resolve_config(path: str) -> Path:
+    """``path`` as given when it exists; a relative one not found in the current directory is
+    looked up under the repository root (so the shipped configs work from any directory).
+
+    Raises:
+        FileNotFoundError: naming every place looked in.
+    """
+    given = Path(path)
+    if given.is_file():
+        return given
+    tried = [given.resolve()]
+    if not given.is_absolute():
+        in_repo = REPO_ROOT / given
+        if in_repo.is_file():
+            return in_repo
+        tried.append(in_repo)
+    raise FileNotFoundError(f"config not found: {path} (looked for {' and '.join(str(t) for t in tried)})")
+
+
+def config_and_overrides(parser: argparse.ArgumentParser, args: argparse.Namespace,
+                         required: bool = True) -> tuple[Optional[str], list[str]]:
+    """The config file (``--config``, else the positional item that names a ``.yaml`` / ``.yml`` file or an
+    existing file, else the tool's default) and the overrides of :func:`add_config_arguments`.
+
+    Exits through ``parser.error`` (code 2) on two configs, a missing required config, a config that is
+    not found, or an item that is neither a config nor ``key=value``.
+    """
+    files = [a for a in args.positional if "=" not in a and (a.endswith(CONFIG_SUFFIXES) or Path(a).is_file())]
+    overrides = split_overrides(parser, [a for a in args.positional if a not in files])
+    given = [*([args.config_option] if args.config_option else []), *files]
+    if len(given) > 1:
+        parser.error(f"more than one config: {', '.join(given)}")
+    config = given[0] if given else args.config_default
+    if config is None:
+        if required:
+            parser.error("a config is needed: CONFIG [key=value ...] (or --config CONFIG)")
+        return None, overrides
+    try:
+        return str(resolve_config(config)), overrides
+    except FileNotFoundError as err:
+        parser.error(str(err))
+    return None, overrides  # not reached: parser.error exits
 
 
 def fail(message: str, code: int = 2) -> None:

@@ -188,7 +188,7 @@ def test_shipped_configs_load_with_one_level_of_inheritance():
     assert len(SHIPPED) > 60
     for path in SHIPPED:
         cfg = load_config(path)
-        assert cfg.data.depth_stride == cfg.model.backbone.out_stride, path
+        assert cfg.data.input_size[0] % cfg.model.backbone.out_stride == 0, path
         for base in _bases(path):
             assert base.parent.name in BASE_FOLDERS, (path, base)
             assert not _bases(base), f"{base} (a base of {path}) has a base of its own"
@@ -201,7 +201,8 @@ def test_shipped_configs_load_with_one_level_of_inheritance():
 
 
 @pytest.mark.parametrize("key, replacement", [("model.input_size", "data.input_size"),
-                                              ("data.few_label.fraction", "--split"), ("data.few_label.file", "--split")])
+                                              ("data.few_label.fraction", "--split"), ("data.few_label.file", "--split"),
+                                              ("data.depth_stride", "model.backbone.out_stride")])
 def test_retired_keys_are_errors_in_a_config_and_dropped_from_history(tmp_path, key, replacement):
     *sections, last = key.split(".")
     text = "".join(f"{'  ' * i}{s}:\n" for i, s in enumerate(sections)) + f"{'  ' * len(sections)}{last}: [64, 160]\n"

@@ -194,7 +194,7 @@ def test_a_cuda_checkpoint_loads_on_the_cpu_and_predicts_the_same(cuda_run):
     for key, dev in (("cpu", torch.device("cpu")), ("cuda", CUDA)):
         models[key] = build_model(cfg, dev, init=False)
         load_model_state(models[key], ckpt, "latest.pt")
-    batch = collate([build_dataset(cfg.data, "source", "val", train=False)[0]])
+    batch = collate([build_dataset(cfg.data, "source", "val", train=False, depth_stride=cfg.model.backbone.out_stride)[0]])
     with torch.no_grad():
         cpu = models["cpu"].eval()(batch)
         gpu = models["cuda"].eval()(move_to_device(batch, CUDA))

@@ -230,14 +230,14 @@ def test_class_map_names_must_be_classes_and_unmapped_categories_warn(root, data
 
 def test_build_dataset_from_config(root):
     cfg = DataConfig(source=DatasetConfig(format="nuscenes", root=root, train_split="train", val_split="train"),
-                     input_size=(32, 48), depth_stride=8)
-    tr = build_dataset(cfg, "source", "train", train=True)
-    ev = build_dataset(cfg, "source", "val", train=False)
+                     input_size=(32, 48))
+    tr = build_dataset(cfg, "source", "train", train=True, depth_stride=8)
+    ev = build_dataset(cfg, "source", "val", train=False, depth_stride=8)
     assert len(tr) == len(ev) == 6 and ev.augment is None and tr.augment is cfg.augment
     s = ev[0]
     assert torch.equal(s["bev_aug"], torch.eye(4))
     with pytest.raises(ValueError, match="data.target is not set"):
-        build_dataset(cfg, "target", "train", train=True)
+        build_dataset(cfg, "target", "train", train=True, depth_stride=8)
     assert collate([ev[0], ev[1]])["imgs"].shape == (2, 2, 3, 32, 48)
 
 

@@ -20,12 +20,12 @@ def synth(tmp_path_factory):
 
 
 def _cfg(root: str, **kw) -> DataConfig:
-    return DataConfig(source=DatasetConfig(format="nuscenes", root=root), input_size=(64, 128), depth_stride=S,
+    return DataConfig(source=DatasetConfig(format="nuscenes", root=root), input_size=(64, 128),
                       load_prev=True, **kw)
 
 
 def test_lidar_depth_agrees_with_rendered_depth(synth):
-    ds = build_dataset(_cfg(synth), "source", "train", train=False)
+    ds = build_dataset(_cfg(synth), "source", "train", train=False, depth_stride=S)
     s = ds[0]
     fr = ds.frames[0]
     assert s["imgs"].shape == (6, 3, 64, 128) and s["lidar_depth"].shape == (6, 8, 16)
@@ -48,7 +48,7 @@ def test_lidar_depth_agrees_with_rendered_depth(synth):
 
 def test_training_batch_on_generated_root(synth):
     aug = AugmentConfig(resize_range=(1.0, 1.2), rotation=(-3, 3))
-    ds = build_dataset(_cfg(synth, augment=aug), "source", "train", train=True)
+    ds = build_dataset(_cfg(synth, augment=aug), "source", "train", train=True, depth_stride=S)
     b = next(iter(build_dataloader(ds, batch_size=2, num_workers=0, shuffle=False, seed=0)))
     assert b["imgs"].shape == (2, 6, 3, 64, 128) and b["prev"]["valid"].tolist() == [False, True]
     for boxes, labels, m in zip(b["gt_boxes"], b["gt_labels"], b["meta"]):

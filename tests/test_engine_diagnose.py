@@ -26,7 +26,7 @@ def test_camera_zscores_on_two_synthetic_rigs(tmp_path) -> None:
     from udga.data import build_dataset, collate
     from udga.models.depthnet import camera_vector
 
-    ds = build_dataset(cfg.data, "source", "val", train=False)
+    ds = build_dataset(cfg.data, "source", "val", train=False, depth_stride=cfg.model.backbone.out_stride)
     b = collate([ds[i] for i in range(min(4, len(ds)))])
     vec = camera_vector(b["intrinsics"], b["img_aug"], torch.eye(4).expand(b["imgs"].shape[0], 4, 4), b["cam2ego"]).flatten(0, 1)
     # BatchNorm statistics of the source rig's own camera vectors

@@ -71,7 +71,6 @@ def tiny():
 
 def test_presets_load_and_build():
     cfg = load_config(ROOT / "configs/model/cpu_small.yaml")
-    assert cfg.data.depth_stride == cfg.model.backbone.out_stride  # lidar_depth on the depth-map cells
     model = build_detector(cfg.model, cfg.data.input_size)
     assert model.input_size == (96, 256) and model.lift_splat.grid == (64, 64) and parameter_counts(model)["total"] > 1e6
     r50 = load_config(ROOT / "configs/model/bevdepth_r50.yaml")

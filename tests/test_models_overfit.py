@@ -27,9 +27,8 @@ def test_overfit_one_synthetic_frame(tmp_path):
     cfg = load_config(ROOT / "configs/model/cpu_small.yaml")
     H, W = cfg.data.input_size
     root = generate(str(tmp_path), ["nusc"], scenes=1, frames=1, seed=0, width=W, height=H + 16)["roots"]["nusc"]
-    data_cfg = DataConfig(source=DatasetConfig(format="nuscenes", root=root), input_size=(H, W),
-                          depth_stride=cfg.model.backbone.out_stride)
-    batch = collate([build_dataset(data_cfg, "source", "train", train=False)[0]])
+    data_cfg = DataConfig(source=DatasetConfig(format="nuscenes", root=root), input_size=(H, W))
+    batch = collate([build_dataset(data_cfg, "source", "train", train=False, depth_stride=cfg.model.backbone.out_stride)[0]])
     gt = batch["gt_boxes"][0]
     assert gt.shape[0] >= 5, "the synthetic frame should hold several cars in range"
 

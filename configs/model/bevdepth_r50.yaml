@@ -29,7 +29,6 @@ model:
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
 data:
   input_size: [256, 704]   # the network input; the model is built for it
-  depth_stride: 16
   batch_size: 8
   num_workers: 4
 optim:

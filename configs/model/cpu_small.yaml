@@ -26,7 +26,6 @@ model:
     nms_radius: [2.0]       # metres; BEVDepth's car value 4 is a squared distance
 data:
   input_size: [96, 256]    # the network input; the model is built for it
-  depth_stride: 8          # LiDAR depth maps on the stride-8 feature cells
   batch_size: 2
   num_workers: 2
 train:

@@ -25,6 +25,7 @@ RETIRED_KEYS = {
     "model.input_size": "the network input size is data.input_size alone (the model is built for it); set that key",
     "data.few_label.fraction": "the few-label split is tools/adapt.py --split (1pct ... 100pct or a token-list file)",
     "data.few_label.file": "a saved split is tools/adapt.py --split <file.json|file.txt>",
+    "data.depth_stride": "the LiDAR depth maps are made on the model's depth-map cells: model.backbone.out_stride",
 }
 
 

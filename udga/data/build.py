@@ -44,13 +44,17 @@ def read_domain_frames(data_cfg: DataConfig, domain: str, split: str) -> list[Fr
 
 
 def build_dataset(
-    data_cfg: DataConfig, domain: str, split: str, train: bool, labelled: Optional[set[str]] = None
+    data_cfg: DataConfig, domain: str, split: str, train: bool, labelled: Optional[set[str]] = None, *,
+    depth_stride: int,
 ) -> DetectionDataset:
-    """The dataset of one domain and split (augmentation only when ``train``)."""
+    """The dataset of one domain and split (augmentation only when ``train``).
+
+    ``depth_stride``: the stride of the model's depth map, on whose cells the LiDAR depth maps are
+    made (``model.backbone.out_stride``; the engine passes it, data never reads the model's config)."""
     frames = read_domain_frames(data_cfg, domain, split)
     return DetectionDataset(
         frames, classes=data_cfg.classes, class_map=data_cfg.class_map, input_size=tuple(data_cfg.input_size),
-        img_mean=data_cfg.img_mean, img_std=data_cfg.img_std, depth_stride=data_cfg.depth_stride,
+        img_mean=data_cfg.img_mean, img_std=data_cfg.img_std, depth_stride=depth_stride,
         augment=data_cfg.augment if train else None, train=train, load_prev=data_cfg.load_prev,
         labelled=labelled, skip_missing=data_cfg.skip_missing, box_range=data_cfg.box_range,
         min_lidar_pts=data_cfg.min_lidar_pts,

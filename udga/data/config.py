@@ -65,7 +65,6 @@ class DataConfig:
     input_size: tuple[int, int] = (256, 704)  # network input (height, width) after resize and crop; the model is built for it
     img_mean: tuple[float, float, float] = (0.485, 0.456, 0.406)  # RGB mean subtracted after scaling to [0, 1]
     img_std: tuple[float, float, float] = (0.229, 0.224, 0.225)  # RGB std divided after the mean
-    depth_stride: int = 16  # feature stride s of the LiDAR depth maps (must match the model's depth map)
     box_range: tuple[float, float, float, float, float, float] = (-51.2, -51.2, -5.0, 51.2, 51.2, 3.0)  # keep boxes whose centre is in (xmin, ymin, zmin, xmax, ymax, zmax), augmented ego frame
     min_lidar_pts: int = 1  # drop training boxes with fewer LiDAR points (boxes with unknown count -1 are kept)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # training augmentation

@@ -44,7 +44,7 @@ def camera_zscores(cfg: Any, state: Mapping[str, torch.Tensor], domains: Sequenc
     mean, var = state[key + "running_mean"].float(), state[key + "running_var"].float()
     out: dict[str, dict[str, Any]] = {}
     for domain in domains:
-        ds = build_dataset(cfg.data, domain, split, train=False)
+        ds = build_dataset(cfg.data, domain, split, train=False, depth_stride=cfg.model.backbone.out_stride)
         batch = collate([ds[i] for i in range(min(frames, len(ds)))])
         B = batch["imgs"].shape[0]
         bev = batch["bev_aug"] if "bev_aug" in batch else torch.eye(4).expand(B, 4, 4)

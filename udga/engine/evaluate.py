@@ -154,7 +154,7 @@ def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> lis
             raise ValueError(f"evaluation domain must be 'source' or 'target', got {domain!r}")
         if getattr(cfg.data, domain) is None:
             raise ValueError(f"evaluation on '{domain}' was requested but data.{domain} is not configured")
-        dataset = build_dataset(cfg.data, domain, split, train=False)
+        dataset = build_dataset(cfg.data, domain, split, train=False, depth_stride=cfg.model.backbone.out_stride)
         gt, poses = frames_from_records(dataset.frames, dict(cfg.data.class_map))
         sets.append(EvalSet(domain, dataset, gt, poses, scenes_from_records(dataset.frames)))
     return sets

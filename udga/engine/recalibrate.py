@@ -32,7 +32,7 @@ def recalibrate_on_target(model: nn.Module, cfg: Any, frames: int, device: torch
 
     if cfg.data.target is None:
         raise ValueError("recalibration needs data.target (its train split's frames, unlabelled)")
-    dataset = build_dataset(cfg.data, "target", "train", train=False)
+    dataset = build_dataset(cfg.data, "target", "train", train=False, depth_stride=cfg.model.backbone.out_stride)
     n = min(int(frames), len(dataset))
     if n < 1:
         raise ValueError(f"recalibration: {frames} frames asked, the target train split has {len(dataset)}")

@@ -40,14 +40,11 @@ __all__ = ["train", "adapt", "setup", "check_consistency", "check_data_roots", "
 def check_consistency(cfg: Any, training: bool = True) -> None:
     """Sections that must agree; each problem is a ``ValueError`` naming the keys.
 
-    The depth-map stride of data and model, the class lists (``data.class_map``
+    The class lists (``data.class_map``
     values, ``eval.classes``, ``eval.class_max_dist``, ``model.head.tasks`` indices against
     ``data.classes``). With ``training``, also warns about loss terms the data cannot feed
     (temporal pairs without ``data.load_prev``, λ_d on a domain without LiDAR).
     """
-    if cfg.data.depth_stride != cfg.model.backbone.out_stride:
-        raise ValueError(f"data.depth_stride {cfg.data.depth_stride} differs from model.backbone.out_stride "
-                         f"{cfg.model.backbone.out_stride}: the LiDAR depth maps must be on the depth-net cells")
     if cfg.data.num_workers < 0 or cfg.data.batch_size < 1:
         raise ValueError("data.batch_size must be >= 1 and data.num_workers >= 0")
     _check_classes(cfg)
@@ -182,13 +179,14 @@ def train_dataset(cfg: Any, work_dir: Optional[Path] = None, split: Optional[str
 
     domain = cfg.data.train_domain
     if not few_label_active(cfg, split):
-        return build_dataset(cfg.data, domain, "train", train=True)
+        return build_dataset(cfg.data, domain, "train", train=True, depth_stride=cfg.model.backbone.out_stride)
     fl, file = cfg.data.few_label, split_file(split)
     frames = read_domain_frames(cfg.data, domain, "train")
     out_dir = str(work_dir / "splits") if work_dir is not None else None
     labelled = resolve_few_label_split([f.frame_id for f in frames], [f.scene_id for f in frames], split,
                                        fl.by, fl.seed, str(file or ""), out_dir)
-    dataset = build_dataset(cfg.data, domain, "train", train=True, labelled=labelled)
+    dataset = build_dataset(cfg.data, domain, "train", train=True, labelled=labelled,
+                            depth_stride=cfg.model.backbone.out_stride)
     if cfg.loss.self_supervised_on_unlabelled:
         return dataset
     keep = [i for i, fr in enumerate(dataset.frames) if fr.frame_id in labelled]

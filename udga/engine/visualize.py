@@ -240,7 +240,7 @@ def visualize_frame(config: str, checkpoint: Optional[str] = None, overrides: Se
 
     cfg = load_config(config, overrides)
     device = resolve_device(cfg.train.device)
-    dataset = build_dataset(cfg.data, domain, split, train=False)
+    dataset = build_dataset(cfg.data, domain, split, train=False, depth_stride=cfg.model.backbone.out_stride)
     ids = [fr.frame_id for fr in dataset.frames]
     if frame_id is not None and frame_id not in ids:
         raise ValueError(f"frame {frame_id!r} is not in the {domain} {split} split ({len(ids)} frames, e.g. {ids[:3]})")

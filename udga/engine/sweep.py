@@ -23,7 +23,7 @@ from typing import Sequence
 
 from udga.config import ConfigError, load_config
 from udga.config.overrides import expand_sweeps, parse_override, quote, sweep_keys
-from udga.engine.report import add_record, format_text_table, markdown_table, run_record
+from udga.engine.report import add_record, format_text_table, results_markdown, run_record
 from udga.engine.run import train
 from udga.engine.workdir import resolve_work_dir
 
@@ -89,7 +89,7 @@ def run_sweep(config: str, overrides: Sequence[str], resume: bool | str = False,
         data = add_record(root / "sweep.json", record, table if i == 0 else None)
     if dry_run or not main_rank:
         return ""
-    (root / "sweep.md").write_text(f"# {data['title']}\n\n{data['note']}\n\n{markdown_table(data)}\n", encoding="utf-8")
+    (root / "sweep.md").write_text(f"# {data['title']}\n\n{data['note']}\n\n{results_markdown(data)}\n", encoding="utf-8")
     text = format_text_table(data)
     logger.info("sweep table written to %s and %s", root / "sweep.json", root / "sweep.md")
     return text

@@ -9,22 +9,21 @@ import torch
 from test_adapters_core import max_diff, randomise_adapters
 from test_adapters_toy import make_batch, make_toy
 
-from udga.adapters import (
-    AdapterConfig,
-    BaseMismatchError,
-    SSFLayer,
+from udga.adapters.checkpoint import (
     adapter_state_dict,
     base_fingerprint,
-    inject_adapters,
+    BaseMismatchError,
     load_adapter_checkpoint,
     load_adapter_state_dict,
     load_merged_checkpoint,
-    mark_only_adapters_trainable,
     merge_and_unload,
     merged_checkpoint,
     save_adapter_checkpoint,
-    wrapper_modules,
 )
+from udga.adapters.config import AdapterConfig
+from udga.adapters.freeze import mark_only_adapters_trainable
+from udga.adapters.inject import inject_adapters, wrapper_modules
+from udga.adapters.ssf import SSFLayer
 
 
 @pytest.fixture()

@@ -10,26 +10,26 @@ import torchvision
 from test_adapters_toy import make_batch, make_toy
 from torch import nn
 
-from udga.adapters import (
+from udga.adapters.config import (
     ADAPTER_PRESETS,
-    LOCATIONS,
     AdapterConfig,
-    AdapterLayer,
     AdapterTargets,
-    ConvAdapter,
-    LinearAdapter,
     LocationPrefixes,
+    LOCATIONS,
     LocationTargets,
-    SSFLayer,
+)
+from udga.adapters.freeze import (
     adapter_counts,
     frozen_batchnorms,
-    inject_adapters,
     lr_scale,
     mark_only_adapters_trainable,
-    parameter_table,
     setup_adaptation,
     trainable_parameters,
 )
+from udga.adapters.inject import inject_adapters
+from udga.adapters.layer import AdapterLayer, ConvAdapter, LinearAdapter
+from udga.adapters.report import parameter_table
+from udga.adapters.ssf import SSFLayer
 
 ALL = LocationPrefixes(backbone=[""], depthnet=["-"], bev_encoder=["-"], head=["-"])  # whole model = backbone
 
@@ -304,7 +304,7 @@ def test_overlapping_targets_and_bad_config():
 
 
 def test_yaml_section_partial_override():
-    from udga.config import config_from_dict
+    from udga.engine.schema import config_from_dict
 
     cfg = config_from_dict({"adapters": {"method": "adapter", "preset": "adapter_s", "adapter_targets": {"head": {"patterns": ["shared.*"]}}}})
     a = cfg.adapters
@@ -339,7 +339,8 @@ def test_retired_method_none_is_an_error_in_a_user_config_and_full_ft_in_history
     """``adapters.method: none`` trained like ``full_ft``; configs and checkpoints of older runs still load."""
     import logging
 
-    from udga.config import ConfigError, config_from_dict, config_to_dict, load_config
+    from udga.config import ConfigError, config_to_dict
+    from udga.engine.schema import config_from_dict, load_config
 
     user = tmp_path / "pre.yaml"
     user.write_text("adapters:\n  method: none\n")

@@ -10,22 +10,13 @@ import torch
 from test_adapters_core import randomise_adapters
 from test_models_detector import tiny_batch
 
-from udga.adapters import (
-    ADAPTER_PRESETS,
-    LOCATIONS,
-    AdapterConfig,
-    adapter_state_dict,
-    inject_adapters,
-    load_adapter_state_dict,
-    mark_only_adapters_trainable,
-    method_parameter_counts,
-    setup_adaptation,
-    wrapper_modules,
-    trainable_parameters,
-)
-from udga.config import load_config
-from udga.config.schema import Config
-from udga.models import build_detector
+from udga.adapters.checkpoint import adapter_state_dict, load_adapter_state_dict
+from udga.adapters.config import ADAPTER_PRESETS, LOCATIONS, AdapterConfig
+from udga.adapters.freeze import mark_only_adapters_trainable, setup_adaptation, trainable_parameters
+from udga.adapters.inject import inject_adapters, wrapper_modules
+from udga.adapters.report import method_parameter_counts
+from udga.engine.schema import Config, load_config
+from udga.models.build import build_detector
 
 ROOT = Path(__file__).resolve().parents[1]
 METHODS = [("adapter", p) for p in sorted(ADAPTER_PRESETS)] + [("ssf", "udga")]

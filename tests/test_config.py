@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from udga.config import ConfigError, config_from_dict, config_to_dict, dump_yaml, load_config
-from udga.config.schema import Config
+from udga.config import ConfigError, config_to_dict, dump_yaml
+from udga.engine.schema import Config, config_from_dict, load_config
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -275,11 +275,12 @@ def test_train_cli_bad_input_is_one_clear_line(tmp_path):
 
 
 def test_loading_a_config_imports_no_torch():
-    """udga.config is standard library + YAML: the sections' packages export their torch code lazily."""
+    """udga.config is standard library + YAML, and so is the root schema: every package with a config
+    section keeps its ``__init__`` import-free (docs/ARCHITECTURE.md, "Package ``__init__``")."""
     code = (
-        "import sys; from udga.config import load_config; "
+        "import sys; import udga.config; from udga.engine.schema import load_config; "
         f"load_config({str(ROOT / 'configs/synthetic/lyft2nusc_udga.yaml')!r}); "
-        "heavy = sorted(m for m in ('torch', 'torchvision', 'cv2', 'scipy') if m in sys.modules); "
+        "heavy = sorted(m for m in ('torch', 'torchvision', 'cv2', 'scipy', 'numpy') if m in sys.modules); "
         "assert not heavy, heavy"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from udga.config import ConfigError, load_config
+from udga.config import ConfigError
 from udga.config.overrides import expand_sweeps, parse_override, sweep_keys
+from udga.engine.schema import load_config
 
 TINY = "configs/model/cpu_tiny.yaml"
 

@@ -28,8 +28,8 @@ CUDA = torch.device("cuda", 0)
 
 
 def detector(preset: str, overrides=()):
-    from udga.config import load_config
-    from udga.models import build_detector
+    from udga.engine.schema import load_config
+    from udga.models.build import build_detector
 
     cfg = load_config(MODELS / f"{preset}.yaml", [*ALL_TERMS, *overrides])
     torch.manual_seed(0)
@@ -139,7 +139,8 @@ def test_channels_last_and_fused_adamw_on_cuda_take_the_same_steps():
 
 
 def test_adapters_on_the_detector_on_cuda_start_as_identity_and_train_alone_under_autocast():
-    from udga.adapters import AdapterConfig, setup_adaptation, trainable_parameters
+    from udga.adapters.config import AdapterConfig
+    from udga.adapters.freeze import setup_adaptation, trainable_parameters
     from udga.models.benchmark import random_batch
 
     base, cfg = detector("cpu_tiny")
@@ -181,10 +182,11 @@ def cuda_run(tmp_path_factory) -> dict:
 
 
 def test_a_cuda_checkpoint_loads_on_the_cpu_and_predicts_the_same(cuda_run):
-    from udga.config import config_from_dict
-    from udga.data import build_dataset, collate
+    from udga.data.build import build_dataset
+    from udga.data.dataset import collate
     from udga.engine.checkpoint import load_checkpoint, load_model_state
     from udga.engine.run import build_model
+    from udga.engine.schema import config_from_dict
     from udga.engine.trainer import move_to_device
 
     ckpt = load_checkpoint(cuda_run["work"] / "latest.pt")  # map_location cpu

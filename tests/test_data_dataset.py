@@ -12,10 +12,11 @@ import pytest
 import torch
 
 from fixtures.nusc_tiny import write_nusc_tiny
-from udga.data import build_dataloader, build_dataset, collate, read_frames
 from udga.data.augment import bev_aug_matrix, transform_boxes
+from udga.data.build import build_dataloader, build_dataset
 from udga.data.config import AugmentConfig, DataConfig, DatasetConfig
-from udga.data.dataset import DetectionDataset
+from udga.data.dataset import DetectionDataset, collate
+from udga.data.formats import read_frames
 from udga.data.formats.io import DataFileError
 from udga.geometry import box_corners, invert_transform, transform_points
 

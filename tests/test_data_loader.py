@@ -1,4 +1,4 @@
-"""The one DataLoader builder (udga.data.build_dataloader) and its worker seeder: what the trainer and the
+"""The one DataLoader builder (udga.data.build.build_dataloader) and its worker seeder: what the trainer and the
 tests load with is a function of the seed alone."""
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ import pytest
 import torch
 from torch.utils.data import Dataset
 
-from udga.data import build_dataloader
+from udga.data.build import build_dataloader
 from udga.utils import seed_worker
 
 

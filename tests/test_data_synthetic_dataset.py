@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from udga.data import build_dataloader, build_dataset
+from udga.data.build import build_dataloader, build_dataset
 from udga.data.config import AugmentConfig, DataConfig, DatasetConfig
 from udga.data.synthetic import generate
 

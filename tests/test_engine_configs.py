@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from udga.config import load_config
 from udga.engine.run import check_consistency
+from udga.engine.schema import load_config
 from udga.engine.workdir import default_work_dir
 
 ROOT = Path(__file__).resolve().parents[1]

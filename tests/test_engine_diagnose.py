@@ -6,9 +6,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from udga.config import load_config
 from udga.data.synthetic import generate
 from udga.engine.diagnose import bn_zscores, camera_zscores
+from udga.engine.schema import load_config
 from udga.models.depthnet import CAMERA_VECTOR_DIM, CAMERA_VECTOR_NAMES
 
 
@@ -23,7 +23,8 @@ def test_camera_zscores_on_two_synthetic_rigs(tmp_path) -> None:
     roots = generate(str(tmp_path), ["lyft", "nusc"], scenes=2, frames=2, seed=0, width=96, height=54)["roots"]
     cfg = load_config("configs/synthetic/lyft2nusc_dg.yaml", [f"data.source.root={roots['lyft']}",
                                                                 f"data.target.root={roots['nusc']}"])
-    from udga.data import build_dataset, collate
+    from udga.data.build import build_dataset
+    from udga.data.dataset import collate
     from udga.models.depthnet import camera_vector
 
     ds = build_dataset(cfg.data, "source", "val", train=False)

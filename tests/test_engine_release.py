@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from udga.config import load_config
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from udga.engine.release import export_release, read_manifest, unpack_release, verify_release
+from udga.engine.schema import load_config
 from udga.utils.files import sha256_file
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from udga.evaluation import EvalProtocol, FrameBoxes, evaluate, format_table
+from udga.evaluation.boxes import FrameBoxes
+from udga.evaluation.metrics import EvalProtocol, evaluate, format_table
 from udga.evaluation.bootstrap import (bootstrap_record, bootstrap_table, paired_closed_gap, percentile_interval,
                                        scene_draws, seed_mean_interval)
 from udga.evaluation.depth import depth_abs_rel_draws, depth_frame_sums, summarize_depth

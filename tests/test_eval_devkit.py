@@ -11,8 +11,10 @@ import json
 import numpy as np
 import pytest
 
-from udga.evaluation import EvalProtocol, FrameBoxes, evaluate, export_results, import_results
+from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.devkit import devkit_available, devkit_scores, load_devkit, to_eval_boxes
+from udga.evaluation.metrics import EvalProtocol, evaluate
+from udga.evaluation.results_io import export_results, import_results
 
 if not devkit_available():
     pytest.skip("nuscenes-devkit not installed (pip install --no-deps nuscenes-devkit)", allow_module_level=True)

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from fixtures.nusc_tiny import write_nusc_tiny
-from udga.evaluation import EvalProtocol, FrameBoxes, evaluate, export_results, import_results
+from udga.evaluation.boxes import FrameBoxes
+from udga.evaluation.metrics import EvalProtocol, evaluate
+from udga.evaluation.results_io import export_results, import_results
 from udga.evaluation.runner import load_ground_truth
 
 CAR = [4.0, 2.0, 1.5]

@@ -10,10 +10,10 @@ import re
 import numpy as np
 import pytest
 
-from udga.evaluation import EvalProtocol, FrameBoxes, build_protocol, closed_gap, evaluate, format_table
 from udga.evaluation.algo import MetricCurves, calc_ap, calc_tp, cummean, yaw_diff
+from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.config import EvalConfig
-from udga.evaluation.metrics import add_closed_gap
+from udga.evaluation.metrics import EvalProtocol, add_closed_gap, build_protocol, closed_gap, evaluate, format_table
 from udga.evaluation.runner import score
 
 CAR = [4.0, 2.0, 1.5]

@@ -7,9 +7,10 @@ import torch
 
 from test_losses_scene import BINS, geometry, render_frame
 from udga.config.loader import from_tree
-from udga.losses import build_dg_losses, loss_weights, weigh_terms
 from udga.losses.benchmark import benchmark_dg_losses
 from udga.losses.config import LossConfig
+from udga.losses.dg import build_dg_losses
+from udga.losses.objective import loss_weights, weigh_terms
 
 
 def _cfg(**tree) -> LossConfig:

@@ -5,9 +5,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from udga.config import ConfigError, config_from_dict, config_to_dict, load_config
-from udga.losses import loss_weights, weigh_terms
+from udga.config import ConfigError, config_to_dict
+from udga.engine.schema import config_from_dict, load_config
 from udga.losses.config import LossConfig
+from udga.losses.objective import loss_weights, weigh_terms
 
 W = {"det": 2.0, "depth": 3.0, "overlap": 5.0, "photometric": 0.0}
 
@@ -31,7 +32,7 @@ def test_the_engine_assembles_eq8_from_unweighted_terms():
     from test_models_detector import TINY_INPUT, tiny_batch, tiny_config
 
     from udga.engine.losses import make_detector_loss_fn
-    from udga.models import build_detector
+    from udga.models.build import build_detector
 
     torch.manual_seed(0)
     cfg = tiny_config()

@@ -8,11 +8,11 @@ from pathlib import Path
 import pytest
 import torch
 
-from udga.config import load_config
+from udga.engine.schema import load_config
 from udga.geometry import camera_to_ego_from_mount
-from udga.models import build_detector
-from udga.utils.tensors import parameter_counts
 from udga.models.backbone import ImageEncoder
+from udga.models.build import build_detector
+from udga.utils.tensors import parameter_counts
 from udga.models.config import (
     BackboneConfig,
     BEVEncoderConfig,

@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from udga.config import ConfigError, load_config
+from udga.config import ConfigError
+from udga.engine.schema import load_config
 from udga.geometry import wrap_angle
 from udga.models.centerpoint_utils import circle_nms, gaussian_focal_loss, gaussian_radius
 from udga.models.config import HeadConfig

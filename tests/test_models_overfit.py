@@ -12,11 +12,12 @@ from pathlib import Path
 import pytest
 import torch
 
-from udga.config import load_config
-from udga.data import build_dataset, collate
+from udga.data.build import build_dataset
 from udga.data.config import DataConfig, DatasetConfig
+from udga.data.dataset import collate
 from udga.data.synthetic import generate
-from udga.models import build_detector
+from udga.engine.schema import load_config
+from udga.models.build import build_detector
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 60

@@ -14,15 +14,16 @@ import pytest
 import torch
 from torch import nn
 
-from udga.config import ConfigError, load_config
+from udga.config import ConfigError
 from udga.engine.benchmark_rows import DG
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, cleanup_distributed, init_distributed
 from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.optim import build_optimizer
+from udga.engine.schema import load_config
 from udga.engine.trainer import Trainer
-from udga.models import build_detector
 from udga.models.benchmark import random_batch
+from udga.models.build import build_detector
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ROOT / "configs" / "model" / "cpu_tiny.yaml"

@@ -203,9 +203,9 @@ def test_torchrun_gloo_ddp_runs_and_its_checkpoint_loads(world, tmp_path):
     assert json.loads((work / "metrics_target.json").read_text())["num_frames"] == 3  # gathered from both ranks
     rows = [json.loads(r) for r in (work / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows if "eval" not in r] == [1, 2] and len(rows) == 3  # rank 0 alone logs (+ its eval row)
-    from udga.config import config_from_dict
     from udga.engine.checkpoint import load_model_state
     from udga.engine.run import build_model
+    from udga.engine.schema import config_from_dict
 
     cfg = config_from_dict(ckpt["config"])
     load_model_state(build_model(cfg, torch.device("cpu"), init=False), ckpt, "latest.pt")
@@ -332,7 +332,7 @@ def test_adapt_lr_scaling_is_applied_once_and_the_resolved_config_stays_unscaled
     scale = (8.8e6 / trainable) ** 0.5
     assert env["lr_config"] == pytest.approx(1e-3) and env["lr_scale"] == pytest.approx(scale)
     assert env["lr_effective"] == pytest.approx(1e-3 * scale)
-    from udga.config import load_config
+    from udga.engine.schema import load_config
 
     assert load_config(work / "config.yaml").optim.lr == pytest.approx(1e-3)  # a rerun from it scales once
     assert torch.load(work / "latest.pt", weights_only=True)["config"]["optim"]["lr"] == pytest.approx(1e-3)
@@ -342,9 +342,9 @@ def test_adapt_lr_scaling_is_applied_once_and_the_resolved_config_stays_unscaled
 
 def test_model_mode_eval_matches_results_mode(world, base_run, tmp_path):
     from udga.engine.evaluate import evaluate_checkpoint
-    from udga.evaluation import build_protocol
+    from udga.engine.schema import load_config
+    from udga.evaluation.metrics import build_protocol
     from udga.evaluation.runner import load_ground_truth, score_results_file
-    from udga.config import load_config
 
     out = tmp_path / "eval"
     results = evaluate_checkpoint(str(world / "dg.yaml"), str(base_run / "latest.pt"), SMALL, out_dir=str(out))
@@ -387,8 +387,8 @@ def test_visualize_writes_pngs_and_glb(world, base_run, tmp_path):
 
 
 def test_benchmark_functions_measure_the_real_pipeline(world):
-    from udga.config import load_config
     from udga.engine.benchmark import benchmark_data_loading, benchmark_training
+    from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)
     train = benchmark_training(cfg, "cpu", steps=1, warmup=0)
@@ -406,8 +406,8 @@ def test_benchmark_tool_refuses_cuda_without_cuda():
 def test_dg_overhead_times_the_same_step_with_the_dg_losses_on_and_off(world):
     from dataclasses import replace
 
-    from udga.config import load_config
     from udga.engine.benchmark import benchmark_dg_overhead
+    from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)
     assert cfg.loss.overlap_weight > 0 and cfg.loss.photometric_weight > 0
@@ -432,8 +432,8 @@ def test_training_benchmark_peak_memory_is_the_presets_own(world):
 
 
 def test_adapter_parameter_counts_per_location_on_the_meta_device(world):
-    from udga.config import load_config
     from udga.engine.benchmark import adapter_parameter_counts
+    from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)
     counts = adapter_parameter_counts(cfg)
@@ -449,7 +449,7 @@ def test_dry_run_resolves_and_writes_the_config_only(world, tmp_path):
     run_tool("train.py", str(ROOT / "configs/lyft2nusc_dg.yaml"), "--dry-run", f"train.work_dir={tmp_path}",
              "optim.lr=1e-3", *roots)
     assert [p.name for p in tmp_path.iterdir()] == ["config.yaml"]
-    from udga.config import load_config
+    from udga.engine.schema import load_config
 
     assert load_config(tmp_path / "config.yaml").optim.lr == pytest.approx(1e-3)
 

@@ -32,9 +32,9 @@ def main(argv=None) -> int:
     args = parser.parse_intermixed_args(argv)
     overrides = split_overrides(parser, args.overrides)
     setup_logging()
-    from udga.config import load_config
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.diagnose import camera_zscores
+    from udga.engine.schema import load_config
 
     cfg = load_config(args.config, overrides)
     ckpt = load_checkpoint(args.checkpoint)

@@ -1,99 +1,14 @@
 """Label-efficient domain adaptation: parameter-efficient modules injected into any nn.Module.
 
 Method folder in the way of peft's tuners: ``config.py`` (the ``adapters`` config section),
-``layer.py`` (the LEDA bottleneck adapter and its wrapper), ``ssf.py`` (SSF baseline),
-``inject.py`` (targeting and injection), ``freeze.py`` (trainability, frozen BatchNorm,
-counts), ``checkpoint.py`` (adapter-only checkpoints, merging), ``report.py`` (per-location
-parameter table). Never imports the detector: locations are module-name prefixes.
+``layer.py`` (the LEDA bottleneck adapter and its wrapper ``AdapterLayer``), ``ssf.py`` (SSF
+baseline), ``wrapper.py`` (the ``base_layer`` holder), ``inject.py`` (targeting and injection),
+``freeze.py`` (trainability, frozen BatchNorm, counts), ``checkpoint.py`` (adapter-only
+checkpoints, merging), ``recal.py`` (label-free BatchNorm recalibration), ``report.py``
+(per-location parameter table). Never imports the detector: locations are module-name prefixes.
 
-The public names are exported lazily (``udga.utils.lazy``): importing the config
-section of this package imports no torch.
+Public names are imported from the module that defines them (``from udga.adapters.freeze import
+setup_adaptation``). This ``__init__`` imports nothing: importing the config section
+(``udga.adapters.config``) runs it and must stay standard-library only (docs/ARCHITECTURE.md,
+"Package ``__init__``").
 """
-
-from udga.utils.lazy import lazy_exports
-
-_EXPORTS = {
-    "BaseMismatchError": "checkpoint",
-    "adapter_state_dict": "checkpoint",
-    "base_fingerprint": "checkpoint",
-    "load_adapter_checkpoint": "checkpoint",
-    "load_adapter_state_dict": "checkpoint",
-    "load_merged_checkpoint": "checkpoint",
-    "merge_and_unload": "checkpoint",
-    "merged_checkpoint": "checkpoint",
-    "save_adapter_checkpoint": "checkpoint",
-    "ADAPTER_PRESETS": "config",
-    "LOCATIONS": "config",
-    "AdapterConfig": "config",
-    "AdapterTargets": "config",
-    "LocationPrefixes": "config",
-    "LocationTargets": "config",
-    "SSFTargets": "config",
-    "adapter_counts": "freeze",
-    "frozen_batchnorms": "freeze",
-    "lr_scale": "freeze",
-    "mark_only_adapters_trainable": "freeze",
-    "set_frozen_bn_eval": "freeze",
-    "setup_adaptation": "freeze",
-    "trainable_parameters": "freeze",
-    "adapter_config_of": "inject",
-    "adapter_named_parameters": "inject",
-    "inject_adapters": "inject",
-    "resolve_targets": "inject",
-    "wrapper_modules": "inject",
-    "AdapterLayer": "layer",
-    "ConvAdapter": "layer",
-    "LinearAdapter": "layer",
-    "method_parameter_counts": "report",
-    "parameter_table": "report",
-    "SSFLayer": "ssf",
-    "WrappedModule": "wrapper",
-    "recalibrate_batchnorm": "recal",
-    "bnstats_state_dict": "recal",
-    "load_bnstats_state_dict": "recal",
-    "bn_statistics": "recal",
-}
-
-__all__ = [
-    "recalibrate_batchnorm",
-    "bnstats_state_dict",
-    "load_bnstats_state_dict",
-    "bn_statistics",
-    "ADAPTER_PRESETS",
-    "LOCATIONS",
-    "AdapterConfig",
-    "LocationTargets",
-    "AdapterTargets",
-    "SSFTargets",
-    "LocationPrefixes",
-    "AdapterLayer",
-    "ConvAdapter",
-    "LinearAdapter",
-    "SSFLayer",
-    "WrappedModule",
-    "inject_adapters",
-    "resolve_targets",
-    "wrapper_modules",
-    "adapter_named_parameters",
-    "adapter_config_of",
-    "mark_only_adapters_trainable",
-    "set_frozen_bn_eval",
-    "frozen_batchnorms",
-    "trainable_parameters",
-    "adapter_counts",
-    "setup_adaptation",
-    "lr_scale",
-    "adapter_state_dict",
-    "load_adapter_state_dict",
-    "save_adapter_checkpoint",
-    "load_adapter_checkpoint",
-    "base_fingerprint",
-    "BaseMismatchError",
-    "merge_and_unload",
-    "merged_checkpoint",
-    "load_merged_checkpoint",
-    "parameter_table",
-    "method_parameter_counts",
-]
-
-__getattr__ = lazy_exports(__name__, _EXPORTS)

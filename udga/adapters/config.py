@@ -8,7 +8,7 @@ Methods (the paper's Tab. 1 rows, Sec. 3.4):
 - ``ssf``: SSF (Liu et al. 2022), a per-channel scale and shift after each targeted op.
 - ``full_ft``: no injection, everything trainable: the "Full FT" baseline, and the default (source
   pre-training, which never injects). An older ``none`` did the same; it is retired
-  (``udga.config.RETIRED_VALUES``).
+  (``udga.engine.schema.RETIRED_VALUES``).
 
 Structure presets (appendix table "Comparison with various adapter structures"); the
 letters read as size versions (the paper: "Adapter-B, and Adapter-S denotes base, and small

@@ -178,7 +178,7 @@ def inject_adapters(model: nn.Module, cfg: AdapterConfig) -> list[str]:
 
     ``method`` full_ft injects nothing (returns ``[]``). Injecting into a model that
     already holds adapters is an error. The config is kept on the model (``CONFIG_ATTR``)
-    for :func:`udga.adapters.adapter_state_dict`.
+    for :func:`udga.adapters.checkpoint.adapter_state_dict`.
     """
     if cfg.method == "full_ft":
         log.info("adapters: method %s, nothing injected", cfg.method)

@@ -1,29 +1,11 @@
 """Readers, the synthetic multi-rig world, the dataset, augmentation and splits. Never imports models.
 
-Public entry points (imported lazily so that loading the ``data`` config section stays light):
-``read_frames``, ``FrameRecord``, ``DetectionDataset``, ``collate``, ``build_dataset``,
-``build_dataloader``, ``make_few_label_split``, ``save_split``, ``load_split``.
+Entry points, imported from the module that defines them: ``formats.read_frames``,
+``records.FrameRecord`` / ``CameraRecord``, ``dataset.DetectionDataset`` / ``collate``,
+``build.build_dataset`` / ``build_dataloader`` / ``read_domain_frames``,
+``splits.make_few_label_split`` / ``save_split`` / ``load_split`` / ``resolve_few_label_split``;
+the ``data`` config section is ``config.DataConfig``.
+
+This ``__init__`` imports nothing: importing the config section (``udga.data.config``) runs it
+and must stay standard-library only (docs/ARCHITECTURE.md, "Package ``__init__``").
 """
-
-from __future__ import annotations
-
-from udga.utils.lazy import lazy_exports
-
-_EXPORTS = {
-    "read_frames": "formats",
-    "FrameRecord": "records",
-    "CameraRecord": "records",
-    "DetectionDataset": "dataset",
-    "collate": "dataset",
-    "build_dataset": "build",
-    "build_dataloader": "build",
-    "read_domain_frames": "build",
-    "make_few_label_split": "splits",
-    "save_split": "splits",
-    "load_split": "splits",
-    "resolve_few_label_split": "splits",
-}
-
-__all__ = sorted(_EXPORTS)
-
-__getattr__ = lazy_exports(__name__, _EXPORTS)

@@ -88,8 +88,8 @@ def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Modul
     contract batch of ``batch_size`` on ``dev``."""
     from udga.engine.levers import apply_model_levers
     from udga.engine.optim import build_optimizer
-    from udga.models import build_detector
     from udga.models.benchmark import random_batch
+    from udga.models.build import build_detector
 
     model = apply_model_levers(build_detector(cfg.model, cfg.data.input_size).to(dev).train(), cfg.train)  # as the trainer does
     opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay, fused=cfg.optim.fused)
@@ -98,7 +98,8 @@ def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Modul
 
 def _loss_fn(cfg: Any, loss_cfg: Any) -> Callable:
     from udga.engine.losses import make_detector_loss_fn
-    from udga.losses import build_dg_losses, loss_weights
+    from udga.losses.dg import build_dg_losses
+    from udga.losses.objective import loss_weights
 
     dg = build_dg_losses(loss_cfg, depth_bins=tuple(cfg.model.depth_bins))
     return make_detector_loss_fn(dg, loss_weights(loss_cfg), cfg.data.img_mean, cfg.data.img_std)
@@ -131,7 +132,7 @@ def benchmark_training(cfg: Any, device: str = "cpu", steps: int = 5, warmup: in
 
 
 def _isolated_training(config: str, overrides: list[str], kwargs: dict) -> dict[str, Any]:
-    from udga.config import load_config
+    from udga.engine.schema import load_config
 
     return benchmark_training(load_config(config, overrides), **kwargs)
 
@@ -186,7 +187,7 @@ def benchmark_data_loading(cfg: Any, workers: Sequence[int] = (0, 1, 2), batches
     Workers are persistent (they survive the epoch wrap-around) and the first batch of each
     worker is not counted, so worker start-up is amortised out of the figure.
     """
-    from udga.data import build_dataloader
+    from udga.data.build import build_dataloader
     from udga.engine.run import train_dataset
 
     dataset = train_dataset(cfg)
@@ -221,7 +222,7 @@ def adapter_parameter_counts(cfg: Any, variants: Sequence[tuple[str, str, int]] 
     from dataclasses import replace
 
     from udga.adapters.report import method_parameter_counts
-    from udga.models import build_detector
+    from udga.models.build import build_detector
 
     with torch.device("meta"):
         model = build_detector(cfg.model, cfg.data.input_size)

@@ -61,8 +61,8 @@ def _free(device: str) -> None:
 
 def _step(preset: Path, overrides: Sequence[str], device: str, batch: int, steps: int, warmup: int) -> dict[str, Any]:
     """:func:`udga.engine.benchmark.benchmark_training` of ``preset`` + ``overrides``; an error becomes ``{"error": ...}``."""
-    from udga.config import load_config
     from udga.engine.benchmark import benchmark_training
+    from udga.engine.schema import load_config
 
     cfg = load_config(preset, list(overrides))  # a bad key is a bug here, not a row
     _free(device)
@@ -159,7 +159,7 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
     ``batches_per_epoch``: repeat the set (each sample still decoded) to at least this many batches."""
     from torch.utils.data import ConcatDataset
 
-    from udga.data import build_dataloader
+    from udga.data.build import build_dataloader
     from udga.engine.run import train_dataset
     from udga.engine.trainer import move_to_device
 
@@ -187,7 +187,7 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
 
 def loader_rows(preset: Path, root: Path, device: str, workers: int = 16, quick: bool = False) -> list[Row]:
     """:func:`benchmark_loader_levers` of the bevdepth_r50 input (its augmentation, batch 8) over ``root``."""
-    from udga.config import load_config
+    from udga.engine.schema import load_config
 
     cfg = load_config(preset, [f"data.source.root={quote(str(root))}", "data.source.format=nuscenes"])
     r = benchmark_loader_levers(cfg, device, workers=workers, epochs=2, batches_per_epoch=0 if quick else 2 * workers)

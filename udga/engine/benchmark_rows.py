@@ -40,8 +40,8 @@ def _rows(name: str, result: dict, keys: list[str]) -> list[tuple[str, str, obje
 
 
 def training_rows(args: BenchOptions) -> list:
-    from udga.config import load_config
     from udga.engine.benchmark import benchmark_training_isolated
+    from udga.engine.schema import load_config
 
     rows = []
     for preset in args.presets:
@@ -63,8 +63,8 @@ def training_rows(args: BenchOptions) -> list:
 
 
 def dg_overhead_rows(args: BenchOptions) -> list:
-    from udga.config import load_config
     from udga.engine.benchmark import benchmark_dg_overhead
+    from udga.engine.schema import load_config
 
     path, extra = PRESETS["cpu_small"]
     cfg = load_config(ROOT / path, [*extra, *(["train.amp=bf16"] if args.device.startswith("cuda") else [])])
@@ -78,8 +78,8 @@ PAPER_PARAMS = "8.8M trainable (Ours) / 51.7M total (Full FT)"
 
 
 def adapter_rows(args: BenchOptions) -> list:  # noqa: ARG001 - the same for every device
-    from udga.config import load_config
     from udga.engine.benchmark import adapter_parameter_counts
+    from udga.engine.schema import load_config
 
     cfg = load_config(ROOT / PRESETS["bevdepth_r50"][0])
     rows = [("adapters bevdepth_r50 (paper)", "trainable / total", PAPER_PARAMS)]
@@ -109,9 +109,9 @@ def reader_rows(args: BenchOptions) -> list:
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:
-    from udga.config import load_config
     from udga.data.synthetic import generate
     from udga.engine.benchmark import benchmark_data_loading
+    from udga.engine.schema import load_config
 
     generate(tmp, ["lyft"], 2, 4 if args.quick else 8, 0, 352, 198)
     cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={quote(f'{tmp}/lyft')}", "data.batch_size=2"])

@@ -35,7 +35,8 @@ def camera_zscores(cfg: Any, state: Mapping[str, torch.Tensor], domains: Sequenc
     Raises:
         ValueError: the state has no camera BatchNorm (``model.depthnet.camera_norm: scaled``).
     """
-    from udga.data import build_dataset, collate
+    from udga.data.build import build_dataset
+    from udga.data.dataset import collate
     from udga.models.depthnet import CAMERA_VECTOR_NAMES, camera_vector
 
     key = next((k[: -len("running_mean")] for k in state if k.endswith("cam_bn.running_mean")), None)

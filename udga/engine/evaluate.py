@@ -21,8 +21,9 @@ from udga.data.build import build_dataloader
 from udga.engine.distributed import DistContext, all_gather_objects
 from udga.engine.trainer import move_to_device
 from udga.engine.workdir import resolve_work_dir
-from udga.evaluation import FrameBoxes, export_results
+from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
+from udga.evaluation.results_io import export_results
 from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
 from udga.utils.files import write_json
@@ -145,7 +146,7 @@ def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> lis
     The GT comes from the dataset's own frame records (``data.class_map`` maps categories),
     so model mode and a results-mode run over the same split score the same frames.
     """
-    from udga.data import build_dataset
+    from udga.data.build import build_dataset
     from udga.evaluation.boxes import frames_from_records, scenes_from_records
 
     sets = []
@@ -185,8 +186,8 @@ def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[
     Rank 0 writes ``eval/results_<domain>_<step>.json``, ``eval/metrics_<domain>_<step>.json`` and
     the latest ``metrics_<domain>.json`` in the work dir (usable as ``--dt`` / ``--oracle``).
     """
-    from udga.data import collate
-    from udga.evaluation import build_protocol
+    from udga.data.dataset import collate
+    from udga.evaluation.metrics import build_protocol
 
     protocol = build_protocol(cfg.eval)
     opts = _eval_options(cfg)
@@ -227,7 +228,8 @@ def load_for_eval(model: nn.Module, ckpt: Mapping[str, Any], path: str, base: Op
     ``default_base`` (the evaluated config's ``train.init_checkpoint``). Adapters trained on
     another base are refused unless ``ignore_base_mismatch`` (then a warning). Returns what was loaded.
     """
-    from udga.adapters import load_adapter_state_dict, load_bnstats_state_dict
+    from udga.adapters.checkpoint import load_adapter_state_dict
+    from udga.adapters.recal import load_bnstats_state_dict
     from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 
     if is_bnstats_state(ckpt):  # recalibrated statistics only (tools/recalibrate.py): the base with them
@@ -267,12 +269,12 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
 
     Closed Gap (``dt`` and ``oracle`` metrics files, target-domain) is added to the target.
     """
-    from udga.config import load_config
-    from udga.data import collate
+    from udga.data.dataset import collate
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.distributed import cleanup_distributed, init_distributed
     from udga.engine.run import build_model, check_consistency
-    from udga.evaluation import build_protocol
+    from udga.engine.schema import load_config
+    from udga.evaluation.metrics import build_protocol
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)

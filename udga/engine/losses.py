@@ -26,7 +26,7 @@ def compose_terms(det_terms: Mapping[str, torch.Tensor], dg_terms: Mapping[str, 
     Args:
         det_terms: the detector's unweighted loss dict (L_det terms, ``loss_depth``; non-loss keys are diagnostics).
         dg_terms: ``DGLosses`` output (unweighted ``loss_ov`` / ``loss_p`` and diagnostics).
-        weights: ``udga.losses.loss_weights(cfg.loss)``, the four λ.
+        weights: ``udga.losses.objective.loss_weights(cfg.loss)``, the four λ.
     """
     for name in set(det_terms) & set(dg_terms):
         raise KeyError(f"loss term {name!r} is produced by both the detector and the DG losses")

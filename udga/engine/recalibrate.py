@@ -27,7 +27,7 @@ def recalibrate_on_target(model: nn.Module, cfg: Any, frames: int, device: torch
     """Recalibrate ``model``'s base BatchNorms on ``frames`` target train frames spread evenly over
     the split (evaluation transform, batches of ``data.batch_size``); returns the frames used."""
     from udga.adapters.recal import recalibrate_batchnorm
-    from udga.data import build_dataloader, build_dataset
+    from udga.data.build import build_dataloader, build_dataset
     from udga.engine.trainer import move_to_device
 
     if cfg.data.target is None:
@@ -48,10 +48,10 @@ def recalibrate_checkpoint(config: str, base: str, frames: int, out: str, overri
     """``tools/recalibrate.py``: load ``base``, recalibrate on ``frames`` target frames, write the
     statistics-only file ``out`` (with the base's SHA-256 and fingerprint) atomically."""
     from udga.adapters.recal import bnstats_state_dict
-    from udga.config import load_config
     from udga.engine.checkpoint import load_checkpoint, load_model_state, save_checkpoint
     from udga.engine.distributed import resolve_device
     from udga.engine.run import build_model, check_consistency
+    from udga.engine.schema import load_config
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)

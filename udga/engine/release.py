@@ -106,7 +106,7 @@ def verify_release(path: str | os.PathLike, manifest_dir: Optional[str | os.Path
 def unpack_release(path: str | os.PathLike, run_dir: str | os.PathLike) -> Path:
     """Verify ``path`` and write ``<run_dir>/env.json`` and ``config.yaml`` from it (plus
     ``released_from``: the file and its SHA-256), so that the run directory describes the model."""
-    from udga.config import config_from_dict
+    from udga.engine.schema import config_from_dict
     from udga.engine.workdir import write_resolved_config
 
     entry = verify_release(path)

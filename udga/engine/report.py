@@ -85,7 +85,7 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
     env = _read_json(run_dir / "env.json", "run environment (env.json)")
     seed = None
     if (run_dir / "config.yaml").is_file():
-        from udga.config import load_config
+        from udga.engine.schema import load_config
 
         seed = load_config(run_dir / "config.yaml", history=True).train.seed
     config = next((a for a in env.get("argv", []) if a.endswith(".yaml")), None)

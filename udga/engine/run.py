@@ -17,12 +17,12 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset, Subset
 
-from udga.config import config_to_dict, load_config
-from udga.config.schema import RETIRED_KEYS
+from udga.config import config_to_dict
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state, unwrap_model
 from udga.engine.distributed import DistContext, barrier, cleanup_distributed, init_distributed
 from udga.engine.evaluate import build_eval_sets, make_evaluate_fn
 from udga.engine.losses import make_detector_loss_fn
+from udga.engine.schema import RETIRED_KEYS, load_config
 from udga.engine.trainer import Trainer
 from udga.engine.workdir import (
     prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
@@ -129,7 +129,7 @@ def setup(config: str, overrides: Sequence[str], resume: bool | str,
 def build_model(cfg: Any, device: torch.device, init: bool = True) -> nn.Module:
     """The detector of ``cfg.model`` for ``data.input_size`` images on ``device``; with ``init``,
     ``train.init_checkpoint``'s weights."""
-    from udga.models import build_detector
+    from udga.models.build import build_detector
 
     model = build_detector(cfg.model, cfg.data.input_size)
     if init and cfg.train.init_checkpoint:
@@ -177,7 +177,8 @@ def train_dataset(cfg: Any, work_dir: Optional[Path] = None, split: Optional[str
     any term, so the set is then the labelled frames only; with it, every frame is kept and
     the unlabelled ones feed L_ov / L_p only (``batch["labelled"]`` masks L_det).
     """
-    from udga.data import build_dataset, read_domain_frames, resolve_few_label_split
+    from udga.data.build import build_dataset, read_domain_frames
+    from udga.data.splits import resolve_few_label_split
 
     domain = cfg.data.train_domain
     if not few_label_active(cfg, split):
@@ -200,7 +201,8 @@ def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, 
     """The trainer over the configured training domain (the ``few_label_split`` of the target, see
     :func:`train_dataset`) with the Eq. 8 loss and periodic evaluation; ``hooks`` go to the Trainer."""
     from udga.data.dataset import collate
-    from udga.losses import build_dg_losses, loss_weights
+    from udga.losses.dg import build_dg_losses
+    from udga.losses.objective import loss_weights
 
     weights = loss_weights(cfg.loss)
     dg = build_dg_losses(cfg.loss, depth_bins=tuple(cfg.model.depth_bins))
@@ -224,7 +226,7 @@ def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, 
 
 def make_visualize_fn(cfg: Any, dataset: Dataset, device: torch.device) -> Callable[[nn.Module, int], dict]:
     """``(model, step) -> {name: image}``: the pictures of the dataset's first frame (TensorBoard)."""
-    from udga.data import collate
+    from udga.data.dataset import collate
     from udga.engine.trainer import move_to_device
     from udga.engine.visualize import render_sample
 
@@ -328,7 +330,7 @@ def _adapt_overrides(config: str, split: str, base: Optional[str], overrides: Se
 
 def _adapter_hooks(base_path: Path, base_sha: str, ignore_base_mismatch: bool = False) -> dict[str, Callable]:
     """Trainer hooks that save / load the adapters only (with the base file's SHA-256)."""
-    from udga.adapters import adapter_state_dict, load_adapter_state_dict
+    from udga.adapters.checkpoint import adapter_state_dict, load_adapter_state_dict
 
     def state_fn(m: nn.Module) -> dict:
         state = adapter_state_dict(m)
@@ -350,7 +352,8 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
     ``full_ft`` trains and saves the whole model. The work dir gets a ``_<split>`` suffix.
     ``ignore_base_mismatch``: on resume, load adapters saved against another base (a warning).
     """
-    from udga.adapters import lr_scale, save_adapter_checkpoint, setup_adaptation
+    from udga.adapters.checkpoint import save_adapter_checkpoint
+    from udga.adapters.freeze import lr_scale, setup_adaptation
     from udga.utils.files import sha256_file
 
     keys, base_path = _adapt_overrides(config, split, base, overrides)

@@ -21,10 +21,11 @@ import time
 from pathlib import Path
 from typing import Sequence
 
-from udga.config import ConfigError, load_config
+from udga.config import ConfigError
 from udga.config.overrides import expand_sweeps, parse_override, quote, sweep_keys
 from udga.engine.report import add_record, format_text_table, markdown_table, run_record
 from udga.engine.run import train
+from udga.engine.schema import load_config
 from udga.engine.workdir import resolve_work_dir
 
 logger = logging.getLogger(__name__)

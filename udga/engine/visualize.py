@@ -229,13 +229,14 @@ def visualize_frame(config: str, checkpoint: Optional[str] = None, overrides: Se
     Returns the written files."""
     import torch
 
-    from udga.config import load_config
-    from udga.data import build_dataset, collate
+    from udga.data.build import build_dataset
+    from udga.data.dataset import collate
     from udga.data.formats.io import load_lidar_points
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.distributed import resolve_device
     from udga.engine.evaluate import load_for_eval
     from udga.engine.run import build_model
+    from udga.engine.schema import load_config
     from udga.engine.trainer import move_to_device
 
     cfg = load_config(config, overrides)

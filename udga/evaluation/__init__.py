@@ -1,53 +1,11 @@
 """NDS*, mAP, TP errors, Closed Gap and nuScenes results files. Never imports models.
 
-The public names are exported lazily (``udga.utils.lazy``): importing the config
-section of this package imports no torch.
+Entry points, imported from the module that defines them: ``metrics.evaluate`` /
+``build_protocol`` / ``EvalProtocol`` / ``closed_gap`` / ``format_table``, ``boxes.FrameBoxes``,
+``results_io.export_results`` / ``import_results``, ``runner.score_results_file`` (the one
+scoring path), ``algo.accumulate`` / ``calc_ap`` / ``calc_tp``; the ``eval`` config section is
+``config.EvalConfig``.
+
+This ``__init__`` imports nothing: importing the config section (``udga.evaluation.config``) runs
+it and must stay standard-library only (docs/ARCHITECTURE.md, "Package ``__init__``").
 """
-
-from udga.utils.lazy import lazy_exports
-
-_EXPORTS = {
-    "ClassBoxes": "algo",
-    "MetricCurves": "algo",
-    "accumulate": "algo",
-    "calc_ap": "algo",
-    "calc_tp": "algo",
-    "NUSCENES_DETECTION_MAP": "boxes",
-    "FrameBoxes": "boxes",
-    "frames_from_records": "boxes",
-    "EvalProtocol": "metrics",
-    "add_closed_gap": "metrics",
-    "build_protocol": "metrics",
-    "closed_gap": "metrics",
-    "evaluate": "metrics",
-    "format_table": "metrics",
-    "DETECTION_NAMES": "results_io",
-    "export_results": "results_io",
-    "import_results": "results_io",
-    "read_json": "results_io",
-    "score_results_file": "runner",
-}
-
-__all__ = [
-    "ClassBoxes",
-    "MetricCurves",
-    "accumulate",
-    "calc_ap",
-    "calc_tp",
-    "NUSCENES_DETECTION_MAP",
-    "FrameBoxes",
-    "frames_from_records",
-    "EvalProtocol",
-    "add_closed_gap",
-    "build_protocol",
-    "closed_gap",
-    "evaluate",
-    "format_table",
-    "DETECTION_NAMES",
-    "export_results",
-    "import_results",
-    "read_json",
-    "score_results_file",
-]
-
-__getattr__ = lazy_exports(__name__, _EXPORTS)

@@ -1,17 +1,10 @@
 """Self-supervised depth constraints (overlap L_ov, photometric L_p). Uses geometry and ops only.
 
-Entry point: ``build_dg_losses(cfg.loss, depth_bins=cfg.model.depth_bins) -> DGLosses``
-(see ``udga.losses.dg``). Exports are resolved lazily so that importing the config
-section (``udga.losses.config``) stays cheap.
+Entry points, imported from the module that defines them:
+``dg.build_dg_losses(cfg.loss, depth_bins=cfg.model.depth_bins) -> dg.DGLosses``,
+``objective.loss_weights`` / ``weigh_terms`` (Eq. 8), ``pairs.NoOverlapError``; the ``loss``
+config section is ``config.LossConfig``.
+
+This ``__init__`` imports nothing: importing the config section (``udga.losses.config``) runs it
+and must stay standard-library only (docs/ARCHITECTURE.md, "Package ``__init__``").
 """
-
-from __future__ import annotations
-
-from udga.utils.lazy import lazy_exports
-
-_EXPORTS = {"DGLosses": "dg", "build_dg_losses": "dg", "loss_weights": "objective", "weigh_terms": "objective",
-            "NoOverlapError": "pairs"}
-
-__all__ = ["DGLosses", "build_dg_losses", "loss_weights", "weigh_terms", "NoOverlapError"]
-
-__getattr__ = lazy_exports(__name__, _EXPORTS)

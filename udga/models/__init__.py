@@ -1,15 +1,8 @@
 """The BEVDepth-style detector: backbone, camera-aware DepthNet, lift-splat, BEV encoder, CenterPoint head.
 
-Entry point: ``build_detector(cfg.model, cfg.data.input_size)``. Imported lazily so that loading the config
-section (``udga.models.config``) does not import torchvision.
+Entry point: ``udga.models.build.build_detector(cfg.model, cfg.data.input_size)`` (a
+``udga.models.detector.BEVDepthDetector``); the ``model`` config section is ``config.ModelConfig``.
+
+This ``__init__`` imports nothing: importing the config section (``udga.models.config``) runs it
+and must stay standard-library only (docs/ARCHITECTURE.md, "Package ``__init__``").
 """
-
-from __future__ import annotations
-
-from udga.utils.lazy import lazy_exports
-
-_EXPORTS = {"build_detector": "build", "BEVDepthDetector": "detector"}
-
-__all__ = ["build_detector", "BEVDepthDetector"]
-
-__getattr__ = lazy_exports(__name__, _EXPORTS)

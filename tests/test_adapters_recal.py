@@ -11,12 +11,12 @@ import torch
 from torch import nn
 
 from test_adapters_toy import ToyDetector
-from udga.adapters.checkpoint import BaseMismatchError, adapter_state_dict, base_fingerprint, load_adapter_state_dict
+from udga.adapters.checkpoint import (BaseMismatchError, adapter_state_dict, base_fingerprint, bnstats_state_dict,
+                                      load_adapter_state_dict, load_bnstats_state_dict)
 from udga.adapters.config import AdapterConfig
 from udga.adapters.freeze import frozen_batchnorms, mark_only_adapters_trainable
 from udga.adapters.inject import inject_adapters
-from udga.adapters.recal import (base_batchnorms, bn_statistics, bnstats_state_dict, load_bnstats_state_dict,
-                                 recalibrate_batchnorm, source_statistics)
+from udga.adapters.recal import base_batchnorms, bn_statistics, recalibrate_batchnorm, source_statistics
 
 
 def _batches(n: int = 3, shift: float = 2.0, seed: int = 1) -> list[dict]:

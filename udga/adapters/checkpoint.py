@@ -10,6 +10,8 @@ An adapter checkpoint is a dict (``torch.save``-able, loadable with ``weights_on
 
 A base recalibrated on the target (``udga.adapters.recal``) adds ``"bn_statistics"``: its
 BatchNorm statistics, installed on load; the base's own statistics stay the fingerprinted ones.
+Without adapters, the statistics travel alone in a ``udga-bnstats-v1`` file checked against the
+base in the same way (:func:`bnstats_state_dict`, :func:`load_bnstats_state_dict`).
 
 Loading checks the base twice: the file hash (when both sides name a file) and the
 fingerprint of the model's own non-adapter tensors (always), so a wrong base is caught even
@@ -35,6 +37,7 @@ from torch import nn
 from udga.adapters.config import AdapterConfig
 from udga.adapters.inject import CONFIG_ATTR, adapter_config_of, config_from_dict, config_to_dict, inject_adapters, wrapper_modules
 from udga.adapters.layer import AdapterLayer
+from udga.adapters.recal import FORMAT as BNSTATS_FORMAT  # the statistics-only files written here
 from udga.adapters.recal import BASE_LAYER, bn_statistics, install_statistics, source_statistics
 from udga.adapters.ssf import SSFLayer, fold_ssf
 from udga.utils import get_logger
@@ -52,6 +55,8 @@ __all__ = [
     "load_merged_checkpoint",
     "BaseMismatchError",
     "check_base",
+    "bnstats_state_dict",
+    "load_bnstats_state_dict",
 ]
 
 log = get_logger(__name__)
@@ -257,3 +262,22 @@ def load_merged_checkpoint(model: nn.Module, ckpt: dict[str, Any]) -> list[str]:
     names = inject_adapters(model, cfg)
     model.load_state_dict(ckpt["state_dict"], strict=True)
     return names
+
+
+def bnstats_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | None = None, frames: int = 0) -> dict[str, Any]:
+    """A statistics-only checkpoint of a recalibrated model (no adapters): the statistics, the base's
+    file hash and fingerprint (of its source statistics) and the number of frames used."""
+    if source_statistics(model) is None:
+        raise ValueError("bnstats_state_dict: the model was not recalibrated (call recalibrate_batchnorm first)")
+    return {"format": BNSTATS_FORMAT, "statistics": bn_statistics(model), "frames": int(frames),
+            "base_sha256": sha256_file(base_checkpoint) if base_checkpoint is not None else None,
+            "base_fingerprint": base_fingerprint(model)}
+
+
+def load_bnstats_state_dict(model: nn.Module, state: dict[str, Any], base_checkpoint: str | os.PathLike | None = None,
+                            ignore_base_mismatch: bool = False) -> None:
+    """Check the base (as adapter checkpoints do) and load recalibrated statistics into ``model``."""
+    if state.get("format") != BNSTATS_FORMAT:
+        raise ValueError(f"not a BatchNorm statistics file (format {state.get('format')!r}, expected {BNSTATS_FORMAT!r})")
+    check_base(state, model, base_checkpoint, ignore_base_mismatch)
+    install_statistics(model, state["statistics"])

@@ -10,12 +10,12 @@ The source statistics are kept on the model (:data:`SOURCE_ATTR`), so the base i
 recognised as the same base (:func:`udga.adapters.checkpoint.base_fingerprint` reads them), and
 removing the recalibration (loading the base alone, ``tools/eval.py --no-adapters``) restores the
 source model bit for bit. Recalibrated statistics travel in an adapter checkpoint
-(``bn_statistics``) or, without adapters, in a statistics-only file (:data:`FORMAT`).
+(``bn_statistics``) or, without adapters, in a statistics-only file (:data:`FORMAT`, written and
+read by :func:`udga.adapters.checkpoint.bnstats_state_dict` / ``load_bnstats_state_dict``).
 """
 
 from __future__ import annotations
 
-import os
 import re
 from typing import Any, Callable, Iterable, Optional
 
@@ -26,7 +26,7 @@ from udga.adapters.freeze import _FROZEN_FLAG, _adapter_branch_modules, set_froz
 from udga.utils import get_logger
 
 __all__ = ["FORMAT", "SOURCE_ATTR", "base_batchnorms", "bn_statistics", "load_bn_statistics", "recalibrate_batchnorm",
-           "source_statistics", "bnstats_state_dict", "load_bnstats_state_dict"]
+           "source_statistics", "install_statistics"]
 
 log = get_logger(__name__)
 
@@ -108,30 +108,6 @@ def recalibrate_batchnorm(model: nn.Module, batches: Iterable[Any], forward: Cal
         raise ValueError("recalibrate_batchnorm: no batches (give at least one unlabelled target frame)")
     log.info("recalibrated %d BatchNorms of the base on %d batches", len(bns), count)
     return count
-
-
-def bnstats_state_dict(model: nn.Module, base_checkpoint: Optional[str | os.PathLike] = None, frames: int = 0) -> dict[str, Any]:
-    """A statistics-only checkpoint of a recalibrated model (no adapters): the statistics, the base's
-    file hash and fingerprint (of its source statistics) and the number of frames used."""
-    from udga.adapters.checkpoint import base_fingerprint
-    from udga.utils.files import sha256_file
-
-    if source_statistics(model) is None:
-        raise ValueError("bnstats_state_dict: the model was not recalibrated (call recalibrate_batchnorm first)")
-    return {"format": FORMAT, "statistics": bn_statistics(model), "frames": int(frames),
-            "base_sha256": sha256_file(base_checkpoint) if base_checkpoint is not None else None,
-            "base_fingerprint": base_fingerprint(model)}
-
-
-def load_bnstats_state_dict(model: nn.Module, state: dict[str, Any], base_checkpoint: Optional[str | os.PathLike] = None,
-                            ignore_base_mismatch: bool = False) -> None:
-    """Check the base (as adapter checkpoints do) and load recalibrated statistics into ``model``."""
-    from udga.adapters.checkpoint import check_base
-
-    if state.get("format") != FORMAT:
-        raise ValueError(f"not a BatchNorm statistics file (format {state.get('format')!r}, expected {FORMAT!r})")
-    check_base(state, model, base_checkpoint, ignore_base_mismatch)
-    install_statistics(model, state["statistics"])
 
 
 def install_statistics(model: nn.Module, stats: dict[str, torch.Tensor]) -> None:

@@ -228,8 +228,7 @@ def load_for_eval(model: nn.Module, ckpt: Mapping[str, Any], path: str, base: Op
     ``default_base`` (the evaluated config's ``train.init_checkpoint``). Adapters trained on
     another base are refused unless ``ignore_base_mismatch`` (then a warning). Returns what was loaded.
     """
-    from udga.adapters.checkpoint import load_adapter_state_dict
-    from udga.adapters.recal import load_bnstats_state_dict
+    from udga.adapters.checkpoint import load_adapter_state_dict, load_bnstats_state_dict
     from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 
     if is_bnstats_state(ckpt):  # recalibrated statistics only (tools/recalibrate.py): the base with them

@@ -47,7 +47,7 @@ def recalibrate_checkpoint(config: str, base: str, frames: int, out: str, overri
                            device: Optional[str] = None) -> Path:
     """``tools/recalibrate.py``: load ``base``, recalibrate on ``frames`` target frames, write the
     statistics-only file ``out`` (with the base's SHA-256 and fingerprint) atomically."""
-    from udga.adapters.recal import bnstats_state_dict
+    from udga.adapters.checkpoint import bnstats_state_dict
     from udga.engine.checkpoint import load_checkpoint, load_model_state, save_checkpoint
     from udga.engine.distributed import resolve_device
     from udga.engine.run import build_model, check_consistency

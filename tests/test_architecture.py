@@ -45,22 +45,25 @@ def layer_of(module: str) -> str | None:
     return parts[1]
 
 
+def _absolute(node: ast.ImportFrom, path: Path) -> str:
+    """The absolute module of a ``from`` import (relative ones resolved against ``path``)."""
+    if not node.level:
+        return node.module or ""
+    here = module_name(path).split(".")
+    base = here if path.name == "__init__.py" else here[:-1]
+    base = base[: len(base) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
 def imports_of(path: Path) -> list[tuple[int, str]]:
     """(line, absolute module) for every import statement anywhere in the file."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    here = module_name(path).split(".")
-    is_pkg = path.name == "__init__.py"
     found = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             found += [(node.lineno, alias.name) for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
-            if node.level:
-                base = here if is_pkg else here[:-1]
-                base = base[: len(base) - (node.level - 1)]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            mod = _absolute(node, path)
             found.append((node.lineno, mod))
             # 'from udga.data import config' imports the submodule udga.data.config
             for alias in node.names:  # kept only where it names a module (see is_module)
@@ -129,3 +132,175 @@ def test_checker_catches_a_bad_import(tmp_path, monkeypatch):
 def test_tools_are_thin(tool):
     lines = tool.read_text(encoding="utf-8").count("\n")
     assert lines < 150, f"{tool.name} has {lines} lines; move logic into udga.engine"
+
+
+# ----------------------------------------------------------------------------- import cycles
+
+# A function-level import of a udga module is allowed only here, with its reason: where the module-level
+# import would close an import cycle or import a heavy optional dependency. Keys: (file, imported module).
+PENDING = "engine split pending (issue 15 item 3)"
+_CYCLE = PENDING + ": a module-level import closes the cycle"
+_FROZEN = PENDING + ": no cycle; this file is rewritten by that split, move the import to module level there"
+FUNCTION_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
+    ("udga/engine/evaluate.py", "udga.engine.run"): _CYCLE + " (run imports evaluate)",
+    ("udga/engine/run.py", "udga.engine.visualize"): _CYCLE + " (visualize imports run)",
+    ("udga/engine/run.py", "udga.engine.recalibrate"): _CYCLE + " (recalibrate imports run)",
+    **{("udga/engine/cli.py", m): _FROZEN for m in ("udga.data.formats.io", "udga.engine.checkpoint", "udga.engine.trainer")},
+    **{("udga/engine/evaluate.py", m): _FROZEN for m in (
+        "udga.adapters.checkpoint", "udga.data.build", "udga.data.dataset", "udga.engine.checkpoint",
+        "udga.engine.distributed", "udga.engine.schema", "udga.evaluation.boxes", "udga.evaluation.metrics")},
+    **{("udga/engine/run.py", m): _FROZEN for m in (
+        "udga.adapters.checkpoint", "udga.adapters.freeze", "udga.data.build", "udga.data.dataset", "udga.data.splits",
+        "udga.engine.trainer", "udga.losses.dg", "udga.losses.objective", "udga.models.build", "udga.utils.files")},
+}
+
+
+def udga_imports(path: Path) -> list[tuple[int, str, bool]]:
+    """(line, udga module, inside a function) for every runtime import of a udga module in ``path``.
+
+    ``from pkg import name`` counts as an import of ``pkg.name`` where that is a module, else of
+    ``pkg``; imports under ``if TYPE_CHECKING:`` are left out (they never run).
+    """
+    found: list[tuple[int, str, bool]] = []
+
+    def visit(node: ast.AST, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                for stmt in child.orelse:
+                    visit(stmt, in_function)
+                continue
+            if isinstance(child, ast.Import):
+                mods = [alias.name for alias in child.names]
+            elif isinstance(child, ast.ImportFrom):
+                base = _absolute(child, path)
+                mods = [f"{base}.{a.name}" if is_module(f"{base}.{a.name}") else base for a in child.names]
+            else:
+                visit(child, in_function or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)))
+                continue
+            found.extend((child.lineno, m, in_function) for m in dict.fromkeys(mods)
+                         if m.split(".")[0] == "udga" and is_module(m))
+
+    visit(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)), False)
+    return found
+
+
+def module_graph() -> dict[str, set[str]]:
+    """module -> the udga modules it imports at module level (what runs when it is imported)."""
+    graph = {}
+    for path in sorted(PKG.rglob("*.py")):
+        me = module_name(path)
+        graph[me] = {m for _, m, in_function in udga_imports(path) if not in_function and m != me}
+    return graph
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph``, one per strongly connected component (Tarjan), each as a path
+    ``a -> b -> ... -> a`` through that component."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    components: list[list[str]] = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                components.append(sorted(comp))
+
+    for v in sorted(graph):
+        if v not in index:
+            connect(v)
+    return [_cycle_path(graph, comp) for comp in components]
+
+
+def _cycle_path(graph: dict[str, set[str]], comp: list[str]) -> list[str]:
+    """One cycle through the first module of a strongly connected component (breadth-first, shortest)."""
+    start, members = comp[0], set(comp)
+    parent: dict[str, str] = {}
+    queue = [start]
+    while queue:
+        v = queue.pop(0)
+        for w in sorted(graph[v] & members):
+            if w == start:
+                path = [v]
+                while path[-1] != start:
+                    path.append(parent[path[-1]])
+                return [*reversed(path), start]
+            if w not in parent:
+                parent[w] = v
+                queue.append(w)
+    raise AssertionError(f"no cycle through {start}")  # a component of more than one module has one
+
+
+def function_level_imports() -> list[tuple[str, int, str]]:
+    """(file, line, module) of every function-level import of a udga module inside udga/."""
+    return [(str(path.relative_to(ROOT)), line, mod) for path in sorted(PKG.rglob("*.py"))
+            for line, mod, in_function in udga_imports(path) if in_function]
+
+
+def test_no_import_cycles():
+    cycles = find_cycles(module_graph())
+    assert not cycles, "module-level import cycles:\n" + "\n".join(" -> ".join(c) for c in cycles)
+
+
+def test_function_level_imports_are_the_allowed_ones():
+    """A function-level ``import udga.x`` hides a cycle or a slow import; each one left has a reason above."""
+    found = function_level_imports()
+    bad = [f"{f}:{line}: imports {mod} inside a function; import it at module level (or add it, with the cycle or "
+           f"heavy optional dependency it avoids, to FUNCTION_IMPORTS_ALLOWED)"
+           for f, line, mod in found if (f, mod) not in FUNCTION_IMPORTS_ALLOWED]
+    used = {(f, mod) for f, _, mod in found}
+    stale = [f"{key}: allowed but no longer imported inside a function; remove the entry"
+             for key in FUNCTION_IMPORTS_ALLOWED if key not in used]
+    assert not bad + stale, "\n".join(bad + stale)
+
+
+def test_allowed_cycle_imports_do_close_a_cycle():
+    """The entries that name a cycle are true: at module level, each would close one."""
+    graph = module_graph()
+    for (f, mod), why in FUNCTION_IMPORTS_ALLOWED.items():
+        if why.startswith(_CYCLE):
+            me = module_name(ROOT / f)
+            assert any(me in c for c in find_cycles({**graph, me: graph[me] | {mod}})), (f, mod)
+
+
+def test_checkers_catch_a_cycle_and_a_function_level_import():
+    """The cycle and function-level checks themselves fail on a planted cycle (so the tests above can fail)."""
+    a, b = PKG / "models" / "_cycle_probe_a.py", PKG / "models" / "_cycle_probe_b.py"
+    a.write_text("import udga.models._cycle_probe_b\n", encoding="utf-8")
+    b.write_text("from udga.models import _cycle_probe_a\n\n\ndef f():\n    from udga.models import build\n",
+                 encoding="utf-8")
+    try:
+        cycles, calls = find_cycles(module_graph()), function_level_imports()
+    finally:
+        a.unlink()
+        b.unlink()
+    assert ["udga.models._cycle_probe_a", "udga.models._cycle_probe_b", "udga.models._cycle_probe_a"] in cycles
+    assert ("udga/models/_cycle_probe_b.py", 5, "udga.models.build") in calls
+
+
+def test_package_inits_of_config_sections_import_nothing():
+    """Importing a section (``udga/<pkg>/config.py``) runs its package's ``__init__`` first: that ``__init__``
+    holds its docstring only, so a section (and the root schema) stays standard-library only."""
+    for init in sorted(PKG.glob("*/__init__.py")):
+        if (init.parent / "config.py").is_file():
+            body = ast.parse(init.read_text(encoding="utf-8")).body
+            assert all(isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant) for n in body), (
+                f"{init.relative_to(ROOT)} has statements besides its docstring; import public names from the "
+                "module that defines them")

@@ -23,6 +23,17 @@ from typing import Any, Callable, Optional, Sequence
 
 import torch
 
+from udga.adapters.report import method_parameter_counts
+from udga.data.build import build_dataloader
+from udga.engine.levers import apply_model_levers
+from udga.engine.losses import make_detector_loss_fn
+from udga.engine.optim import build_optimizer
+from udga.engine.run import train_dataset
+from udga.engine.schema import load_config
+from udga.losses.dg import build_dg_losses
+from udga.losses.objective import loss_weights
+from udga.models.benchmark import random_batch
+from udga.models.build import build_detector
 from udga.utils import get_logger
 from udga.utils.markdown import markdown_table
 from udga.utils.tensors import parameter_counts
@@ -86,21 +97,12 @@ def _step_runner(model: torch.nn.Module, opt: torch.optim.Optimizer, dev: torch.
 def _setup(cfg: Any, dev: torch.device, batch_size: int) -> tuple[torch.nn.Module, torch.optim.Optimizer, dict]:
     """The detector of ``cfg`` (train mode, with the ``train`` speed levers), its AdamW (``optim.fused``) and a
     contract batch of ``batch_size`` on ``dev``."""
-    from udga.engine.levers import apply_model_levers
-    from udga.engine.optim import build_optimizer
-    from udga.models.benchmark import random_batch
-    from udga.models.build import build_detector
-
     model = apply_model_levers(build_detector(cfg.model, cfg.data.input_size).to(dev).train(), cfg.train)  # as the trainer does
     opt = build_optimizer(model, cfg.optim.lr, cfg.optim.weight_decay, fused=cfg.optim.fused)
     return model, opt, random_batch(cfg.model, cfg.data.input_size, batch_size, device=dev)
 
 
 def _loss_fn(cfg: Any, loss_cfg: Any) -> Callable:
-    from udga.engine.losses import make_detector_loss_fn
-    from udga.losses.dg import build_dg_losses
-    from udga.losses.objective import loss_weights
-
     dg = build_dg_losses(loss_cfg, depth_bins=tuple(cfg.model.depth_bins))
     return make_detector_loss_fn(dg, loss_weights(loss_cfg), cfg.data.img_mean, cfg.data.img_std)
 
@@ -132,8 +134,6 @@ def benchmark_training(cfg: Any, device: str = "cpu", steps: int = 5, warmup: in
 
 
 def _isolated_training(config: str, overrides: list[str], kwargs: dict) -> dict[str, Any]:
-    from udga.engine.schema import load_config
-
     return benchmark_training(load_config(config, overrides), **kwargs)
 
 
@@ -187,9 +187,6 @@ def benchmark_data_loading(cfg: Any, workers: Sequence[int] = (0, 1, 2), batches
     Workers are persistent (they survive the epoch wrap-around) and the first batch of each
     worker is not counted, so worker start-up is amortised out of the figure.
     """
-    from udga.data.build import build_dataloader
-    from udga.engine.run import train_dataset
-
     dataset = train_dataset(cfg)
     out = {}
     for nw in workers:
@@ -220,9 +217,6 @@ def adapter_parameter_counts(cfg: Any, variants: Sequence[tuple[str, str, int]] 
     detector of ``cfg.model`` (for ``data.input_size``) built on the meta device (nothing allocated), for each
     ``(method, preset, reduction)``; keys ``"method/preset/r<reduction>"``."""
     from dataclasses import replace
-
-    from udga.adapters.report import method_parameter_counts
-    from udga.models.build import build_detector
 
     with torch.device("meta"):
         model = build_detector(cfg.model, cfg.data.input_size)

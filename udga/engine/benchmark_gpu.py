@@ -30,6 +30,12 @@ import numpy as np
 import torch
 
 from udga.config.overrides import quote
+from udga.data.build import build_dataloader
+from udga.data.synthetic import generate
+from udga.engine.benchmark import benchmark_training
+from udga.engine.run import train_dataset
+from udga.engine.schema import load_config
+from udga.engine.trainer import move_to_device
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -61,9 +67,6 @@ def _free(device: str) -> None:
 
 def _step(preset: Path, overrides: Sequence[str], device: str, batch: int, steps: int, warmup: int) -> dict[str, Any]:
     """:func:`udga.engine.benchmark.benchmark_training` of ``preset`` + ``overrides``; an error becomes ``{"error": ...}``."""
-    from udga.engine.benchmark import benchmark_training
-    from udga.engine.schema import load_config
-
     cfg = load_config(preset, list(overrides))  # a bad key is a bug here, not a row
     _free(device)
     try:
@@ -143,8 +146,6 @@ def synthetic_root(out: str | Path, scenes: int = 16, frames: int = 3, workers: 
     """A synthetic ``nusc`` root at nuScenes' 1600x900 under ``out``; returns the root."""
     import os
 
-    from udga.data.synthetic import generate
-
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
     summary = generate(str(out), ["nusc"], scenes, frames, 0, 1600, 900, workers=max(1, min(workers, cores, scenes)))
     return Path(summary["roots"]["nusc"])
@@ -158,10 +159,6 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
     included), for each ``(pin_memory, persistent_workers)``; pinning is skipped off CUDA.
     ``batches_per_epoch``: repeat the set (each sample still decoded) to at least this many batches."""
     from torch.utils.data import ConcatDataset
-
-    from udga.data.build import build_dataloader
-    from udga.engine.run import train_dataset
-    from udga.engine.trainer import move_to_device
 
     dataset = train_dataset(cfg)
     dev, bs = torch.device(device), cfg.data.batch_size
@@ -187,8 +184,6 @@ def benchmark_loader_levers(cfg: Any, device: str, workers: int = 16, epochs: in
 
 def loader_rows(preset: Path, root: Path, device: str, workers: int = 16, quick: bool = False) -> list[Row]:
     """:func:`benchmark_loader_levers` of the bevdepth_r50 input (its augmentation, batch 8) over ``root``."""
-    from udga.engine.schema import load_config
-
     cfg = load_config(preset, [f"data.source.root={quote(str(root))}", "data.source.format=nuscenes"])
     r = benchmark_loader_levers(cfg, device, workers=workers, epochs=2, batches_per_epoch=0 if quick else 2 * workers)
     label = (f"data loading samples/s (bevdepth_r50 input 256x704 from 1600x900 JPEGs, batch {cfg.data.batch_size}, "

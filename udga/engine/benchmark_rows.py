@@ -6,13 +6,24 @@ rows for :func:`udga.engine.benchmark.benchmark_markdown`.
 
 from __future__ import annotations
 
-import importlib.util
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
 from udga.config.overrides import quote
+from udga.data.formats.benchmark import benchmark_reader
+from udga.data.synthetic import generate
+from udga.data.synthetic.benchmark import benchmark_generation, benchmark_stages
+from udga.engine import benchmark_gpu as bg
+from udga.engine.benchmark import (
+    adapter_parameter_counts, benchmark_data_loading, benchmark_dg_overhead, benchmark_training_isolated,
+)
+from udga.engine.schema import load_config
+from udga.evaluation.benchmark import benchmark_intervals, benchmark_vs_devkit
+from udga.losses.benchmark import benchmark_dg_losses
+from udga.models.benchmark import benchmark_train_step
+from udga.ops.benchmark import benchmark_voxel_pool
 from udga.utils import get_logger
 
 
@@ -40,9 +51,6 @@ def _rows(name: str, result: dict, keys: list[str]) -> list[tuple[str, str, obje
 
 
 def training_rows(args: BenchOptions) -> list:
-    from udga.engine.benchmark import benchmark_training_isolated
-    from udga.engine.schema import load_config
-
     rows = []
     for preset in args.presets:
         amp = ["train.amp=bf16"] if args.device.startswith("cuda") else []
@@ -54,18 +62,12 @@ def training_rows(args: BenchOptions) -> list:
         name = f"train {preset} ({r['input'][0]}x{r['input'][1]}, {r['cameras']} cams, batch {bs}, amp {r['amp']})"
         rows += _rows(name + ", Eq. 8 step (fresh process)", r,
                       ["samples_per_s", "step_ms", "peak_mem_mib", "baseline_mem_mib", "params_m"])
-        if importlib.util.find_spec("udga.models.benchmark"):
-            from udga.models.benchmark import benchmark_train_step
-
-            d = benchmark_train_step(cfg.model, cfg.data.input_size, bs, steps=2 if args.quick else 5, device=args.device)
-            rows.append((name + ", detector-only step", "step_ms", 1000 * d["step_s"]))
+        d = benchmark_train_step(cfg.model, cfg.data.input_size, bs, steps=2 if args.quick else 5, device=args.device)
+        rows.append((name + ", detector-only step", "step_ms", 1000 * d["step_s"]))
     return rows
 
 
 def dg_overhead_rows(args: BenchOptions) -> list:
-    from udga.engine.benchmark import benchmark_dg_overhead
-    from udga.engine.schema import load_config
-
     path, extra = PRESETS["cpu_small"]
     cfg = load_config(ROOT / path, [*extra, *(["train.amp=bf16"] if args.device.startswith("cuda") else [])])
     r = benchmark_dg_overhead(cfg, args.device, repeats=3 if args.quick else 9, warmup=1, batch_size=1)
@@ -78,9 +80,6 @@ PAPER_PARAMS = "8.8M trainable (Ours) / 51.7M total (Full FT)"
 
 
 def adapter_rows(args: BenchOptions) -> list:  # noqa: ARG001 - the same for every device
-    from udga.engine.benchmark import adapter_parameter_counts
-    from udga.engine.schema import load_config
-
     cfg = load_config(ROOT / PRESETS["bevdepth_r50"][0])
     rows = [("adapters bevdepth_r50 (paper)", "trainable / total", PAPER_PARAMS)]
     for variant, table in adapter_parameter_counts(cfg).items():
@@ -95,10 +94,6 @@ FULL_NUSCENES = 34149  # samples of nuScenes v1.0-trainval
 
 
 def reader_rows(args: BenchOptions) -> list:
-    if not importlib.util.find_spec("udga.data.formats.benchmark"):
-        return []
-    from udga.data.formats.benchmark import benchmark_reader
-
     n = 1000 if args.quick else 10000  # ~1/3 of nuScenes: well under 30 s; scaled to the full set below
     r = benchmark_reader(num_samples=n)
     r["build_full_s"] = FULL_NUSCENES / r["frames_per_s"]
@@ -109,10 +104,6 @@ def reader_rows(args: BenchOptions) -> list:
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:
-    from udga.data.synthetic import generate
-    from udga.engine.benchmark import benchmark_data_loading
-    from udga.engine.schema import load_config
-
     generate(tmp, ["lyft"], 2, 4 if args.quick else 8, 0, 352, 198)
     cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={quote(f'{tmp}/lyft')}", "data.batch_size=2"])
     batches = 6 if args.quick else 48
@@ -121,10 +112,6 @@ def data_rows(args: BenchOptions, tmp: str) -> list:
 
 
 def voxel_pool_rows(args: BenchOptions) -> list:
-    if not importlib.util.find_spec("udga.ops.benchmark"):
-        return []
-    from udga.ops.benchmark import benchmark_voxel_pool
-
     r = benchmark_voxel_pool(args.device, repeats=3 if args.quick else 10)
     return _rows("voxel_pool vs QuickCumsum (BEVDepth size)", r,
                  ["voxel_pool_ms", "quick_cumsum_ms", "speedup", "voxel_pool_peak_mib", "memory_ratio", "max_abs_diff"])
@@ -136,8 +123,6 @@ def _gpu_sizes(args: BenchOptions) -> tuple[int, int, int]:
 
 def gpu_step_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
     """The bevdepth_r50 step per eager speed lever (udga.engine.benchmark_gpu.LEVERS) and at batch 1/4/8."""
-    from udga.engine import benchmark_gpu as bg
-
     steps, warmup, batch = _gpu_sizes(args)
     preset = ROOT / PRESETS["bevdepth_r50"][0]
     rows, results = bg.lever_rows(preset, DG, args.device, bg.LEVERS[:-1], batch=batch, steps=steps, warmup=warmup)
@@ -147,8 +132,6 @@ def gpu_step_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: AR
 
 def gpu_data_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
     """Loading (pinned memory, persistent workers) and JPEG decoding (CPU vs GPU) of 1600x900 images."""
-    from udga.engine import benchmark_gpu as bg
-
     preset = ROOT / PRESETS["bevdepth_r50"][0]
     root = Path(args.data_root) if args.data_root else bg.synthetic_root(Path(tmp) / "syn1600", scenes=4 if args.quick else 16)
     rows = bg.loader_rows(preset, root, args.device, workers=4 if args.quick else 16, quick=args.quick)
@@ -157,8 +140,6 @@ def gpu_data_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: AR
 
 def gpu_compile_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
     """The last lever, torch.compile of the backbone (inductor), on top of the others (speed-ups from ``done``)."""
-    from udga.engine import benchmark_gpu as bg
-
     steps, warmup, batch = _gpu_sizes(args)
     speeds = bg.step_speeds(done)
     previous = speeds.get(bg.lever_label(bg.LEVERS[-2][0], batch))
@@ -168,40 +149,26 @@ def gpu_compile_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa:
 
 
 def gpu_goal_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
-    from udga.engine import benchmark_gpu as bg
-
     return bg.goal_rows(done)
 
 
 def other_rows(args: BenchOptions) -> list:
     rows = []
-    if importlib.util.find_spec("udga.evaluation.benchmark"):
-        from udga.evaluation.benchmark import benchmark_vs_devkit
-
-        r = benchmark_vs_devkit(n_frames=600 if args.quick else 6000, run_devkit=not args.quick)
-        rows += _rows(f"evaluation ({r['n_frames']} frames)", r, ["ours_s", "devkit_s", "speedup", "max_abs_diff"])
-        from udga.evaluation.benchmark import benchmark_intervals
-
-        r = benchmark_intervals(draws=200 if args.quick else 1000)
-        rows += _rows(f"depth metrics per frame (6 x 56 x 8 x 20) and scene bootstrap ({r['draws']} draws, "
-                      f"{r['n_frames']} frames, {r['scenes']} scenes)", r, ["depth_ms_per_frame", "score_s", "bootstrap_s"])
-    if importlib.util.find_spec("udga.losses.benchmark"):
-        from udga.losses.benchmark import benchmark_dg_losses
-
-        hw = (96, 256) if args.quick else (256, 704)
-        r = benchmark_dg_losses(input_hw=hw, device=args.device, repeats=2 if args.quick else 5)
-        rows += _rows(f"L_ov + L_p forward+backward ({hw[0]}x{hw[1]})", r, ["dg_ms", "pairs"])
-    if importlib.util.find_spec("udga.data.synthetic.benchmark"):
-        from udga.data.synthetic.benchmark import benchmark_generation, benchmark_stages
-
-        r = benchmark_stages(scenes=1 if args.quick else 2, frames=3 if args.quick else 10)
-        rows += _rows(f"synthetic generation CPU per frame ({r['width']}x{r['height']}, {r['cameras']} cams, 1 process)",
-                      r, ["render_s", "jpeg_s", "lidar_s", "cpu_s_per_frame"])
-
-        r = benchmark_generation(scenes=1 if args.quick else 4, frames=2 if args.quick else 6)
-        rows += _rows(f"synthetic generation ({r['width']}x{r['height']}, {r['cameras']} cams + LiDAR, "
-                      f"{r['workers']} workers)", r, ["frames_per_s", "steady_frames_per_s", "camera_images_per_s",
-                                                      "target_frames_per_s", "meets_target"])
+    r = benchmark_vs_devkit(n_frames=600 if args.quick else 6000, run_devkit=not args.quick)
+    rows += _rows(f"evaluation ({r['n_frames']} frames)", r, ["ours_s", "devkit_s", "speedup", "max_abs_diff"])
+    r = benchmark_intervals(draws=200 if args.quick else 1000)
+    rows += _rows(f"depth metrics per frame (6 x 56 x 8 x 20) and scene bootstrap ({r['draws']} draws, "
+                  f"{r['n_frames']} frames, {r['scenes']} scenes)", r, ["depth_ms_per_frame", "score_s", "bootstrap_s"])
+    hw = (96, 256) if args.quick else (256, 704)
+    r = benchmark_dg_losses(input_hw=hw, device=args.device, repeats=2 if args.quick else 5)
+    rows += _rows(f"L_ov + L_p forward+backward ({hw[0]}x{hw[1]})", r, ["dg_ms", "pairs"])
+    r = benchmark_stages(scenes=1 if args.quick else 2, frames=3 if args.quick else 10)
+    rows += _rows(f"synthetic generation CPU per frame ({r['width']}x{r['height']}, {r['cameras']} cams, 1 process)",
+                  r, ["render_s", "jpeg_s", "lidar_s", "cpu_s_per_frame"])
+    r = benchmark_generation(scenes=1 if args.quick else 4, frames=2 if args.quick else 6)
+    rows += _rows(f"synthetic generation ({r['width']}x{r['height']}, {r['cameras']} cams + LiDAR, "
+                  f"{r['workers']} workers)", r, ["frames_per_s", "steady_frames_per_s", "camera_images_per_s",
+                                                  "target_frames_per_s", "meets_target"])
     return rows
 
 

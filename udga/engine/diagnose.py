@@ -13,6 +13,16 @@ from typing import Any, Mapping, Sequence
 
 import torch
 
+from udga.data.augment import image_aug_matrix, sample_image_aug, valid_region, warp_image
+from udga.data.build import build_dataset
+from udga.data.config import AugmentConfig
+from udga.data.dataset import collate
+from udga.data.synthetic import load_rig, sample_world
+from udga.data.synthetic.render import render_camera, scene_primitives
+from udga.losses.config import PairConfig, PhotometricConfig
+from udga.losses.dg import DGLosses
+from udga.models.depthnet import CAMERA_VECTOR_NAMES, camera_vector
+
 __all__ = ["bn_zscores", "camera_zscores", "photometric_scale_probe"]
 
 
@@ -35,10 +45,6 @@ def camera_zscores(cfg: Any, state: Mapping[str, torch.Tensor], domains: Sequenc
     Raises:
         ValueError: the state has no camera BatchNorm (``model.depthnet.camera_norm: scaled``).
     """
-    from udga.data.build import build_dataset
-    from udga.data.dataset import collate
-    from udga.models.depthnet import CAMERA_VECTOR_NAMES, camera_vector
-
     key = next((k[: -len("running_mean")] for k in state if k.endswith("cam_bn.running_mean")), None)
     if key is None:
         raise ValueError("the checkpoint has no depthnet.cam_bn statistics (camera_norm: scaled normalises nothing)")
@@ -68,13 +74,6 @@ def photometric_scale_probe(rig_name: str = "nusc", input_hw: tuple[int, int] = 
     ``masks``: auto-masking and the padding mask on (the DG configs), else off.
     """
     import numpy as np
-
-    from udga.data.augment import image_aug_matrix, sample_image_aug, valid_region, warp_image
-    from udga.data.config import AugmentConfig
-    from udga.data.synthetic import load_rig, sample_world
-    from udga.data.synthetic.render import render_camera, scene_primitives
-    from udga.losses.config import PairConfig, PhotometricConfig
-    from udga.losses.dg import DGLosses
 
     rig = load_rig(rig_name).scaled(352, 198)
     rng = np.random.default_rng(seed)

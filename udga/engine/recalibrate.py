@@ -16,6 +16,14 @@ import numpy as np
 import torch
 from torch import nn
 
+from udga.adapters.checkpoint import bnstats_state_dict
+from udga.adapters.recal import recalibrate_batchnorm
+from udga.data.build import build_dataloader, build_dataset
+from udga.engine.checkpoint import load_checkpoint, load_model_state, save_checkpoint
+from udga.engine.distributed import resolve_device
+from udga.engine.run import build_model, check_consistency
+from udga.engine.schema import load_config
+from udga.engine.trainer import move_to_device
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -26,10 +34,6 @@ __all__ = ["recalibrate_on_target", "recalibrate_checkpoint"]
 def recalibrate_on_target(model: nn.Module, cfg: Any, frames: int, device: torch.device) -> int:
     """Recalibrate ``model``'s base BatchNorms on ``frames`` target train frames spread evenly over
     the split (evaluation transform, batches of ``data.batch_size``); returns the frames used."""
-    from udga.adapters.recal import recalibrate_batchnorm
-    from udga.data.build import build_dataloader, build_dataset
-    from udga.engine.trainer import move_to_device
-
     if cfg.data.target is None:
         raise ValueError("recalibration needs data.target (its train split's frames, unlabelled)")
     dataset = build_dataset(cfg.data, "target", "train", train=False)
@@ -47,12 +51,6 @@ def recalibrate_checkpoint(config: str, base: str, frames: int, out: str, overri
                            device: Optional[str] = None) -> Path:
     """``tools/recalibrate.py``: load ``base``, recalibrate on ``frames`` target frames, write the
     statistics-only file ``out`` (with the base's SHA-256 and fingerprint) atomically."""
-    from udga.adapters.checkpoint import bnstats_state_dict
-    from udga.engine.checkpoint import load_checkpoint, load_model_state, save_checkpoint
-    from udga.engine.distributed import resolve_device
-    from udga.engine.run import build_model, check_consistency
-    from udga.engine.schema import load_config
-
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
     dev = resolve_device(device or cfg.train.device)

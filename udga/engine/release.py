@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any, Mapping, Optional
 
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from udga.engine.workdir import read_status
+from udga.engine.schema import config_from_dict
+from udga.engine.workdir import read_status, write_resolved_config
 from udga.utils import get_logger
 from udga.utils.files import sha256_file, write_json
 
@@ -106,9 +107,6 @@ def verify_release(path: str | os.PathLike, manifest_dir: Optional[str | os.Path
 def unpack_release(path: str | os.PathLike, run_dir: str | os.PathLike) -> Path:
     """Verify ``path`` and write ``<run_dir>/env.json`` and ``config.yaml`` from it (plus
     ``released_from``: the file and its SHA-256), so that the run directory describes the model."""
-    from udga.engine.schema import config_from_dict
-    from udga.engine.workdir import write_resolved_config
-
     entry = verify_release(path)
     ckpt = load_checkpoint(path)
     run_dir = Path(run_dir)

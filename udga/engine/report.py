@@ -21,6 +21,7 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
+from udga.engine.schema import load_config
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.evaluation.metrics import closed_gap
 from udga.utils import get_logger
@@ -85,8 +86,6 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
     env = _read_json(run_dir / "env.json", "run environment (env.json)")
     seed = None
     if (run_dir / "config.yaml").is_file():
-        from udga.engine.schema import load_config
-
         seed = load_config(run_dir / "config.yaml", history=True).train.seed
     config = next((a for a in env.get("argv", []) if a.endswith(".yaml")), None)
     rec: dict[str, Any] = {

@@ -16,8 +16,19 @@ from typing import Optional, Sequence
 
 import cv2
 import numpy as np
+import torch
 
+from udga.data.build import build_dataset
+from udga.data.dataset import collate
+from udga.data.formats.io import load_lidar_points
+from udga.engine.checkpoint import load_checkpoint
+from udga.engine.distributed import resolve_device
+from udga.engine.evaluate import load_for_eval
+from udga.engine.run import build_model
+from udga.engine.schema import load_config
+from udga.engine.trainer import move_to_device
 from udga.geometry import box_corners, invert_transform, project_points, transform_points
+from udga.utils.tensors import denormalize
 
 __all__ = ["GT_COLOR", "PRED_COLOR", "uint8_images", "draw_multiview", "draw_bev", "draw_depth",
            "export_glb", "tile"]
@@ -31,8 +42,6 @@ _EDGES = [(0, 1), (1, 2), (2, 3), (3, 0), (4, 5), (5, 6), (6, 7), (7, 4), (0, 4)
 def uint8_images(imgs, mean: Sequence[float], std: Sequence[float]) -> np.ndarray:
     """Network input ``[N, 3, H, W]`` (a tensor, normalised) -> uint8 ``[N, H, W, 3]`` RGB for drawing
     (:func:`udga.utils.tensors.denormalize`, then x 255)."""
-    from udga.utils.tensors import denormalize
-
     rgb = denormalize(imgs.detach().float().cpu(), mean, std)  # [N, 3, H, W] in [0, 1]
     return (rgb * 255.0).permute(0, 2, 3, 1).numpy().astype(np.uint8)
 
@@ -194,8 +203,6 @@ def render_sample(model, batch: dict, classes: Sequence[str], img_mean: Sequence
     (top row GT green, bottom row predictions red), ``bev`` and ``depth`` (predicted | LiDAR), plus
     ``_pred`` (the predicted boxes ``[M, 7]``, key-frame ego frame; not an image). Predictions come
     from ``model.predict`` in the key-frame ego frame; GT is drawn through ``bev_aug``."""
-    import torch
-
     with torch.no_grad():
         preds = model(batch)
         dets = model.predict(batch, preds)
@@ -227,18 +234,6 @@ def visualize_frame(config: str, checkpoint: Optional[str] = None, overrides: Se
     ``bev.png``, ``depth.png`` (with a checkpoint) and ``frame.glb``. Without a checkpoint only
     the GT is drawn. ``ignore_base_mismatch``: load adapters trained on another base (a warning).
     Returns the written files."""
-    import torch
-
-    from udga.data.build import build_dataset
-    from udga.data.dataset import collate
-    from udga.data.formats.io import load_lidar_points
-    from udga.engine.checkpoint import load_checkpoint
-    from udga.engine.distributed import resolve_device
-    from udga.engine.evaluate import load_for_eval
-    from udga.engine.run import build_model
-    from udga.engine.schema import load_config
-    from udga.engine.trainer import move_to_device
-
     cfg = load_config(config, overrides)
     device = resolve_device(cfg.train.device)
     dataset = build_dataset(cfg.data, domain, split, train=False)

@@ -13,8 +13,11 @@ from typing import Any
 
 import numpy as np
 
+from udga.evaluation.bootstrap import bootstrap_table, scene_draws
 from udga.evaluation.boxes import FrameBoxes
-from udga.evaluation.metrics import EvalProtocol, evaluate
+from udga.evaluation.depth import depth_frame_sums
+from udga.evaluation.devkit import devkit_available, devkit_scores, load_devkit, to_eval_boxes
+from udga.evaluation.metrics import EvalProtocol, evaluate, match_table
 
 __all__ = ["make_benchmark_case", "benchmark_vs_devkit", "benchmark_intervals"]
 
@@ -56,7 +59,6 @@ def benchmark_vs_devkit(n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, 
         "n_frames": n_frames, "n_gt": sum(len(g) for g in gt.values()), "n_pred": sum(len(p) for p in preds.values()),
         "ours_s": time.perf_counter() - t0, "nds_star": ours["nds_star"],
     }
-    from udga.evaluation.devkit import devkit_available, devkit_scores, load_devkit, to_eval_boxes
 
     if not (run_devkit and devkit_available()):
         out["devkit_s"] = None
@@ -84,10 +86,6 @@ def benchmark_intervals(n_frames: int = 144, frames_per_scene: int = 8, draws: i
     Returns ``depth_ms_per_frame``, ``score_s`` (one ``evaluate``), ``bootstrap_s`` (all draws, NDS*
     and mAP) and the number of scenes.
     """
-    from udga.evaluation.bootstrap import bootstrap_table, scene_draws
-    from udga.evaluation.depth import depth_frame_sums
-    from udga.evaluation.metrics import match_table
-
     rng = np.random.default_rng(seed)
     D, h, w = depth_cells
     logits = rng.normal(0, 1, (cameras, D, h, w))

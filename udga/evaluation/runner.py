@@ -14,8 +14,9 @@ from typing import Any, Mapping, Optional, Union
 import numpy as np
 
 from udga.data.config import DataConfig
-from udga.evaluation.boxes import NUSCENES_DETECTION_MAP, FrameBoxes, frames_from_records, scenes_from_records
+from udga.data.formats import read_frames
 from udga.evaluation.bootstrap import bootstrap_record, bootstrap_table, paired_closed_gap, scene_draws
+from udga.evaluation.boxes import NUSCENES_DETECTION_MAP, FrameBoxes, frames_from_records, scenes_from_records
 from udga.evaluation.config import EvalConfig
 from udga.evaluation.depth import DepthSums, depth_abs_rel_draws, summarize_depth
 from udga.evaluation.metrics import EvalProtocol, MatchTable, add_closed_gap, evaluate_table, match_table
@@ -39,8 +40,6 @@ def load_ground_truth(
     mapping, identity for names that already are detection classes, and ``data.class_map``'s
     default, which adds e.g. Waymo's ``TYPE_VEHICLE`` -> ``car``).
     """
-    from udga.data.formats import read_frames
-
     records = read_frames(fmt, root, version, split, **options)
     if not records:
         raise ValueError(f"no frames in split {split!r} of {fmt} dataset {root} ({version})")

@@ -16,6 +16,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from udga.data.formats.nuscenes import NuScenesSchemaReader, official_splits
+from udga.data.formats.waymo import WaymoV2Reader
 from udga.data.records import FrameRecord
 
 __all__ = ["FORMATS", "read_frames", "NuScenesSchemaReader", "official_splits", "estimate_ground_offset"]
@@ -41,8 +42,6 @@ def read_frames(fmt: str, root: str, version: str, split: Optional[str], **optio
     if fmt in ("nuscenes", "lyft"):
         return NuScenesSchemaReader(root, version, lyft=fmt == "lyft", **options).frames(split)
     if fmt == "waymo":
-        from udga.data.formats.waymo import WaymoV2Reader
-
         if split is not None and "/" not in split and (Path(root) / split).is_dir():
             version, split = split, None  # train_split: training, val_split: validation
         return WaymoV2Reader(root, version, **options).frames(split)

@@ -32,6 +32,7 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from udga.data.formats.splits_io import read_scene_list
 from udga.data.records import CameraRecord, FrameRecord
 from udga.geometry import CV_TO_BODY, invert_transform, make_transform, wrap_angle
 from udga.utils import get_logger
@@ -217,8 +218,6 @@ class WaymoV2Reader:
         """Frames of every segment (``split``: optional segment-list file, or None for all)."""
         segs = self.segments()
         if split is not None:
-            from udga.data.formats.splits_io import read_scene_list
-
             wanted = read_scene_list(split)
             unknown = sorted(set(wanted) - set(segs))
             if unknown:

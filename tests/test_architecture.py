@@ -304,3 +304,35 @@ def test_package_inits_of_config_sections_import_nothing():
             assert all(isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant) for n in body), (
                 f"{init.relative_to(ROOT)} has statements besides its docstring; import public names from the "
                 "module that defines them")
+
+
+# ----------------------------------------------------------------------------- the layout table
+
+
+def layout_rows() -> dict[str, str]:
+    """The Layout table of ARCHITECTURE.md: first cell (a folder, a file or ``udga/<pkg>/config.py``) -> text."""
+    doc = (ROOT / "docs" / "ARCHITECTURE.md").read_text(encoding="utf-8")
+    table = doc.split("## Layout")[1].split("\n## ")[0]
+    rows = {}
+    for line in table.splitlines():
+        if line.startswith("| `"):
+            cells = [c.strip() for c in line.strip().strip("|").split("|")]
+            rows[cells[0].strip("`")] = cells[1]
+    return rows
+
+
+def test_every_module_is_in_the_layout_table():
+    """Each module of udga/ and tools/ is named in the row of its folder (or has a row of its own)."""
+    rows = layout_rows()
+    missing = []
+    for path in sorted(PKG.rglob("*.py")) + sorted((ROOT / "tools").glob("*.py")):
+        rel = path.relative_to(ROOT)
+        if path.name == "__init__.py" or rel.as_posix() in rows:
+            continue
+        if path.name == "config.py" and rel.parent.parent == Path("udga"):
+            continue  # a section: the row udga/<pkg>/config.py
+        text = rows.get(rel.parent.as_posix() + "/", "")
+        if not re.search(rf"(?<![\w/]){re.escape(path.name)}", text):
+            missing.append(rel.as_posix())
+    assert "udga/<pkg>/config.py" in rows
+    assert not missing, f"modules missing from the Layout table of docs/ARCHITECTURE.md: {missing}"

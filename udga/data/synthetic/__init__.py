@@ -1,7 +1,7 @@
 """The embedded synthetic multi-rig world, written in the real nuScenes format.
 
 One seeded world per scene (``sample_world``) is rendered through any camera rig
-(``load_rig``: ``configs/rigs/<name>.yaml``) by a vectorised rasteriser and a 32-beam roof
+(``load_rig``: ``rig_files/<name>.yaml``, package data) by a vectorised rasteriser and a 32-beam roof
 LiDAR (``render_frame``, in memory) and written as one nuScenes ``v1.0-trainval`` root per
 rig (``generate``), with identical scene/sample/instance/annotation tokens in every rig.
 """

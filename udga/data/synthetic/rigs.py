@@ -1,4 +1,7 @@
-"""Camera rigs of the synthetic world, read from ``configs/rigs/<name>.yaml``.
+"""Camera rigs of the synthetic world, read from ``rig_files/<name>.yaml`` beside this module.
+
+The rig files are package data (an installed ``udga`` carries them); ``configs/rigs`` in the
+repository is a link to that folder.
 
 A rig file holds ``name`` and either ``cameras`` (a list of cameras) or ``base`` (another
 rig's name) plus ``shift`` (added to every camera's mount). A camera is ``name, fx, fy, cx,
@@ -26,7 +29,7 @@ from udga.geometry import camera_to_ego_from_mount, make_transform, rpy_to_rotma
 
 __all__ = ["Camera", "Rig", "RIGS_DIR", "available_rigs", "load_rig", "LIDAR_MOUNT", "lidar_to_ego"]
 
-RIGS_DIR = Path(__file__).resolve().parents[3] / "configs" / "rigs"
+RIGS_DIR = Path(__file__).resolve().parent / "rig_files"  # package data (pyproject.toml: **/*.yaml)
 _CAMERA_KEYS = ("name", "fx", "fy", "cx", "cy", "width", "height", "x", "y", "z", "roll", "pitch", "yaw")
 _SHIFT_KEYS = ("x", "y", "z", "roll", "pitch", "yaw", "y_outward", "yaw_outward")
 _CENTRE_Y = 0.05  # |y| below this (m) counts as a centre camera for the outward shifts
@@ -103,7 +106,7 @@ def lidar_to_ego() -> np.ndarray:
 
 
 def available_rigs() -> list[str]:
-    """Names of the rig files in ``configs/rigs/``."""
+    """Names of the rig files in :data:`RIGS_DIR`."""
     return sorted(p.stem for p in RIGS_DIR.glob("*.yaml"))
 
 
@@ -148,7 +151,7 @@ def _apply_shift(cam: Camera, shift: dict, where: str) -> Camera:
 
 
 def load_rig(name_or_path: Union[str, Path], _depth: int = 0) -> Rig:
-    """A rig by name (``configs/rigs/<name>.yaml``) or by YAML path.
+    """A rig by name (``RIGS_DIR/<name>.yaml``) or by YAML path.
 
     Raises:
         ValueError: unknown rig name (the message lists the available rigs) or a malformed file.

@@ -31,9 +31,9 @@ def main(argv=None) -> int:
     args = parser.parse_intermixed_args(argv)
     config, overrides = config_and_overrides(parser, args)
     setup_logging()
-    from udga.config import load_config
     from udga.engine.checkpoint import load_checkpoint
     from udga.engine.diagnose import camera_zscores
+    from udga.engine.schema import load_config
 
     cfg = load_config(config, overrides)
     ckpt = load_checkpoint(args.checkpoint)

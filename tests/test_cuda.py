@@ -170,7 +170,7 @@ def cuda_run(tmp_path_factory) -> dict:
     from udga.engine.run import train
 
     out = tmp_path_factory.mktemp("cuda_world")
-    generate(str(out), ["nusc"], 2, 3, 0, 192, 108)  # one train and one val scene of 3 frames
+    generate(str(out), ["nusc"], scenes=2, frames=3, seed=0, width=192, height=108)  # one train and one val scene of 3 frames
     config = out / "tiny.yaml"
     config.write_text(f"base: {MODELS / 'cpu_tiny.yaml'}\ndata:\n  source: {{format: nuscenes, root: {out / 'nusc'}}}\n"
                       "  num_workers: 0\n  batch_size: 1\n", encoding="utf-8")

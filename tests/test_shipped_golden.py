@@ -26,7 +26,7 @@ def world(tmp_path_factory) -> Path:
     from udga.data.synthetic import generate
 
     out = tmp_path_factory.mktemp("golden_world")
-    generate(str(out), ["lyft", "nusc"], 2, 3, 0, 192, 108)  # 1 train + 1 val scene of 3 frames per rig
+    generate(str(out), ["lyft", "nusc"], scenes=2, frames=3, seed=0, width=192, height=108)  # 1 train + 1 val scene of 3 frames per rig
     return out
 
 

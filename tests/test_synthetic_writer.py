@@ -20,7 +20,7 @@ SEED, SCENES, FRAMES, W, H = 4, 2, 3, 160, 90
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
     root = tmp_path_factory.mktemp("synthetic")
-    summary = generate(root, ["nusc", "nusc_all"], SCENES, FRAMES, SEED, W, H, save_depth=True)
+    summary = generate(root, ["nusc", "nusc_all"], scenes=SCENES, frames=FRAMES, seed=SEED, width=W, height=H, save_depth=True)
     return root, summary
 
 
@@ -158,8 +158,8 @@ def test_loads_in_the_official_devkit(out):
 
 
 def test_parallel_workers_write_the_same_roots(tmp_path):
-    a = generate(tmp_path / "one", ["nusc"], 2, 1, 9, 96, 54, workers=1)
-    b = generate(tmp_path / "two", ["nusc"], 2, 1, 9, 96, 54, workers=2)
+    a = generate(tmp_path / "one", ["nusc"], scenes=2, frames=1, seed=9, width=96, height=54, workers=1)
+    b = generate(tmp_path / "two", ["nusc"], scenes=2, frames=1, seed=9, width=96, height=54, workers=2)
     assert a["tables"] == b["tables"]
     ra, rb = Path(a["roots"]["nusc"]), Path(b["roots"]["nusc"])
     for name in TABLES:
@@ -203,14 +203,14 @@ def test_benchmark_reports_rates():
 
 
 def test_val_scenes_are_the_last_scenes_and_leave_train_unchanged(tmp_path):
-    a = generate(tmp_path / "q", ["nusc"], 4, 1, 9, 96, 54)
-    b = generate(tmp_path / "h", ["nusc"], 4, 1, 9, 96, 54, val_scenes=2)
+    a = generate(tmp_path / "q", ["nusc"], scenes=4, frames=1, seed=9, width=96, height=54)
+    b = generate(tmp_path / "h", ["nusc"], scenes=4, frames=1, seed=9, width=96, height=54, val_scenes=2)
     split_a = json.loads((Path(a["roots"]["nusc"]) / VERSION / "splits.json").read_text())
     split_b = json.loads((Path(b["roots"]["nusc"]) / VERSION / "splits.json").read_text())
     assert len(split_a["val"]) == 1 and len(split_b["val"]) == 2  # default: a quarter
     assert split_b["train"] == split_a["train"][:2] and split_b["val"][-1] == split_a["val"][-1]
     with pytest.raises(ValueError, match="val_scenes"):
-        generate(tmp_path / "x", ["nusc"], 2, 1, 9, 96, 54, val_scenes=2)
+        generate(tmp_path / "x", ["nusc"], scenes=2, frames=1, seed=9, width=96, height=54, val_scenes=2)
     from udga.data.synthetic import get_preset
 
     demo = get_preset("demo")
@@ -220,8 +220,8 @@ def test_val_scenes_are_the_last_scenes_and_leave_train_unchanged(tmp_path):
 def test_extra_train_scenes_grow_train_and_keep_val_frame_for_frame(tmp_path):
     from udga.data.formats import read_frames
 
-    a = generate(tmp_path / "base", ["nusc"], 3, 2, 9, 96, 54, val_scenes=1)
-    b = generate(tmp_path / "big", ["nusc"], 3, 2, 9, 96, 54, val_scenes=1, extra_train_scenes=2)
+    a = generate(tmp_path / "base", ["nusc"], scenes=3, frames=2, seed=9, width=96, height=54, val_scenes=1)
+    b = generate(tmp_path / "big", ["nusc"], scenes=3, frames=2, seed=9, width=96, height=54, val_scenes=1, extra_train_scenes=2)
     ra, rb = Path(a["roots"]["nusc"]), Path(b["roots"]["nusc"])
     split_a = json.loads((ra / VERSION / "splits.json").read_text())
     split_b = json.loads((rb / VERSION / "splits.json").read_text())
@@ -235,4 +235,4 @@ def test_extra_train_scenes_grow_train_and_keep_val_frame_for_frame(tmp_path):
             assert Path(ca.image_path).read_bytes() == Path(cb.image_path).read_bytes()
     assert len(read_frames("nuscenes", str(rb), VERSION, "train")) == 8
     with pytest.raises(ValueError, match="extra_train_scenes"):
-        generate(tmp_path / "x", ["nusc"], 2, 1, 9, 96, 54, extra_train_scenes=-1)
+        generate(tmp_path / "x", ["nusc"], scenes=2, frames=1, seed=9, width=96, height=54, extra_train_scenes=-1)

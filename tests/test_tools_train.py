@@ -51,7 +51,7 @@ def world(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("syn")
     from udga.data.synthetic import generate
 
-    generate(str(out), ["lyft", "nusc"], 2, 3, 0, 192, 108)  # tiny preset: 1 train + 1 val scene of 3 frames
+    generate(str(out), ["lyft", "nusc"], scenes=2, frames=3, seed=0, width=192, height=108)  # tiny preset: 1 train + 1 val scene of 3 frames
     data = {"source": {"format": "nuscenes", "root": f"{out}/lyft", "version": "v1.0-trainval", "train_split": "train",
                        "val_split": "val"},
             "target": {"format": "nuscenes", "root": f"{out}/nusc", "version": "v1.0-trainval", "train_split": "train",

@@ -51,8 +51,9 @@ def main(argv: list[str] | None = None) -> int:
     rigs = args.rigs.split(",") if args.rigs else list(preset.rigs)
     start = time.time()
     summary = generate(
-        args.out, [r.strip() for r in rigs if r.strip()], pick(args.scenes, preset.scenes), pick(args.frames, preset.frames),
-        args.seed, pick(args.width, preset.width), pick(args.height, preset.height), save_depth=args.save_depth, workers=args.workers,
+        args.out, [r.strip() for r in rigs if r.strip()], scenes=pick(args.scenes, preset.scenes),
+        frames=pick(args.frames, preset.frames), seed=args.seed, width=pick(args.width, preset.width),
+        height=pick(args.height, preset.height), save_depth=args.save_depth, workers=args.workers,
         val_scenes=pick(args.val_scenes, preset.val_scenes), turn_cars=args.turn_cars, extra_train_scenes=args.extra_train_scenes,
     )
     for rig, root in summary["roots"].items():

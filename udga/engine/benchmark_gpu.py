@@ -147,7 +147,7 @@ def synthetic_root(out: str | Path, scenes: int = 16, frames: int = 3, workers: 
     import os
 
     cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    summary = generate(str(out), ["nusc"], scenes, frames, 0, 1600, 900, workers=max(1, min(workers, cores, scenes)))
+    summary = generate(str(out), ["nusc"], scenes=scenes, frames=frames, seed=0, width=1600, height=900, workers=max(1, min(workers, cores, scenes)))
     return Path(summary["roots"]["nusc"])
 
 

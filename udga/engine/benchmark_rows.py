@@ -104,7 +104,7 @@ def reader_rows(args: BenchOptions) -> list:
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:
-    generate(tmp, ["lyft"], 2, 4 if args.quick else 8, 0, 352, 198)
+    generate(tmp, ["lyft"], scenes=2, frames=4 if args.quick else 8, seed=0, width=352, height=198)
     cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={quote(f'{tmp}/lyft')}", "data.batch_size=2"])
     batches = 6 if args.quick else 48
     r = benchmark_data_loading(cfg, workers=(0, 1, 2), batches=batches)

@@ -43,7 +43,7 @@ def benchmark_generation(width: int = 400, height: int = 225, scenes: int = 4, f
     n_cams = len(load_rig(rigs[0]).cameras)
     with tempfile.TemporaryDirectory(prefix="udga-synth-bench-") as tmp:
         cpu0, wall0 = os.times(), time.perf_counter()
-        summary = generate(tmp, list(rigs), scenes, frames, seed, width, height, workers=workers)
+        summary = generate(tmp, list(rigs), scenes=scenes, frames=frames, seed=seed, width=width, height=height, workers=workers)
         wall = time.perf_counter() - wall0
         cpu1 = os.times()
     cpu = (cpu1.user + cpu1.system + cpu1.children_user + cpu1.children_system) - (

@@ -244,7 +244,7 @@ def val_scene_count(num_scenes: int, val_scenes: Optional[int] = None) -> int:
     return val_scenes
 
 
-def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], scenes: int, frames: int, seed: int,
+def generate(out_dir: Union[str, os.PathLike], rigs: Sequence[Union[str, Rig]], *, scenes: int, frames: int, seed: int,
              width: int, height: int, save_depth: bool = False, workers: int = 1, val_scenes: Optional[int] = None, turn_cars: bool = False,
              extra_train_scenes: int = 0) -> dict:
     """Render ``scenes`` scenes x ``frames`` key frames (2 Hz) of the seeded world through every rig.

@@ -138,21 +138,8 @@ def test_tools_are_thin(tool):
 
 # A function-level import of a udga module is allowed only here, with its reason: where the module-level
 # import would close an import cycle or import a heavy optional dependency. Keys: (file, imported module).
-PENDING = "engine split pending (issue 15 item 3)"
-_CYCLE = PENDING + ": a module-level import closes the cycle"
-_FROZEN = PENDING + ": no cycle; this file is rewritten by that split, move the import to module level there"
-FUNCTION_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {
-    ("udga/engine/evaluate.py", "udga.engine.run"): _CYCLE + " (run imports evaluate)",
-    ("udga/engine/run.py", "udga.engine.visualize"): _CYCLE + " (visualize imports run)",
-    ("udga/engine/run.py", "udga.engine.recalibrate"): _CYCLE + " (recalibrate imports run)",
-    **{("udga/engine/cli.py", m): _FROZEN for m in ("udga.data.formats.io", "udga.engine.checkpoint", "udga.engine.trainer")},
-    **{("udga/engine/evaluate.py", m): _FROZEN for m in (
-        "udga.adapters.checkpoint", "udga.data.build", "udga.data.dataset", "udga.engine.checkpoint",
-        "udga.engine.distributed", "udga.engine.schema", "udga.evaluation.boxes", "udga.evaluation.metrics")},
-    **{("udga/engine/run.py", m): _FROZEN for m in (
-        "udga.adapters.checkpoint", "udga.adapters.freeze", "udga.data.build", "udga.data.dataset", "udga.data.splits",
-        "udga.engine.trainer", "udga.losses.dg", "udga.losses.objective", "udga.models.build", "udga.utils.files")},
-}
+_CYCLE = "a module-level import closes an import cycle"
+FUNCTION_IMPORTS_ALLOWED: dict[tuple[str, str], str] = {}  # none left: udga.engine.build broke the engine's cycles
 
 
 def udga_imports(path: Path) -> list[tuple[int, str, bool]]:

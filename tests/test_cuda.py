@@ -185,7 +185,7 @@ def test_a_cuda_checkpoint_loads_on_the_cpu_and_predicts_the_same(cuda_run):
     from udga.data.build import build_dataset
     from udga.data.dataset import collate
     from udga.engine.checkpoint import load_checkpoint, load_model_state
-    from udga.engine.run import build_model
+    from udga.engine.build import build_model
     from udga.engine.schema import config_from_dict
     from udga.engine.trainer import move_to_device
 

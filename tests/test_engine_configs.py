@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from udga.engine.run import check_consistency
+from udga.engine.build import check_consistency
 from udga.engine.schema import load_config
 from udga.engine.workdir import default_work_dir
 
@@ -33,7 +33,7 @@ def test_adaptation_config_points_at_its_dg_run(path):
 
 
 def test_the_few_label_split_is_the_adapt_split_not_a_config_key(tmp_path):
-    from udga.engine.run import few_label_active, split_file
+    from udga.engine.build import few_label_active, split_file
 
     cfg = load_config(ROOT / "configs/synthetic/lyft2nusc_udga.yaml")
     assert not few_label_active(cfg, None) and not few_label_active(cfg, "100pct") and few_label_active(cfg, "5pct")
@@ -96,22 +96,22 @@ def test_head_task_index_outside_the_classes_is_an_error():
 def test_unfed_losses_warn_once_at_start(caplog):
     cfg = load_config(ROOT / "configs/synthetic/lyft2nusc_dg.yaml")
     assert cfg.loss.overlap_weight > 0 and cfg.loss.pairs.temporal
-    with caplog.at_level("WARNING", logger="udga.engine.run"):
+    with caplog.at_level("WARNING", logger="udga.engine.build"):
         check_consistency(_with(cfg, "data", load_prev=False))
     assert [r.getMessage() for r in caplog.records if "temporal pairs are off" in r.getMessage()]
     caplog.clear()
-    with caplog.at_level("WARNING", logger="udga.engine.run"):
+    with caplog.at_level("WARNING", logger="udga.engine.build"):
         check_consistency(_with(cfg, "data", load_prev=True))
     assert not caplog.records
     from dataclasses import replace
 
     waymo = _with(_with(cfg, "loss", depth_weight=3.0), "data", load_prev=True,
                   source=replace(cfg.data.source, format="waymo"))
-    with caplog.at_level("WARNING", logger="udga.engine.run"):
+    with caplog.at_level("WARNING", logger="udga.engine.build"):
         check_consistency(waymo)
     assert any("data.source is format waymo" in r.getMessage() and "loss_depth will be 0" in r.getMessage()
                for r in caplog.records)
     caplog.clear()
-    with caplog.at_level("WARNING", logger="udga.engine.run"):
+    with caplog.at_level("WARNING", logger="udga.engine.build"):
         check_consistency(_with(waymo, "loss", depth_weight=0.0))
     assert not caplog.records

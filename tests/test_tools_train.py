@@ -204,7 +204,7 @@ def test_torchrun_gloo_ddp_runs_and_its_checkpoint_loads(world, tmp_path):
     rows = [json.loads(r) for r in (work / "log.jsonl").read_text().splitlines()]
     assert [r["step"] for r in rows if "eval" not in r] == [1, 2] and len(rows) == 3  # rank 0 alone logs (+ its eval row)
     from udga.engine.checkpoint import load_model_state
-    from udga.engine.run import build_model
+    from udga.engine.build import build_model
     from udga.engine.schema import config_from_dict
 
     cfg = config_from_dict(ckpt["config"])

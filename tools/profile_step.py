@@ -51,7 +51,8 @@ def label_children(model: torch.nn.Module) -> list[str]:
 
 def profile(config: str, overrides: list[str], steps: int, warmup: int, top: int) -> dict:
     """Phase times (ms per step) and the top operators of ``steps`` profiled optimizer steps."""
-    from udga.engine.run import build_model, build_trainer, setup
+    from udga.engine.build import build_model
+    from udga.engine.run import build_trainer, setup
 
     with tempfile.TemporaryDirectory() as work:
         cfg, ctx, work_dir, _ = setup(config, [*overrides, f"train.work_dir={quote(str(work))}", "train.eval_interval=0",

@@ -28,7 +28,7 @@ from udga.data.build import build_dataloader
 from udga.engine.levers import apply_model_levers
 from udga.engine.losses import make_detector_loss_fn
 from udga.engine.optim import build_optimizer
-from udga.engine.run import train_dataset
+from udga.engine.build import train_dataset
 from udga.engine.schema import load_config
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights

@@ -33,7 +33,7 @@ from udga.config.overrides import quote
 from udga.data.build import build_dataloader
 from udga.data.synthetic import generate
 from udga.engine.benchmark import benchmark_training
-from udga.engine.run import train_dataset
+from udga.engine.build import train_dataset
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.utils import get_logger

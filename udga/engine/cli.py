@@ -13,7 +13,10 @@ import sys
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
-from udga.config import OVERRIDE_USAGE, ConfigError
+from udga.config import ConfigError, OVERRIDE_USAGE
+from udga.data.formats.io import DataFileError
+from udga.engine.checkpoint import CheckpointError
+from udga.engine.trainer import NonFiniteLossError, TrainingInterrupted
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_SUFFIXES = (".yaml", ".yml")
@@ -108,9 +111,6 @@ def run_cli(main: Callable[[Sequence[str]], Optional[int]], argv: Optional[Seque
     ``--debug`` anywhere in the arguments (taken out before ``main`` sees them) re-raises
     instead, with the traceback.
     """
-    from udga.data.formats.io import DataFileError
-    from udga.engine.checkpoint import CheckpointError
-    from udga.engine.trainer import NonFiniteLossError, TrainingInterrupted
 
     user_errors = (ConfigError, ValueError, CheckpointError, DataFileError, FileNotFoundError, FileExistsError,
                    IsADirectoryError, NotADirectoryError)

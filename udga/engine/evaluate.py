@@ -17,12 +17,18 @@ import torch
 from torch import nn
 from torch.utils.data import Dataset
 
-from udga.data.build import build_dataloader
-from udga.engine.distributed import DistContext, all_gather_objects
+from udga.adapters.checkpoint import load_adapter_state_dict, load_bnstats_state_dict
+from udga.data.build import build_dataloader, build_dataset
+from udga.data.dataset import collate
+from udga.engine.build import build_model, check_consistency
+from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
+from udga.engine.distributed import DistContext, all_gather_objects, cleanup_distributed, init_distributed
+from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.engine.workdir import resolve_work_dir
-from udga.evaluation.boxes import FrameBoxes
+from udga.evaluation.boxes import FrameBoxes, frames_from_records, scenes_from_records
 from udga.evaluation.depth import DEPTH_KEYS, DepthSums, depth_frame_sums
+from udga.evaluation.metrics import build_protocol
 from udga.evaluation.results_io import export_results
 from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
@@ -146,8 +152,6 @@ def build_eval_sets(cfg: Any, domains: Sequence[str], split: str = "val") -> lis
     The GT comes from the dataset's own frame records (``data.class_map`` maps categories),
     so model mode and a results-mode run over the same split score the same frames.
     """
-    from udga.data.build import build_dataset
-    from udga.evaluation.boxes import frames_from_records, scenes_from_records
 
     sets = []
     for domain in domains:
@@ -186,8 +190,6 @@ def make_evaluate_fn(cfg: Any, ctx: DistContext, work_dir: Path, sets: Sequence[
     Rank 0 writes ``eval/results_<domain>_<step>.json``, ``eval/metrics_<domain>_<step>.json`` and
     the latest ``metrics_<domain>.json`` in the work dir (usable as ``--dt`` / ``--oracle``).
     """
-    from udga.data.dataset import collate
-    from udga.evaluation.metrics import build_protocol
 
     protocol = build_protocol(cfg.eval)
     opts = _eval_options(cfg)
@@ -228,8 +230,6 @@ def load_for_eval(model: nn.Module, ckpt: Mapping[str, Any], path: str, base: Op
     ``default_base`` (the evaluated config's ``train.init_checkpoint``). Adapters trained on
     another base are refused unless ``ignore_base_mismatch`` (then a warning). Returns what was loaded.
     """
-    from udga.adapters.checkpoint import load_adapter_state_dict, load_bnstats_state_dict
-    from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 
     if is_bnstats_state(ckpt):  # recalibrated statistics only (tools/recalibrate.py): the base with them
         if not (base or default_base):
@@ -268,12 +268,6 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
 
     Closed Gap (``dt`` and ``oracle`` metrics files, target-domain) is added to the target.
     """
-    from udga.data.dataset import collate
-    from udga.engine.checkpoint import load_checkpoint
-    from udga.engine.distributed import cleanup_distributed, init_distributed
-    from udga.engine.run import build_model, check_consistency
-    from udga.engine.schema import load_config
-    from udga.evaluation.metrics import build_protocol
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)

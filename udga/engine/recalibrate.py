@@ -21,7 +21,7 @@ from udga.adapters.recal import recalibrate_batchnorm
 from udga.data.build import build_dataloader, build_dataset
 from udga.engine.checkpoint import load_checkpoint, load_model_state, save_checkpoint
 from udga.engine.distributed import resolve_device
-from udga.engine.run import build_model, check_consistency
+from udga.engine.build import build_model, check_consistency
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.utils import get_logger

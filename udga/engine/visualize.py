@@ -24,7 +24,7 @@ from udga.data.formats.io import load_lidar_points
 from udga.engine.checkpoint import load_checkpoint
 from udga.engine.distributed import resolve_device
 from udga.engine.evaluate import load_for_eval
-from udga.engine.run import build_model
+from udga.engine.build import build_model
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.geometry import box_corners, invert_transform, project_points, transform_points

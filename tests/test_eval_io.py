@@ -225,7 +225,10 @@ def test_cli_modes_are_exclusive_and_model_mode_names_a_missing_checkpoint(tmp_p
     tool = _load_tool()
     with pytest.raises(SystemExit):
         tool.main(["--config", "c.yaml"])  # model mode needs --checkpoint too
-    assert "needs both --config and --checkpoint" in capsys.readouterr().err
+    assert "needs both a config (CONFIG or --config) and --checkpoint" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        tool.main(["--checkpoint", "p.pt", "eval.range=radial"])  # and a checkpoint needs a config
+    assert "needs both a config" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         tool.main(["--results", "r.json", "--data-root", "d", "eval.range=radial"])
     assert "need model mode" in capsys.readouterr().err

@@ -133,10 +133,11 @@ def main(argv=None) -> int:
     setup_logging()
     if (args.dt is None) != (args.oracle is None):
         parser.error("Closed Gap needs both --dt and --oracle")
+    named_config = bool(args.config_option) or any("=" not in a for a in args.positional)
+    if named_config != bool(args.checkpoint):  # checked before the config is looked up
+        parser.error("model mode needs both a config (CONFIG or --config) and --checkpoint")
     config, overrides = config_and_overrides(parser, args, required=False)
-    if config or args.checkpoint:
-        if not (config and args.checkpoint):
-            parser.error("model mode needs both a config (CONFIG or --config) and --checkpoint")
+    if config:
         return model_mode(args, parser, config, overrides)
     return results_mode(args, parser, overrides)
 

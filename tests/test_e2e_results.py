@@ -123,3 +123,25 @@ def test_depth_by_range_is_read_and_shown_in_the_ablation_table(tmp_path: Path) 
     rec["target"].update({k: v for k, v in m.items() if k.startswith("depth")})
     text = format_text_table({"kind": "ablation", "rows": [rec]})
     assert "Target AbsRel 0-15 / 15-30 / 30-60 m" in text and "1.25 / 0.50 / -" in text
+
+
+def test_budget_difference_to_the_reference_is_paired_and_seed_matched() -> None:
+    from udga.engine.report import paired_difference
+
+    draws = {("DT", 0): [0.20, 0.22, 0.18, 0.20], ("DT", 1): [0.00, 0.01, 0.00, 0.00], ("DG", 0): [0.25, 0.26, 0.24, 0.30]}
+    recs = []
+    for (series, seed), d in draws.items():
+        r = _rec(f"{series} 1x", seed, 0.4, sum(d) / len(d))
+        r.update(series=series, x=1)
+        r["target"].update(_boot(d))
+        recs.append(r)
+    by = {g["row"]: g for g in aggregate(recs)}
+    diff, lo, hi = paired_difference(by["DG 1x"], by["DT 1x"])  # seed means: DT's includes its collapsed seed 1
+    assert diff == pytest.approx(0.2625 - 0.1013, abs=1e-3)
+    text = format_text_table({"kind": "budget", "rows": recs})
+    matched = [a - b for a, b in zip(draws[("DG", 0)], draws[("DT", 0)])]  # seed 0 against seed 0 only
+    want = f"{sum(matched) / 4:+.3f} [{np.quantile(matched, 0.025):+.3f}, {np.quantile(matched, 0.975):+.3f}] (1 seeds)"
+    assert want in text and "Target NDS* - DT, paired" in text.splitlines()[0]
+    recs[2]["target"]["fingerprint"] = "another split"  # scored on other scenes: no paired interval
+    by = {g["row"]: g for g in aggregate(recs)}
+    assert paired_difference(by["DG 1x"], by["DT 1x"]) is None

@@ -160,7 +160,7 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
         agg: dict[str, Any] = {"row": name, "seeds": sorted(r.get("seed") for r in recs if r.get("seed") is not None),
                                "params": (recs[0].get("params") or {}).get("trainable"),
                                "wall_s": sum(r.get("wall_s") or 0.0 for r in recs) / len(recs),
-                               "series": recs[0].get("series"), "x": recs[0].get("x")}
+                               "series": recs[0].get("series"), "x": recs[0].get("x"), "records": list(recs)}
         for domain in ("source", "target", "source_no_adapters"):
             have = [r[domain] for r in recs if domain in r]
             if not have:
@@ -171,9 +171,23 @@ def aggregate(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                     agg[domain][k] = _mean_spread([m[k] for m in have])
             draws = {k: _seed_draws(have, k) for k in BOOTSTRAP_METRICS}
             agg[domain]["draws"] = {k: v for k, v in draws.items() if v is not None}
+            agg[domain]["fingerprint"] = have[0].get("fingerprint") if len({m.get("fingerprint") for m in have}) == 1 else None
             agg[domain]["ci"] = {k: percentile_interval(v) for k, v in agg[domain]["draws"].items()}
         out.append(agg)
     return out
+
+
+def paired_difference(row: Mapping[str, Any], ref: Mapping[str, Any], domain: str = "target",
+                      metric: str = "nds_star") -> Optional[tuple[float, float, float]]:
+    """``row`` minus ``ref`` (two :func:`aggregate` groups) on ``metric``: the difference of their seed
+    means and its paired 95 % interval (per bootstrap draw, both seed means on the same resampled
+    scenes, so the val scenes' shared difficulty cancels). None without draws of the same split."""
+    a, b = row.get(domain, {}), ref.get(domain, {})
+    da, db = a.get("draws", {}).get(metric), b.get("draws", {}).get(metric)
+    if da is None or db is None or len(da) != len(db) or a.get("fingerprint") is None or a["fingerprint"] != b.get("fingerprint"):
+        return None
+    interval = percentile_interval([x - y for x, y in zip(da, db)])
+    return None if interval is None else (a[metric][0] - b[metric][0], interval[0], interval[1])
 
 
 def closed_gaps(groups: Sequence[Mapping[str, Any]]) -> dict[str, Optional[float]]:
@@ -294,17 +308,33 @@ def selection_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], l
     return head, cells
 
 
+def _matched_difference(row: Mapping[str, Any], ref: Mapping[str, Any]) -> Optional[tuple[float, float, float, int]]:
+    """:func:`paired_difference` of the target NDS* on the seeds both groups have (seed for seed), and their count."""
+    common = set(row["seeds"]) & set(ref["seeds"])
+    if not common:
+        return None
+    pick = lambda g: aggregate([r for r in g["records"] if r.get("seed") in common])[0]  # noqa: E731
+    diff = paired_difference(pick(row), pick(ref))
+    return None if diff is None else (*diff, len(common))
+
+
 def budget_columns(groups: Sequence[Mapping[str, Any]]) -> tuple[list[str], list[list[str]]]:
     """A curve table (kind ``budget``): each method (``series``) at each training budget (``x``, times the
-    main table's), target then source detection and depth, with intervals."""
-    head = ["Method", "Budget", "Target NDS*", "Target depth AbsRel", "Target AbsRel 0-15 / 15-30 / 30-60 m", "Target mAOE",
-            "Source NDS*", "Source depth AbsRel", "Wall (min)", "seeds"]
+    main table's), target then source detection and depth, with intervals; and each method's target NDS*
+    minus the first series' (the reference, e.g. DT) at the same budget, with its paired interval."""
+    base = next((g.get("series") for g in groups if g.get("series")), None)  # the first series: the reference
+    ref = {g.get("x"): g for g in groups if g.get("series") == base}
+    head = ["Method", "Budget", "Target NDS*", f"Target NDS* - {base}, paired", "Target depth AbsRel",
+            "Target AbsRel 0-15 / 15-30 / 30-60 m", "Target mAOE", "Source NDS*", "Source depth AbsRel", "Wall (min)", "seeds"]
     cells = []
     for g in groups:
         src, tgt = g.get("source", {}), g.get("target", {})
         sci, tci = src.get("ci", {}), tgt.get("ci", {})
+        diff = _matched_difference(g, ref[g.get("x")]) if g.get("series") != base and g.get("x") in ref else None
         cells.append([g.get("series") or g["row"], "-" if g.get("x") is None else f"{g['x']:g}x",
-                      _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")), _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
+                      _fmt(tgt.get("nds_star"), ci=tci.get("nds_star")),
+                      "-" if diff is None else f"{diff[0]:+.3f} [{diff[1]:+.3f}, {diff[2]:+.3f}] ({diff[3]} seeds)",
+                      _fmt(tgt.get("depth_abs_rel"), ci=tci.get("depth_abs_rel")),
                       _by_range(tgt), _fmt(tgt.get("mAOE")), _fmt(src.get("nds_star"), ci=sci.get("nds_star")),
                       _fmt(src.get("depth_abs_rel"), ci=sci.get("depth_abs_rel")), f"{g['wall_s'] / 60:.0f}",
                       str(len(g["seeds"]) or 1)])

@@ -31,7 +31,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from udga.config.loader import apply_overrides, from_tree  # noqa: E402
-from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
+from udga.engine.cli import add_config_arguments, config_and_overrides, names_config, run_cli  # noqa: E402
 from udga.evaluation.config import EvalConfig  # noqa: E402
 from udga.evaluation.metrics import build_protocol, format_table  # noqa: E402
 from udga.evaluation.results_io import read_json  # noqa: E402
@@ -133,8 +133,7 @@ def main(argv=None) -> int:
     setup_logging()
     if (args.dt is None) != (args.oracle is None):
         parser.error("Closed Gap needs both --dt and --oracle")
-    named_config = bool(args.config_option) or any("=" not in a for a in args.positional)
-    if named_config != bool(args.checkpoint):  # checked before the config is looked up
+    if names_config(args) != bool(args.checkpoint):  # checked before the config is looked up
         parser.error("model mode needs both a config (CONFIG or --config) and --checkpoint")
     config, overrides = config_and_overrides(parser, args, required=False)
     if config:

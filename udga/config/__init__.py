@@ -25,9 +25,9 @@ from udga.config.loader import (
     from_tree,
     read_yaml_tree,
     retire_keys,
+    retire_values,
     to_tree,
 )
-from udga.config.loader import _fail as _key_error
 
 __all__ = [
     "ConfigError",
@@ -92,22 +92,7 @@ def _build(schema: type[T], tree: dict[str, Any], sources: dict[str, str], histo
     dropped = retire_keys(tree, retired.keys, sources, history)
     if dropped:
         logger.info("%s: retired config key(s) %s dropped (recorded by an older version)", origin, ", ".join(dropped))
-    _retire_values(tree, retired.values, sources, history, origin)
+    replaced = retire_values(tree, retired.values, sources, history)
+    if replaced:
+        logger.info("%s: retired value(s) %s (recorded by an older version)", origin, ", ".join(replaced))
     return from_tree(schema, tree, sources)
-
-
-def _retire_values(tree: dict[str, Any], values: Mapping[str, Mapping[str, str]], sources: dict[str, str],
-                   history: bool, origin: str) -> None:
-    """With ``history``, replace the retired ``values`` of ``tree`` by what does the same now (``tree`` gets a
-    new section; the old one is not edited); else raise a ConfigError naming the key, its file and the
-    replacement."""
-    for dotted, retired in values.items():
-        section, key = dotted.split(".")
-        node = tree.get(section)
-        value = node.get(key) if isinstance(node, dict) else None
-        if not isinstance(value, str) or value not in retired:
-            continue
-        if not history:
-            raise _key_error(dotted, sources, f"{value!r} is retired: use {retired[value]!r}, which does the same")
-        tree[section] = {**node, key: retired[value]}
-        logger.info("%s: retired value %s=%s read as %s (recorded by an older version)", origin, dotted, value, retired[value])

@@ -316,6 +316,29 @@ def retire_keys(tree: dict[str, Any], retired: Mapping[str, str], sources: dict[
     return dropped
 
 
+def retire_values(tree: dict[str, Any], retired: Mapping[str, Mapping[str, str]], sources: dict[str, str],
+                  history: bool) -> list[str]:
+    """Replace the ``retired`` values (``{dotted key: {old value: value that does the same}}``) of ``tree``, in place.
+
+    ``history=False``: a retired value is an error that names its key, its file and the replacement.
+    ``history=True``: it is replaced; the replacements are returned (``"key=old read as new"``) for the caller to log.
+    """
+    replaced = []
+    for dotted, values in retired.items():
+        *parents, last = dotted.split(".")
+        node = tree
+        for key in parents:
+            node = node.get(key) if isinstance(node, dict) else None
+        value = node.get(last) if isinstance(node, dict) else None
+        if not isinstance(value, str) or value not in values:
+            continue
+        if not history:
+            raise _fail(dotted, sources, f"{value!r} is retired: use {values[value]!r}, which does the same")
+        node[last] = values[value]
+        replaced.append(f"{dotted}={value} read as {values[value]}")
+    return replaced
+
+
 def from_tree(cls: type[T], tree: dict[str, Any], sources: dict[str, str] | None = None) -> T:
     """Build dataclass ``cls`` from a plain mapping, strictly (unknown keys and bad types raise)."""
     return _build_dataclass(cls, tree, "", sources or {})

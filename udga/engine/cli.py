@@ -59,6 +59,17 @@ def resolve_config(path: str) -> Path:
     raise FileNotFoundError(f"config not found: {path} (looked for {' and '.join(str(t) for t in tried)})")
 
 
+def _config_items(args: argparse.Namespace) -> list[str]:
+    """The positional items of :func:`add_config_arguments` that name a config (a ``.yaml`` / ``.yml`` file or an
+    existing file), not ``key=value``."""
+    return [a for a in args.positional if "=" not in a and (a.endswith(CONFIG_SUFFIXES) or Path(a).is_file())]
+
+
+def names_config(args: argparse.Namespace) -> bool:
+    """Whether the command line names a config (``--config`` or a positional config), before it is looked up."""
+    return bool(args.config_option or _config_items(args))
+
+
 def config_and_overrides(parser: argparse.ArgumentParser, args: argparse.Namespace,
                          required: bool = True) -> tuple[Optional[str], list[str]]:
     """The config file (``--config``, else the positional item that names a ``.yaml`` / ``.yml`` file or an
@@ -67,7 +78,7 @@ def config_and_overrides(parser: argparse.ArgumentParser, args: argparse.Namespa
     Exits through ``parser.error`` (code 2) on two configs, a missing required config, a config that is
     not found, or an item that is neither a config nor ``key=value``.
     """
-    files = [a for a in args.positional if "=" not in a and (a.endswith(CONFIG_SUFFIXES) or Path(a).is_file())]
+    files = _config_items(args)
     overrides = split_overrides(parser, [a for a in args.positional if a not in files])
     given = [*([args.config_option] if args.config_option else []), *files]
     if len(given) > 1:

@@ -35,17 +35,21 @@ __all__ = ["run_sweep", "point_name"]
 SEED_KEY = "train.seed"
 
 
+def _swept_items(point: Sequence[str], swept: Sequence[str]) -> list[tuple[str, str]]:
+    """``(key, "key=value")`` of the items of ``point`` whose key is swept, in order."""
+    keyed = [(parse_override(item)[0], item) for item in point]
+    return [(key, item) for key, item in keyed if key in swept]
+
+
 def point_name(point: Sequence[str], swept: Sequence[str]) -> str:
     """The folder name of one grid point: its swept ``key=value`` pairs joined by ``_``, with every
     character outside ``[A-Za-z0-9._=-]`` replaced by ``-`` (``optim.lr=0.001_train.seed=1``)."""
-    parts = [item for item in point if parse_override(item)[0] in swept]
-    return re.sub(r"[^A-Za-z0-9._=-]", "-", "_".join(parts))
+    return re.sub(r"[^A-Za-z0-9._=-]", "-", "_".join(item for _, item in _swept_items(point, swept)))
 
 
 def _row_name(point: Sequence[str], swept: Sequence[str]) -> str:
     """The table row of a point: its swept overrides except the seed (seeds are averaged)."""
-    keys = [item for item in point if parse_override(item)[0] in swept and parse_override(item)[0] != SEED_KEY]
-    return " ".join(keys) or "(seeds only)"
+    return " ".join(item for key, item in _swept_items(point, swept) if key != SEED_KEY) or "(seeds only)"
 
 
 def run_sweep(config: str, overrides: Sequence[str], resume: bool | str = False, dry_run: bool = False) -> str:

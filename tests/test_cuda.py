@@ -50,7 +50,7 @@ def amp_step(model: nn.Module, cfg, batch: dict, dtype, tries: int = 24) -> tupl
     """The trainer's step: forward + Eq. 8 under autocast, scaled backward, unscale, AdamW step. fp16:
     while the scaled gradients overflow, the scaler skips the step and halves its scale (the first
     steps of a run), and the step is taken again; the gradients returned are the applied ones."""
-    from udga.engine.benchmark import _loss_fn
+    from udga.benchmarks.training import _loss_fn
     from udga.engine.optim import build_optimizer
 
     opt = build_optimizer(model, 1e-4, 1e-2)
@@ -93,7 +93,7 @@ def module_norms(model: nn.Module, grad: torch.Tensor) -> dict[str, float]:
 
 @pytest.mark.parametrize("preset, amp", sorted(AMP_TOLERANCE), ids=lambda v: str(v))
 def test_amp_training_step_of_the_real_detector_is_finite_and_close_to_fp32(preset, amp):
-    from udga.models.benchmark import random_batch
+    from udga.benchmarks.model import random_batch
 
     rel, min_cos = AMP_TOLERANCE[(preset, amp)]
     base, cfg = detector(preset)
@@ -114,7 +114,7 @@ def test_amp_training_step_of_the_real_detector_is_finite_and_close_to_fp32(pres
 
 def test_channels_last_and_fused_adamw_on_cuda_take_the_same_steps():
     from udga.engine.levers import apply_model_levers
-    from udga.models.benchmark import random_batch
+    from udga.benchmarks.model import random_batch
 
     base, cfg = detector("cpu_tiny", ["train.channels_last=true"])
     batch = random_batch(cfg.model, cfg.data.input_size, 2, device=CUDA)
@@ -141,7 +141,7 @@ def test_channels_last_and_fused_adamw_on_cuda_take_the_same_steps():
 def test_adapters_on_the_detector_on_cuda_start_as_identity_and_train_alone_under_autocast():
     from udga.adapters.config import AdapterConfig
     from udga.adapters.freeze import setup_adaptation, trainable_parameters
-    from udga.models.benchmark import random_batch
+    from udga.benchmarks.model import random_batch
 
     base, cfg = detector("cpu_tiny")
     batch = random_batch(cfg.model, cfg.data.input_size, 2, device=CUDA)

@@ -43,7 +43,7 @@ def scratch(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
 def test_quickstart_tiny_prints_every_row(scratch) -> None:
     tmp_path, proc = scratch  # no shipped checkpoints in RELEASES: it says so and trains from scratch
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
-    assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout
+    assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout  # progress on stderr, the table on stdout
     table = json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())
     by_row = {r["row"]: r for r in table["rows"]}
     assert set(by_row) == set(ROWS)
@@ -62,8 +62,8 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
         assert any(line.startswith(name) for line in lines[start:]), name
     rerun = _run(tmp_path)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
-    assert rerun.stdout.count("reusing") >= 6  # 2 worlds, 3 trainings, the adaptation (and its evaluation)
-    assert "training dt" not in rerun.stdout
+    assert rerun.stderr.count("reusing") >= 6  # 2 worlds, 3 trainings, the adaptation (and its evaluation)
+    assert "training dt" not in rerun.stderr
 
 
 @pytest.mark.slow
@@ -75,7 +75,7 @@ def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> Non
         _ship(tmp_path, name)
     shipped = _run(tmp_path, work="work_shipped")
     assert shipped.returncode == 0, shipped.stdout[-3000:] + shipped.stderr[-3000:]
-    assert "evaluating the shipped dg checkpoint" in shipped.stdout and "training dt" not in shipped.stdout
+    assert "evaluating the shipped dg checkpoint" in shipped.stderr and "training dt" not in shipped.stderr
     assert "shipped DT / Oracle / DG checkpoints" in shipped.stdout
     again = json.loads((tmp_path / "work_shipped" / "table_lyft2nusc.json").read_text())
     again_rows = {r["row"]: r for r in again["rows"]}

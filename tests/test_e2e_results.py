@@ -12,7 +12,7 @@ import pytest
 
 import numpy as np
 
-from udga.engine.report import add_record, aggregate, closed_gap_intervals, closed_gaps, format_text_table, read_metrics
+from udga.results.report import add_record, aggregate, closed_gap_intervals, closed_gaps, format_text_table, read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,8 +89,8 @@ def test_selection_table_puts_the_source_columns_first() -> None:
 
 
 def test_budget_table_and_curves_by_hand(tmp_path: Path) -> None:
-    from udga.engine.plots import write_plots
-    from udga.engine.report import curve_points
+    from udga.results.figures import write_plots
+    from udga.results.report import curve_points
 
     recs = []
     for series, x, tgt in (("DT", 1, 0.20), ("DT", 2, 0.22), ("DG", 1, 0.10), ("DG", 2, 0.18), ("DG", 4, 0.30)):
@@ -126,7 +126,7 @@ def test_depth_by_range_is_read_and_shown_in_the_ablation_table(tmp_path: Path) 
 
 
 def test_budget_difference_to_the_reference_is_paired_and_seed_matched() -> None:
-    from udga.engine.report import paired_difference
+    from udga.results.report import paired_difference
 
     draws = {("DT", 0): [0.20, 0.22, 0.18, 0.20], ("DT", 1): [0.00, 0.01, 0.00, 0.00], ("DG", 0): [0.25, 0.26, 0.24, 0.30]}
     recs = []

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from udga.data.synthetic import generate
-from udga.engine.diagnose import bn_zscores, camera_zscores
+from udga.diagnostics import bn_zscores, camera_zscores
 from udga.engine.schema import load_config
 from udga.models.depthnet import CAMERA_VECTOR_DIM, CAMERA_VECTOR_NAMES
 
@@ -41,7 +41,7 @@ def test_camera_zscores_on_two_synthetic_rigs(tmp_path) -> None:
 
 
 def test_photometric_scale_probe_finds_more_signal_at_the_full_input():
-    from udga.engine.diagnose import photometric_scale_probe
+    from udga.diagnostics import photometric_scale_probe
 
     out = photometric_scale_probe(scales=(0.25, 1.0), factors=(0.85, 1.0, 1.15), frames=2)
     assert set(out) == {0.25, 1.0} and all(0 < v["valid_frac"] < 1 for v in out.values())

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from udga.engine.release import export_release, read_manifest, unpack_release, verify_release
+from udga.results.release import export_release, read_manifest, unpack_release, verify_release
 from udga.engine.schema import load_config
 from udga.utils.files import sha256_file
 

@@ -207,7 +207,7 @@ def test_ema_weights_are_evaluated_and_checkpointed(tmp_path):
 
 
 def test_benchmark_markdown_has_machine_and_rows():
-    from udga.engine.benchmark import benchmark_markdown, machine_description
+    from udga.benchmarks.training import benchmark_markdown, machine_description
 
     text = benchmark_markdown([("train cpu_small", "samples_per_s", 1.23456)], machine_description(), "bench")
     assert text.startswith("## bench") and "cores" in text and "| train cpu_small | samples_per_s | 1.235 |" in text

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from udga.engine.visualize import GT_COLOR, PRED_COLOR, draw_bev, draw_depth, draw_multiview, export_glb
+from udga.drawing.frame import GT_COLOR, PRED_COLOR, draw_bev, draw_depth, draw_multiview, export_glb
 from udga.geometry import camera_to_ego_from_mount
 
 K = np.array([[100.0, 0, 88], [0, 100.0, 32], [0, 0, 1]])

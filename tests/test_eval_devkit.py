@@ -192,7 +192,7 @@ def test_exported_results_load_in_devkit_and_score_the_same_in_the_global_frame(
 
 
 def test_benchmark_reports_agreement_on_a_small_case():
-    from udga.evaluation.benchmark import benchmark_vs_devkit
+    from udga.benchmarks.evaluation import benchmark_vs_devkit
 
     out = benchmark_vs_devkit(n_frames=20, n_gt=10, n_pred=15)
     assert out["n_pred"] == 20 * 15 and out["max_abs_diff"] < 1e-9 and out["devkit_s"] > 0

@@ -1,5 +1,5 @@
 """scripts/gpu_check.sh on a machine without a GPU (its arguments, the no-CUDA exit) and its report
-(udga.engine.gpu_check through tools/gpu_check.py) from the files the steps leave behind."""
+(udga.benchmarks.gpu_check through tools/gpu_check.py) from the files the steps leave behind."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from udga.engine import gpu_check
+from udga.benchmarks import gpu_check
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "gpu_check.sh"
@@ -151,7 +151,7 @@ def test_the_environment_names_torch_and_the_device():
 
 @pytest.mark.parametrize("group, message", [("gpu", "need --device cuda"), ("nope", "unknown benchmark group")])
 def test_benchmark_groups_are_checked_before_anything_runs(group, message):
-    from udga.engine.benchmark_rows import BenchOptions, selected_groups
+    from udga.benchmarks.rows import BenchOptions, selected_groups
 
     with pytest.raises(ValueError, match=message):
         selected_groups(BenchOptions(device="cpu", only=(group,)))
@@ -162,8 +162,8 @@ def test_benchmark_groups_are_checked_before_anything_runs(group, message):
 
 def test_the_lever_rows_on_the_cpu_time_each_lever_and_its_speedup():
     """The real path of the gpu group on cpu_tiny (eager levers; AMP is off on the CPU), one step each."""
-    from udga.engine import benchmark_gpu as bg
-    from udga.engine.benchmark_rows import DG
+    from udga.benchmarks import gpu as bg
+    from udga.benchmarks.rows import DG
 
     levers = [bg.LEVERS[0], ("+ channels_last", ["train.channels_last=true"]),
               ("+ fused AdamW", ["train.channels_last=true", "optim.fused=true"])]
@@ -185,7 +185,7 @@ def test_the_jpeg_decode_benchmark_decodes_on_the_cpu(tmp_path):
     import cv2
     import numpy as np
 
-    from udga.engine import benchmark_gpu as bg
+    from udga.benchmarks import gpu as bg
 
     rng = np.random.default_rng(0)
     for cam in ("CAM_FRONT", "CAM_BACK"):

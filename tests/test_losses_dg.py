@@ -7,7 +7,7 @@ import torch
 
 from test_losses_scene import BINS, geometry, render_frame
 from udga.config.loader import from_tree
-from udga.losses.benchmark import benchmark_dg_losses
+from udga.benchmarks.losses import benchmark_dg_losses
 from udga.losses.config import LossConfig
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights, weigh_terms

@@ -230,7 +230,7 @@ def test_autocast_head_and_depth_loss_in_fp32(tiny):
 
 
 def test_train_step_benchmark_runs():
-    from udga.models.benchmark import benchmark_train_step, random_batch
+    from udga.benchmarks.model import benchmark_train_step, random_batch
 
     res = benchmark_train_step(tiny_config(), TINY_INPUT, steps=1, warmup=0)
     assert res["step_s"] > 0 and res["cameras"] == 2 and res["input_size"] == [32, 64]

@@ -43,7 +43,7 @@ def _box_stats(results_file: Path) -> dict[str, float]:
 
 def _measure(name: str, world: Path, out: Path) -> dict:
     from udga.engine.evaluate import evaluate_checkpoint
-    from udga.engine.release import verify_release
+    from udga.results.release import verify_release
 
     ckpt = RELEASES / f"{name}.pt"
     verify_release(ckpt)

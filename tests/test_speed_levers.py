@@ -15,14 +15,14 @@ import torch
 from torch import nn
 
 from udga.config import ConfigError
-from udga.engine.benchmark_rows import DG
+from udga.benchmarks.rows import DG
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, cleanup_distributed, init_distributed
 from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.optim import build_optimizer
 from udga.engine.schema import load_config
 from udga.engine.trainer import Trainer
-from udga.models.benchmark import random_batch
+from udga.benchmarks.model import random_batch
 from udga.models.build import build_detector
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -152,7 +152,7 @@ def test_the_trainer_applies_the_levers_and_refuses_loader_switches_it_cannot_ho
 
 
 def _step(model: nn.Module, cfg, batch: dict, autocast: bool) -> tuple[dict, torch.Tensor]:
-    from udga.engine.benchmark import _loss_fn
+    from udga.benchmarks.training import _loss_fn
 
     for m in model.modules():
         if isinstance(m, nn.Dropout):

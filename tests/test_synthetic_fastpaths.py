@@ -3,7 +3,7 @@
 import numpy as np
 
 from udga.data.synthetic import sample_world
-from udga.data.synthetic.benchmark import benchmark_stages
+from udga.benchmarks.generation import benchmark_stages
 from udga.data.synthetic.lidar import cast_lidar
 from udga.data.synthetic.render import scene_primitives
 from udga.data.synthetic.rigs import lidar_to_ego

@@ -194,7 +194,7 @@ def _image_size(root: Path) -> tuple:
 
 
 def test_benchmark_reports_rates():
-    from udga.data.synthetic.benchmark import benchmark_generation
+    from udga.benchmarks.generation import benchmark_generation
 
     r = benchmark_generation(width=96, height=54, scenes=1, frames=2, workers=1)
     assert r["frames"] == 2 and r["cameras"] == 6 and r["wall_s"] > 0

@@ -387,7 +387,7 @@ def test_visualize_writes_pngs_and_glb(world, base_run, tmp_path):
 
 
 def test_benchmark_functions_measure_the_real_pipeline(world):
-    from udga.engine.benchmark import benchmark_data_loading, benchmark_training
+    from udga.benchmarks.training import benchmark_data_loading, benchmark_training
     from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)
@@ -406,7 +406,7 @@ def test_benchmark_tool_refuses_cuda_without_cuda():
 def test_dg_overhead_times_the_same_step_with_the_dg_losses_on_and_off(world):
     from dataclasses import replace
 
-    from udga.engine.benchmark import benchmark_dg_overhead
+    from udga.benchmarks.training import benchmark_dg_overhead
     from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)
@@ -422,7 +422,7 @@ def test_dg_overhead_times_the_same_step_with_the_dg_losses_on_and_off(world):
 def test_training_benchmark_peak_memory_is_the_presets_own(world):
     import numpy as np
 
-    from udga.engine.benchmark import _peak_memory_mib, benchmark_training_isolated
+    from udga.benchmarks.training import _peak_memory_mib, benchmark_training_isolated
 
     big = np.ones(2**30 // 8)  # 1 GiB touched here: the process-lifetime peak of this process grows past it
     here = _peak_memory_mib(torch.device("cpu"))
@@ -432,7 +432,7 @@ def test_training_benchmark_peak_memory_is_the_presets_own(world):
 
 
 def test_adapter_parameter_counts_per_location_on_the_meta_device(world):
-    from udga.engine.benchmark import adapter_parameter_counts
+    from udga.benchmarks.training import adapter_parameter_counts
     from udga.engine.schema import load_config
 
     cfg = load_config(world / "dg.yaml", SMALL)

@@ -10,7 +10,7 @@ L_ov + L_p overhead of a cpu_small step (same config, DG losses on vs off); the 
 adapter parameter table (trainable / total per location, vs the paper's 8.8M / 51.7M); data
 loading samples/s by worker count; nuScenes-schema reader speed; voxel_pool vs QuickCumsum;
 evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the ``gpu`` group
-(udga.engine.benchmark_gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
+(udga.benchmarks.gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
 50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900.
 """
 
@@ -43,8 +43,8 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
-    from udga.engine.benchmark import benchmark_markdown, machine_description
-    from udga.engine.benchmark_rows import PRESETS, BenchOptions, collect_rows, selected_groups
+    from udga.benchmarks.training import benchmark_markdown, machine_description
+    from udga.benchmarks.rows import PRESETS, BenchOptions, collect_rows, selected_groups
     from udga.engine.distributed import resolve_device
     from udga.utils.files import write_json
 

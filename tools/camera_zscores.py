@@ -4,7 +4,7 @@
         --checkpoint work_dirs/quickstart/dg/latest.pt [key=value ...] [--out zscores.json]
 
 Prints, per domain (source, target), the largest |z| of the 27 camera-vector inputs over the
-first val frames and the inputs with the largest (udga.engine.diagnose). A rig whose cameras
+first val frames and the inputs with the largest (udga.diagnostics). A rig whose cameras
 sit thousands of standard deviations from the source statistics feeds the camera MLPs values
 they never saw in training; `model.depthnet.camera_norm: scaled` has no such statistics.
 """
@@ -32,7 +32,7 @@ def main(argv=None) -> int:
     config, overrides = config_and_overrides(parser, args)
     setup_logging()
     from udga.engine.checkpoint import load_checkpoint
-    from udga.engine.diagnose import camera_zscores
+    from udga.diagnostics import camera_zscores
     from udga.engine.schema import load_config
 
     cfg = load_config(config, overrides)

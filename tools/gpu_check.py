@@ -3,7 +3,7 @@
     python tools/gpu_check.py env > WORK/env.json          # torch, CUDA, the GPU, ... as JSON
     python tools/gpu_check.py report --work WORK --out DIR # the table on stdout, DIR/gpu_check.json
 
-``report`` exits 0 when every step passed and 1 otherwise (udga.engine.gpu_check).
+``report`` exits 0 when every step passed and 1 otherwise (udga.benchmarks.gpu_check).
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine import gpu_check  # noqa: E402
+from udga.benchmarks import gpu_check  # noqa: E402
 
 
 def main(argv=None) -> int:

@@ -14,7 +14,7 @@
 metrics_<domain>.json of --metrics (default: the run's own final evaluation). `render` writes
 docs/results.md from every results file (results/synthetic/notes.md on top) and the PNG plots;
 --check instead exits 1 when docs/results.md differs from what the files give. `ship` writes a
-finished run's weights as a small released checkpoint (udga.engine.release) and lists it with its
+finished run's weights as a small released checkpoint (udga.results.release) and lists it with its
 SHA-256 in the folder's manifest.json; `unpack` verifies a released file and writes a run directory
 (env.json, config.yaml) describing it, for `add`.
 """
@@ -29,11 +29,9 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from udga.engine.cli import run_cli  # noqa: E402
-from udga.engine.report import (  # noqa: E402
-    add_record, format_text_table, load_tables, releases_markdown, render_markdown, run_record,
-)
-from udga.engine.plots import write_plots  # noqa: E402
-from udga.engine.release import export_release, read_manifest, unpack_release  # noqa: E402
+from udga.results.files import add_pending, add_run, render_results  # noqa: E402
+from udga.results.release import export_release, unpack_release  # noqa: E402
+from udga.results.report import format_text_table  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
@@ -89,49 +87,21 @@ def cmd_unpack(args: argparse.Namespace) -> int:
 
 
 def cmd_add(args: argparse.Namespace) -> int:
-    rec = run_record(args.row, args.run, args.metrics, args.no_adapters, args.wall, args.domains)
-    if (args.series is None) != (args.x is None):
-        raise SystemExit("make_results add: --series and --x go together (a point of a curve table)")
-    if args.series is not None:
-        rec.update(series=args.series, x=args.x)
-    meta = {k: v for k, v in (("kind", args.kind), ("task", args.task), ("title", args.title), ("note", args.note)) if v}
-    add_record(args.file, rec, meta)
-    print(f"[results] {args.file}: row '{args.row}' seed {rec['seed']} added")
+    add_run(args.file, args.row, args.run, metrics=args.metrics, no_adapters=args.no_adapters, wall=args.wall,
+            domains=args.domains, series=args.series, x=args.x, kind=args.kind, task=args.task, title=args.title,
+            note=args.note)
     return 0
 
 
 def cmd_pending(args: argparse.Namespace) -> int:
-    path = Path(args.file)
-    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
-    if args.row not in {r["row"] for r in data["rows"]}:
-        data["pending"] = [p for p in data.get("pending", []) if p["row"] != args.row] + [{"row": args.row, "command": args.command}]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    add_pending(args.file, args.row, args.command)
     return 0
 
 
 def cmd_render(args: argparse.Namespace) -> int:
-    tables = load_tables(args.results)
-    notes = Path(args.results) / "notes.md"
-    header = notes.read_text(encoding="utf-8") if notes.is_file() else "# Results\n"
-    img_dir = Path(args.img)
-    md_dir = Path(args.md).resolve().parent
-    pngs = sorted(img_dir.glob("*_fig*.png")) if args.check else sorted(write_plots(tables, img_dir))
-    links = [str(Path(p).resolve().relative_to(md_dir)) if Path(p).resolve().is_relative_to(md_dir) else str(p) for p in pngs]
-    qual = sorted(img_dir.glob("qualitative*.png"))
-    links += [str(p.resolve().relative_to(md_dir)) for p in qual if p.resolve().is_relative_to(md_dir)]
-    rel_dir = Path(args.results) / "checkpoints"
-    text = render_markdown(tables, header, links, releases_markdown(read_manifest(rel_dir), rel_dir.as_posix()))
-    if args.check:
-        old = Path(args.md).read_text(encoding="utf-8") if Path(args.md).is_file() else ""
-        if old != text:
-            print(f"{args.md} is stale: regenerate with python tools/make_results.py render")
-            return 1
-        print(f"{args.md} matches {args.results}/*.json")
-        return 0
-    Path(args.md).write_text(text, encoding="utf-8")
-    print(f"[results] wrote {args.md} ({len(tables)} tables) and {len(pngs)} plots in {img_dir}")
-    return 0
+    ok, message = render_results(args.results, args.md, args.img, check=args.check)
+    print(message)
+    return 0 if ok else 1
 
 
 def main(argv=None) -> int:

@@ -42,7 +42,7 @@ def main(argv=None) -> int:
     setup_logging()
     resume = "auto" if args.auto_resume else args.resume
     if args.multirun:
-        from udga.engine.sweep import run_sweep
+        from udga.experiments.sweep import run_sweep
 
         table = run_sweep(config, overrides, resume=resume, dry_run=args.dry_run)
         if table:

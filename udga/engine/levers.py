@@ -13,7 +13,7 @@ leaves a run as it was.
   autocast (``udga.ops.voxel_pool`` leaves autocast for its sums).
 
 GPU JPEG decoding (``torchvision.io.decode_jpeg`` on the device) is a benchmark comparison only
-(``udga.engine.benchmark_gpu``): the dataset decodes, undistorts and augments each image in the
+(``udga.benchmarks.gpu``): the dataset decodes, undistorts and augments each image in the
 DataLoader workers, so it has no config switch.
 """
 

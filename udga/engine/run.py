@@ -22,6 +22,7 @@ from udga.adapters.freeze import lr_scale, setup_adaptation
 from udga.config import config_to_dict
 from udga.config.overrides import quote
 from udga.data.dataset import collate
+from udga.drawing.frame import render_sample
 from udga.engine.build import build_model, check_base, check_consistency, check_data_roots, split_file, train_dataset
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, unwrap_model
 from udga.engine.distributed import DistContext, barrier, cleanup_distributed, init_distributed
@@ -30,7 +31,6 @@ from udga.engine.losses import make_detector_loss_fn
 from udga.engine.recalibrate import recalibrate_on_target
 from udga.engine.schema import RETIRED_KEYS, load_config
 from udga.engine.trainer import Trainer, move_to_device
-from udga.engine.visualize import render_sample
 from udga.engine.workdir import (
     default_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )

@@ -1,7 +1,7 @@
-"""The rows of ``tools/benchmark.py``: each packages' benchmark function, run and tabulated.
+"""The rows of ``tools/benchmark.py``: each benchmark of this package (and the op-level one beside its op), run and tabulated.
 
 Every function takes :class:`BenchOptions` and returns ``[(benchmark, metric, value), ...]``
-rows for :func:`udga.engine.benchmark.benchmark_markdown`.
+rows for :func:`udga.benchmarks.training.benchmark_markdown`.
 """
 
 from __future__ import annotations
@@ -11,18 +11,18 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Optional
 
-from udga.config.overrides import quote
-from udga.data.formats.benchmark import benchmark_reader
-from udga.data.synthetic import generate
-from udga.data.synthetic.benchmark import benchmark_generation, benchmark_stages
-from udga.engine import benchmark_gpu as bg
-from udga.engine.benchmark import (
+from udga.benchmarks import gpu as bg
+from udga.benchmarks.evaluation import benchmark_intervals, benchmark_vs_devkit
+from udga.benchmarks.generation import benchmark_generation, benchmark_stages
+from udga.benchmarks.losses import benchmark_dg_losses
+from udga.benchmarks.model import benchmark_train_step
+from udga.benchmarks.reader import benchmark_reader
+from udga.benchmarks.training import (
     adapter_parameter_counts, benchmark_data_loading, benchmark_dg_overhead, benchmark_training_isolated,
 )
+from udga.config.overrides import quote
+from udga.data.synthetic import generate
 from udga.engine.schema import load_config
-from udga.evaluation.benchmark import benchmark_intervals, benchmark_vs_devkit
-from udga.losses.benchmark import benchmark_dg_losses
-from udga.models.benchmark import benchmark_train_step
 from udga.ops.benchmark import benchmark_voxel_pool
 from udga.utils import get_logger
 
@@ -122,7 +122,7 @@ def _gpu_sizes(args: BenchOptions) -> tuple[int, int, int]:
 
 
 def gpu_step_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
-    """The bevdepth_r50 step per eager speed lever (udga.engine.benchmark_gpu.LEVERS) and at batch 1/4/8."""
+    """The bevdepth_r50 step per eager speed lever (udga.benchmarks.gpu.LEVERS) and at batch 1/4/8."""
     steps, warmup, batch = _gpu_sizes(args)
     preset = ROOT / PRESETS["bevdepth_r50"][0]
     rows, results = bg.lever_rows(preset, DG, args.device, bg.LEVERS[:-1], batch=batch, steps=steps, warmup=warmup)

@@ -2,7 +2,7 @@
 
 - :func:`benchmark_training`: samples/s and peak memory of the engine's full training step
   (forward, the Eq. 8 loss incl. L_ov + L_p, backward, AdamW, AMP on CUDA) of a model preset
-  on the detector package's contract batch (``udga.models.benchmark.random_batch``);
+  on the detector package's contract batch (``udga.benchmarks.model.random_batch``);
 - :func:`benchmark_training_isolated`: the same in a fresh process (a per-preset peak memory);
 - :func:`benchmark_dg_overhead`: the L_ov + L_p share of a training step (DG losses on vs off);
 - :func:`benchmark_data_loading`: samples/s of the real dataset + DataLoader by worker count;
@@ -32,7 +32,7 @@ from udga.engine.build import train_dataset
 from udga.engine.schema import load_config
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights
-from udga.models.benchmark import random_batch
+from udga.benchmarks.model import random_batch
 from udga.models.build import build_detector
 from udga.utils import get_logger
 from udga.utils.markdown import markdown_table

@@ -386,7 +386,7 @@ def _provenance(table: Mapping[str, Any]) -> str:
 
 
 def releases_markdown(manifest: Mapping[str, Any], folder: str) -> str:
-    """The shipped checkpoints of a release manifest (``udga.engine.release``) as a markdown section."""
+    """The shipped checkpoints of a release manifest (``udga.results.release``) as a markdown section."""
     files = manifest.get("files") or {}
     if not files:
         return ""

@@ -1,18 +1,13 @@
-"""The results tables' figures, drawn with OpenCV: the paper's Fig. 1 (source vs target NDS*) and Fig. 5
-(target NDS* vs trainable parameters) per main table, and the budget curves (target NDS* and depth AbsRel
-against the training budget, with intervals) per budget table. ``tools/make_results.py render`` writes them.
+"""Charts drawn with OpenCV (no plotting library): a labelled scatter plot and curves with
+interval bands. Every chart is a ``[H, W, 3]`` uint8 BGR image.
 """
 
 from __future__ import annotations
 
 import math
-import os
-from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from udga.engine.report import DT, ORACLE, aggregate, curve_points
-
-__all__ = ["draw_scatter", "draw_curves", "write_plots"]
+__all__ = ["draw_scatter", "draw_curves"]
 
 
 def draw_scatter(points: Sequence[tuple[str, float, float]], xlabel: str, ylabel: str, title: str,
@@ -103,50 +98,3 @@ def _wrap(text: str, width: int) -> list[str]:
         else:
             lines.append(word)
     return lines[:1] + [" ".join(lines[1:])] if len(lines) > 2 else lines
-
-
-def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike) -> list[Path]:
-    """Per main table: source vs target NDS* (the paper's Fig. 1) and target NDS* vs trainable
-    parameters (Fig. 5); per budget table: target NDS* and target depth AbsRel against the budget;
-    PNGs in ``out_dir``; returns the files."""
-    import cv2
-
-    out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    files = []
-    for t in tables:
-        if t.get("kind") == "budget" and t["rows"]:
-            files += _write_budget_plots(t, out_dir)
-        if t.get("kind") != "main" or not t["rows"]:
-            continue
-        groups = [g for g in aggregate(t["rows"]) if "source" in g and "target" in g]
-        fig1 = [(g["row"], g["source"]["nds_star"][0], g["target"]["nds_star"][0]) for g in groups]
-        fig5 = [(g["row"], float(g["params"]), g["target"]["nds_star"][0]) for g in groups
-                if g["params"] and g["row"] not in (DT, ORACLE)]
-        for name, pts, xl, log_x in (("fig1_source_vs_target", fig1, "source NDS*", False),
-                                     ("fig5_params_vs_target", fig5, "trainable parameters (log)", True)):
-            if not pts:
-                continue
-            path = out_dir / f"{t['table']}_{name}.png"
-            img = draw_scatter(pts, xl, "target NDS*", f"{t.get('title', t['table'])}"[:70], log_x=log_x)
-            if not cv2.imwrite(str(path), img):
-                raise OSError(f"could not write {path}")
-            files.append(path)
-    return files
-
-
-def _write_budget_plots(table: Mapping[str, Any], out_dir: Path) -> list[Path]:
-    import cv2
-
-    groups, files = aggregate(table["rows"]), []
-    for metric, label in (("nds_star", "target NDS*"), ("depth_abs_rel", "target depth AbsRel")):
-        series = curve_points(groups, "target", metric)
-        if not series:
-            continue
-        path = out_dir / f"{table['table']}_fig_budget_{metric}.png"  # *_fig*: the links render --check expects
-        img = draw_curves(series, "training budget (x the main table's frames, log2)", f"{label} [95% interval]",
-                          f"{table.get('title', table['table'])}"[:70])
-        if not cv2.imwrite(str(path), img):
-            raise OSError(f"could not write {path}")
-        files.append(path)
-    return files

@@ -32,7 +32,7 @@ import torch
 from udga.config.overrides import quote
 from udga.data.build import build_dataloader
 from udga.data.synthetic import generate
-from udga.engine.benchmark import benchmark_training
+from udga.benchmarks.training import benchmark_training
 from udga.engine.build import train_dataset
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
@@ -66,7 +66,7 @@ def _free(device: str) -> None:
 
 
 def _step(preset: Path, overrides: Sequence[str], device: str, batch: int, steps: int, warmup: int) -> dict[str, Any]:
-    """:func:`udga.engine.benchmark.benchmark_training` of ``preset`` + ``overrides``; an error becomes ``{"error": ...}``."""
+    """:func:`udga.benchmarks.training.benchmark_training` of ``preset`` + ``overrides``; an error becomes ``{"error": ...}``."""
     cfg = load_config(preset, list(overrides))  # a bad key is a bug here, not a row
     _free(device)
     try:

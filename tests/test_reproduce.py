@@ -1,0 +1,69 @@
+"""The reproduction's named stages (tools/reproduce.py, udga.experiments): a budget stage at the tiny
+preset trains its runs, writes curve rows and reuses them on a rerun; a failing run stops it with that
+run's exit code and one line naming the command; the plan's folders and row choice."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from udga.experiments.plan import Plan
+from udga.experiments.reproduce import ALL_STAGES, DEFAULT_STAGES, run_stages
+from udga.experiments.steps import Steps, finished
+
+ROOT = Path(__file__).resolve().parents[1]
+EXTRA = "train.max_iters=2 data.batch_size=1 data.num_workers=0"
+
+
+def _reproduce(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, "tools/reproduce.py", *args, "--data", str(tmp_path / "data"), "--preset", "tiny",
+           "--out", str(tmp_path / "results"), "--works", str(tmp_path / "works"), "--qs-work", str(tmp_path / "qs")]
+    return subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, OMP_NUM_THREADS="2"), capture_output=True, text=True,
+                          timeout=600)
+
+
+def test_plan_folders_and_rows(tmp_path) -> None:
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 3], works=tmp_path / "w", qs_work=tmp_path / "qs", rows="headline,SSF 5%")
+    assert plan.first == 0
+    assert plan.work_of("lyft2nusc", 0) == tmp_path / "qs"  # the quickstart's four runs
+    assert plan.work_of("lyft2nusc", 3) == tmp_path / "w" / "lyft2nusc_seed3"
+    assert plan.work_of("nusc2nusc_height", 0) == tmp_path / "w" / "nusc2nusc_height_seed0"
+    assert plan.want("SSF 5%") and not plan.want("SSF 1%") and not plan.want("Full FT 5%")
+    assert Plan(Steps(ROOT, tmp_path)).want("Adapter 1%")
+    assert set(DEFAULT_STAGES) <= set(ALL_STAGES)
+    with pytest.raises(ValueError, match="unknown stage.*'mian'"):
+        run_stages(plan, ["mian"])
+
+
+@pytest.mark.slow
+def test_budget_stage_trains_adds_curve_rows_and_reuses(tmp_path) -> None:
+    args = ("budget", "--budgets", "1", "2", "--budget-runs", "dt", "--seeds", "1", "--train-scenes", "1", "--extra", EXTRA)
+    proc = _reproduce(tmp_path, *args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for mult, work in ((1, tmp_path / "works" / "lyft2nusc_seed1"), (2, tmp_path / "works" / "budget2x_seed1")):
+        assert finished(work / "dt"), mult
+        assert float((work / "dt" / "wall_s.txt").read_text()) >= 0
+    assert (tmp_path / "data_b2" / "lyft" / "v1.0-trainval" / "sample.json").is_file()  # one more train scene
+    b1 = json.loads((tmp_path / "data" / "lyft" / "v1.0-trainval" / "scene.json").read_text())
+    b2 = json.loads((tmp_path / "data_b2" / "lyft" / "v1.0-trainval" / "scene.json").read_text())
+    assert len(b2) == len(b1) + 1
+    table = json.loads((tmp_path / "results" / "budget_lyft2nusc.json").read_text())
+    assert table["kind"] == "budget" and "Budget curve" in table["title"]
+    rows = {r["row"]: r for r in table["rows"]}
+    assert set(rows) == {"DT (L_d) 1x", "DT (L_d) 2x"}
+    assert [(rows[r]["series"], rows[r]["x"], rows[r]["seed"]) for r in sorted(rows)] == [("DT (L_d)", 1.0, 1), ("DT (L_d)", 2.0, 1)]
+    assert f"data.source.root={tmp_path / 'data_b2' / 'lyft'}" in rows["DT (L_d) 2x"]["argv"]
+    assert "train.max_iters=2" in rows["DT (L_d) 2x"]["argv"]  # --extra reaches every run
+    again = _reproduce(tmp_path, *args)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "budget 1x seed 1" not in again.stderr and "budget 2x seed 1" not in again.stderr  # nothing retrained
+    assert len(json.loads((tmp_path / "results" / "budget_lyft2nusc.json").read_text())["rows"]) == 2
+    bad = _reproduce(tmp_path, "ablation", "--seeds", "1", "--extra", f"{EXTRA} train.no_such_key=1")
+    assert bad.returncode == 2, bad.stderr[-3000:]  # the failing run's own status
+    assert "train.no_such_key" in bad.stderr
+    assert "tools/train.py configs/synthetic/lyft2nusc_dg_dovp.yaml" in bad.stderr.splitlines()[-1]

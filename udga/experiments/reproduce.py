@@ -1,0 +1,229 @@
+"""The paper's tables on the synthetic world, as named stages (``python tools/reproduce.py STAGE ...``,
+``bash scripts/reproduce_synthetic.sh``). Each stage trains what is missing (a finished run is
+reused, a stopped one resumes) and adds its rows to ``<out>/<table>.json``:
+
+- ``main``: the main tables (Direct Transfer, Oracle, DG, UDGA 5 % and the "+ recal" rows for every
+  seed; UDGA 1/10 %, Full FT 5 %, Adapter 1/5 %, SSF 1/5 % for the first seed);
+- ``carla``: one model trained on ``nusc`` evaluated on the four CARLA-style rigs;
+- ``ablation``: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; + ext aug, every seed;
+- ``budget``: DT, DG and L_ov at multiples of the main table's training frames, every seed;
+- ``camnorm``: DT, DG and UDGA 5 % with the scaled camera vector;
+- ``ship``: the first seed's lyft2nusc DT, Oracle and DG released for the quickstart;
+- ``render``: docs/results.md and its figures;
+- ``resolution``, ``orientation``, ``dgselect`` (not in the default stages): :mod:`udga.experiments.studies`.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Callable, Sequence
+
+from udga.experiments.plan import CMD, Plan
+from udga.experiments.quickstart import four_runs
+from udga.experiments.steps import RIGS_OF, finished, wall
+from udga.experiments.studies import STUDIES
+from udga.results.files import add_pending, add_run, render_results
+from udga.results.release import export_release
+
+__all__ = ["DEFAULT_STAGES", "ALL_STAGES", "STAGES", "run_stages"]
+
+DEFAULT_STAGES = ("main", "carla", "ablation", "budget", "camnorm", "ship", "render")
+MAIN_ROWS = ("Direct Transfer", "Oracle", "DG", "UDGA 1%", "UDGA 5%", "UDGA 10%", "Full FT 5%", "Adapter 1%",
+             "Adapter 5%", "SSF 1%", "SSF 5%")
+FIRST_SEED_ROWS = (  # row, method config, split, overrides: the main table's rows of the first seed only
+    ("Full FT 5%", "fullft", "5pct", ()), ("UDGA 1%", "udga", "1pct", ("data.batch_size=1",)),  # 1 % of 144 frames: 1
+    ("SSF 5%", "ssf", "5pct", ()), ("Adapter 5%", "adapter", "5pct", ()), ("UDGA 10%", "udga", "10pct", ()),
+    ("Adapter 1%", "adapter", "1pct", ("data.batch_size=1",)), ("SSF 1%", "ssf", "1pct", ("data.batch_size=1",)),
+)
+ABLATION = (("dt", "L_d"), ("dg_dovp", "L_d + L_ov + L_p"), ("dg_ov", "L_ov"), ("dg_ovp", "L_ov + L_p"),
+            ("dg", "L_ov + L_p + ext aug"))
+BUDGET_SERIES = (("dt", "DT (L_d)"), ("dg", "DG (L_ov + L_p + ext aug)"), ("dg_ov", "L_ov"))
+WORLD_RIGS = ("lyft", "nusc", "nusc_height", "nusc_pitch", "nusc_all")
+CARLA_RIGS = ("nusc", "nusc_pitch", "nusc_height", "nusc_all")
+
+
+def adapt_row(plan: Plan, task: str, work: Path, method: str, split: str, row: str, *overrides: str,
+              base: str = "dg", tag: str = "", file: Path | None = None) -> None:
+    """One few-label adaptation of ``work/<base>`` with ``configs/synthetic/<task>_<method>.yaml``
+    into ``work/<method><tag>_<split>``, its ``--no-adapters`` source evaluation, and its row."""
+    s = plan.steps
+    cfg, ckpt, run = f"configs/synthetic/{task}_{method}.yaml", work / base / "latest.pt", work / f"{method}{tag}_{split}"
+    if finished(run):
+        s.say(f"reusing {run}")
+    else:
+        s.say(f"{task}: {row} (python tools/adapt.py --config {cfg} --split {split} --base {ckpt})")
+        s.timed(run, "adapt", "--config", cfg, "--split", split, "--base", str(ckpt), f"train.work_dir={run}",
+                *s.roots(task), *s.extra, *overrides, "--auto-resume")
+    noad = None
+    if (run / "adapter.pt").is_file():
+        noad = run / "eval_val_no_adapters"
+        if not (noad / "metrics_source.json").is_file():
+            s.tool("eval", "--config", cfg, "--checkpoint", str(run / "adapter.pt"), "--base", str(ckpt), "--no-adapters",
+                   "--domains", "source", "--out-dir", str(noad), *s.roots(task), *s.extra, *overrides, quiet=True)
+    add_run(file or plan.out / f"main_{task}.json", row, run, wall=wall(run), no_adapters=noad)
+
+
+def recal_rows(plan: Plan, task: str, work: Path, file: Path, seed: int) -> None:
+    """"DT + recal" (zero labels: the DT base's BatchNorm statistics on unlabelled target frames) and
+    "UDGA 5% + recal" (beyond the paper, AdaBN)."""
+    s, cfg, run = plan.steps, f"configs/synthetic/{task}_dt.yaml", work / "dt_recal"
+    if not (run / "metrics_target.json").is_file():
+        s.say(f"{task}: DT + recal (python tools/recalibrate.py --config {cfg} --base {work / 'dt/latest.pt'} --frames {plan.recal_frames})")
+        s.tool("recalibrate", "--config", cfg, "--base", str(work / "dt" / "latest.pt"), "--frames", str(plan.recal_frames),
+               "--out", str(run / "bnstats.pt"), *s.roots(task), *s.extra, quiet=True)
+        s.tool("eval", "--config", cfg, "--checkpoint", str(run / "bnstats.pt"), "--base", str(work / "dt" / "latest.pt"),
+               "--out-dir", str(run), *s.roots(task), *s.extra, quiet=True)
+    add_run(file, "DT + recal", work / "dt", metrics=run, wall=wall(work / "dt"))
+    adapt_row(plan, task, work, "udga", "5pct", "UDGA 5% + recal", f"adapters.recalibrate_frames={plan.recal_frames}",
+              f"train.seed={seed}", tag="_recal", file=file)
+
+
+def main_stage(plan: Plan) -> None:
+    """The main tables of every task in ``plan.tasks``."""
+    s = plan.steps
+    for task in plan.tasks:
+        src, tgt = RIGS_OF[task]
+        file, title = plan.out / f"main_{task}.json", f"Main table: synthetic {src} -> {tgt} (cpu_tiny, CPU)"
+        for row in MAIN_ROWS:
+            add_pending(file, row, f"TASKS={task} STAGES=main {CMD}")
+        for seed in plan.seeds:
+            work = plan.work_of(task, seed)
+            s.say(f"{task} seed {seed}: DT, Oracle, DG, UDGA 5 % (the quickstart's four runs) in {work}")
+            four_runs(s.with_extra(f"train.seed={seed}"), task, work)
+            add_run(file, "Direct Transfer", work / "dt", wall=wall(work / "dt"), kind="main", task=task, title=title)
+            for row, name in (("Oracle", "oracle"), ("DG", "dg")):
+                add_run(file, row, work / name, wall=wall(work / name))
+            add_run(file, "UDGA 5%", work / "udga_5pct", wall=wall(work / "udga_5pct"),
+                    no_adapters=work / "udga_5pct" / "eval_val_no_adapters")
+            recal_rows(plan, task, work, file, seed)
+            if seed != plan.first:
+                continue
+            for row, method, split, overrides in FIRST_SEED_ROWS:
+                if plan.want(row):
+                    adapt_row(plan, task, work, method, split, row, *overrides)
+
+
+def carla_stage(plan: Plan) -> None:
+    """One model trained on nusc (the lyft2nusc Oracle: the DT recipe on nusc's train split) on the four CARLA-style rigs."""
+    s, work, cfg = plan.steps, plan.work_of("lyft2nusc", plan.first), "configs/synthetic/lyft2nusc_oracle.yaml"
+    lyft = f"data.source.root={s.data / 'lyft'}"
+    if not finished(work / "oracle"):
+        s.say(f"carla: training the nusc model (python tools/train.py {cfg})")
+        s.train(work / "oracle", cfg, lyft, f"data.target.root={s.data / 'nusc'}", f"train.seed={plan.first}")
+    meta = dict(kind="carla", task="nusc", title="CARLA-style study: one model trained on synthetic nusc (DT recipe with L_d; the lyft2nusc Oracle run), evaluated on each rig")
+    for rig in CARLA_RIGS:
+        run = work / "oracle" / f"carla_{rig}"
+        if not (run / "metrics_target.json").is_file():
+            s.say(f"carla: evaluating on {rig}")
+            s.tool("eval", "--config", cfg, "--checkpoint", str(work / "oracle" / "latest.pt"), "--domains", "target",
+                   "--out-dir", str(run), lyft, f"data.target.root={s.data / rig}", *s.extra, quiet=True)
+        add_run(plan.out / "carla_nusc.json", rig, work / "oracle", metrics=run, domains=("target",),
+                wall=wall(work / "oracle"), **meta)
+        meta = {}
+
+
+def ablation_stage(plan: Plan) -> None:
+    """Tab. "ab_depth" on lyft2nusc, every seed (rows L_d and "+ ext aug" are the main table's DT and DG runs)."""
+    s, file = plan.steps, plan.out / "ablation_lyft2nusc.json"
+    meta = dict(kind="ablation", task="lyft2nusc", title="DG ablation: synthetic lyft -> nusc")
+    for seed in plan.seeds:
+        work = plan.work_of("lyft2nusc", seed)
+        for name, row in ABLATION:
+            if not finished(work / name):
+                s.say(f"ablation seed {seed}: {row} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml)")
+                s.train(work / name, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}")
+            add_run(file, row, work / name, wall=wall(work / name), **meta)
+            meta = {}
+
+
+def budget_stage(plan: Plan) -> None:
+    """DT, DG and L_ov at ``plan.budgets`` x the main table's training frames, every seed: the same schedule
+    (train.epochs), more generated train scenes (``tools/make_synthetic.py --extra-train-scenes``), the same val frames."""
+    s, file, first = plan.steps, plan.out / "budget_lyft2nusc.json", True
+    for mult in plan.budgets:
+        data = s.data if mult == 1 else s.data.parent / f"{s.data.name}_b{mult}"
+        if mult != 1:
+            s.world("lyft", data, options=("--extra-train-scenes", str((mult - 1) * plan.train_scenes)))
+        for seed in plan.seeds:
+            work = plan.work_of("lyft2nusc", seed) if mult == 1 else plan.works / f"budget{mult}x_seed{seed}"
+            for name, series in BUDGET_SERIES:
+                if name not in plan.budget_runs:
+                    continue
+                run = work / name
+                if not finished(run):
+                    s.say(f"budget {mult}x seed {seed}: {series} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml data.source.root={data / 'lyft'})")
+                    s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", f"data.source.root={data / 'lyft'}",
+                            f"data.target.root={s.data / 'nusc'}", f"train.seed={seed}")
+                meta = {} if not first else dict(
+                    kind="budget", task="lyft2nusc", title="Budget curve: synthetic lyft -> nusc, training frames x 1, 2, 4 (cpu_tiny, CPU)",
+                    note="Budget = training frames x epochs, as a multiple of the main table's (144 lyft train frames x 10 epochs): the same configs and schedule on worlds with more train scenes (python tools/make_synthetic.py --preset demo --rigs lyft --extra-train-scenes N), scored on the same val frames. Each point is the mean over its seeds; [lo, hi] is the 95 % scene-bootstrap interval.")
+                add_run(file, f"{series} {mult}x", run, series=series, x=float(mult), wall=wall(run), **meta)
+                first = False
+
+
+def camnorm_stage(plan: Plan) -> None:
+    """DT, DG and UDGA 5 % again with ``model.depthnet.camera_norm=scaled`` (lyft2nusc, first seed)."""
+    s, work, cam = plan.steps, plan.work_of("lyft2nusc", plan.first), "model.depthnet.camera_norm=scaled"
+    file = plan.out / "main_lyft2nusc_camscaled.json"
+    for name in ("dt", "dg"):
+        if not finished(work / f"{name}_scaled"):
+            s.say(f"camnorm: {name} with {cam}")
+            s.train(work / f"{name}_scaled", f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"),
+                    f"train.seed={plan.first}", cam)
+    add_run(file, "Direct Transfer", work / "dt_scaled", wall=wall(work / "dt_scaled"), kind="main", task="lyft2nusc",
+            title=f"Main table with the scaled camera vector ({cam}): synthetic lyft -> nusc (cpu_tiny, CPU)",
+            note=f"DT, DG and UDGA 5 % retrained with {cam} (unit-free input intrinsics, no BatchNorm statistics on the camera vector); the Oracle row is the main table's run (trained and evaluated on the target rig only).")
+    add_run(file, "Oracle", work / "oracle", wall=wall(work / "oracle"))
+    add_run(file, "DG", work / "dg_scaled", wall=wall(work / "dg_scaled"))
+    adapt_row(plan, "lyft2nusc", work, "udga", "5pct", "UDGA 5%", f"train.seed={plan.first}", cam, base="dg_scaled",
+              tag="_scaled", file=file)
+
+
+def ship_stage(plan: Plan) -> None:
+    """Release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart."""
+    s, work = plan.steps, plan.work_of("lyft2nusc", plan.first)
+    for name in ("dt", "oracle", "dg"):
+        if not finished(work / name):
+            s.say(f"ship: {work / name} is not a finished run (stage main makes it); not shipped")
+            continue
+        cmd = (f"python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml train.seed={plan.first} "
+               f"(via SEEDS={plan.first} TASKS=lyft2nusc STAGES=main {CMD})")
+        entry = export_release(work / name, plan.out / "checkpoints", f"lyft2nusc_{name}", cmd)
+        s.say(f"released {plan.out / 'checkpoints' / entry['file']} ({entry['bytes'] / 1e6:.1f} MB, sha256 {entry['sha256']})")
+
+
+def render_stage(plan: Plan) -> None:
+    """The qualitative PNG (UDGA 5 % on the first target val frame), docs/results.md and its figures."""
+    s, work = plan.steps, plan.work_of("lyft2nusc", plan.first)
+    if (work / "udga_5pct" / "adapter.pt").is_file():
+        s.say("qualitative PNG: UDGA 5 % on the first target val frame")
+        s.tool("visualize", "--config", "configs/synthetic/lyft2nusc_udga.yaml", "--checkpoint", str(work / "udga_5pct" / "adapter.pt"),
+               "--base", str(work / "dg" / "latest.pt"), "--domain", "target", "--index", "0", "--out", str(work / "vis"),
+               "--no-glb", *s.roots("lyft2nusc"), quiet=True)
+        plan.img.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(sorted((work / "vis").glob("*multiview*.png"))[0], plan.img / "qualitative_lyft2nusc_udga5.png")
+    ok, message = render_results(plan.out, plan.md, plan.img)
+    s.say(message)
+
+
+STAGES: dict[str, Callable[[Plan], None]] = {
+    "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
+    "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
+}
+ALL_STAGES = ("main", "carla", "ablation", "budget", "resolution", "camnorm", "orientation", "dgselect", "ship", "render")
+
+
+def run_stages(plan: Plan, stages: Sequence[str]) -> None:
+    """Generate the missing worlds, then run ``stages`` in the order of :data:`ALL_STAGES`."""
+    unknown = sorted(set(stages) - set(ALL_STAGES))
+    if unknown:
+        raise ValueError(f"unknown stage(s) {unknown}; the stages are {list(ALL_STAGES)}")
+    plan.steps.say(f"generating the synthetic worlds ({plan.steps.preset} preset) that are missing")
+    for rig in WORLD_RIGS:
+        plan.steps.world(rig)
+    plan.out.mkdir(parents=True, exist_ok=True)
+    for name in ALL_STAGES:
+        if name in stages:
+            STAGES[name](plan)
+    plan.steps.say("done")

@@ -1,0 +1,90 @@
+"""The studies beyond the paper's tables (stages not run by default): depth-map resolution, the
+orientation study and the DG recipe's candidates chosen on the source val split."""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from udga.experiments.plan import Plan
+from udga.experiments.steps import finished, wall
+from udga.results.files import add_run
+
+__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage"]
+
+ORIENTATION = (  # name, row, overrides
+    ("independent", "BEVDepth flips (independent)", ()),
+    ("consistent", "mirror-consistent flips", ("data.augment.flip_mode=mirror_consistent",)),
+    ("noflip", "no flips", ("data.augment.flip=false", "data.augment.bev_flip_x=0", "data.augment.bev_flip_y=0")),
+    ("view", "BEVDepth flips, view-angle head", ("model.head.yaw_frame=view",)),
+    ("view_consistent", "mirror-consistent flips, view-angle head",
+     ("data.augment.flip_mode=mirror_consistent", "model.head.yaw_frame=view")),
+)
+DGSELECT = (  # name, row, overrides
+    ("v1", "world-v1 recipe (no temporal pairs, L_p at 1/4 resolution, no masks)",
+     ("data.load_prev=false", "model.prev_depth=false", "loss.photometric.scale=0.25", "loss.photometric.auto_mask=false",
+      "loss.photometric.mask_padding=false")),
+    ("p2", "temporal pairs, L_p at full resolution with masks, λ_p 2", ("loss.photometric_weight=2.0",)),
+    ("p10", "temporal pairs, L_p at full resolution with masks, λ_p 10", ("loss.photometric_weight=10.0",)),
+    ("p30", "temporal pairs, L_p at full resolution with masks, λ_p 30", ("loss.photometric_weight=30.0",)),
+    ("p10_dist", "the same, λ_p 10, distribution L_ov (λ_ov 30)",
+     ("loss.photometric_weight=10.0", "loss.overlap.form=distribution", "loss.overlap_weight=30.0")),
+)
+
+
+def resolution_stage(plan: Plan) -> None:
+    """DT and DG with a 16x44 depth map (128x352 input at stride 8, BEVDepth's feature resolution), first seed."""
+    s, work, size = plan.steps, plan.work_of("lyft2nusc", plan.first), "data.input_size=[128,352]"
+    file = plan.out / "resolution_lyft2nusc.json"
+    add_run(file, "DT, 8x20 depth cells", work / "dt", wall=wall(work / "dt"), kind="study", task="lyft2nusc",
+            title="Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)",
+            note=f"The 8x20 rows are the main table's first-seed runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input ({size}), BEVDepth's feature resolution at stride 8.")
+    add_run(file, "DG, 8x20 depth cells", work / "dg", wall=wall(work / "dg"))
+    for name in ("dt", "dg"):
+        run = work / f"{name}_128x352"
+        if not finished(run):
+            s.say(f"resolution: {name} at 128x352")
+            s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={plan.first}", size)
+        add_run(file, f"{name.upper()}, 16x44 depth cells", run, wall=wall(run))
+
+
+def orientation_stage(plan: Plan) -> None:
+    """The Oracle (lyft2nusc) with each flip / heading-target variant, every seed, on nusc val and on the turned-car world."""
+    s, cfg = plan.steps, "configs/synthetic/lyft2nusc_oracle.yaml"
+    turned = s.data.parent / f"{s.data.name}_turned"
+    s.world("nusc", turned, options=("--turn-cars",))
+    lyft = f"data.source.root={s.data / 'lyft'}"
+    meta = dict(kind="study", task="lyft2nusc", title="Orientation study: the Oracle (DT recipe trained on synthetic nusc) with each flip and heading target, nusc val",
+                note="Rows marked 'turned cars' evaluate the same checkpoints on a copy of the val world whose cars are all turned by pi (python tools/make_synthetic.py --turn-cars): a model that reads the heading from the car follows the turn, one that learned the lane prior does not.")
+    file = plan.out / "orientation_lyft2nusc.json"
+    for name, row, overrides in ORIENTATION:
+        for seed in plan.seeds:
+            run = plan.works / "orientation" / f"{name}_seed{seed}"
+            if not finished(run):
+                s.say(f"orientation: {row}, seed {seed} (python tools/train.py {cfg} {' '.join(overrides)})")
+                s.train(run, cfg, *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)
+            for folder, nusc in (("eval_val", s.data / "nusc"), ("eval_turned", turned / "nusc")):  # scored here: the same metrics in every row
+                if not (run / folder / "metrics_target.json").is_file():
+                    s.tool("eval", "--config", cfg, "--checkpoint", str(run / "latest.pt"), "--domains", "target", "--out-dir",
+                           str(run / folder), lyft, f"data.target.root={nusc}", *overrides, *s.extra, quiet=True)
+            add_run(file, row, run, metrics=run / "eval_val", domains=("target",), wall=wall(run), **meta)
+            add_run(file, f"{row}, turned cars", run, metrics=run / "eval_turned", domains=("target",))
+            meta = {}
+
+
+def dgselect_stage(plan: Plan) -> None:
+    """The DG recipe's candidates on lyft2nusc (first seed), ranked on the source val split (docs/results.md)."""
+    s, cfg, file = plan.steps, "configs/synthetic/lyft2nusc_dg.yaml", plan.out / "dgselect_lyft2nusc.json"
+    meta = dict(kind="selection", task="lyft2nusc", title="DG recipe candidates: synthetic lyft -> nusc, chosen on the source val split",
+                note="Candidates are ranked by the source columns (val split of the training rig); the target columns are reported, never used to choose.")
+    for name, row, overrides in DGSELECT:
+        run = plan.works / "dgselect" / f"{name}_seed{plan.first}"
+        if not finished(run):
+            s.say(f"dgselect: {row} (python tools/train.py {cfg} {' '.join(overrides)})")
+            s.train(run, cfg, *s.roots("lyft2nusc"), f"train.seed={plan.first}", *overrides)
+        add_run(file, row, run, wall=wall(run), **meta)
+        meta = {}
+
+
+STUDIES: dict[str, Callable[[Plan], None]] = {
+    "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
+}

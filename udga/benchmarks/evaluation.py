@@ -22,7 +22,7 @@ from udga.evaluation.metrics import EvalProtocol, evaluate, match_table
 __all__ = ["make_benchmark_case", "benchmark_vs_devkit", "benchmark_intervals"]
 
 
-def make_benchmark_case(n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, seed: int = 0):
+def make_benchmark_case(*, n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, seed: int = 0):
     """GT cars and predictions (noisy copies of ~80 % of the GT plus false positives), ego frame."""
     rng = np.random.default_rng(seed)
     gt, preds = {}, {}
@@ -51,7 +51,7 @@ def benchmark_vs_devkit(n_frames: int = 6000, n_gt: int = 30, n_pred: int = 50, 
     Returns seconds (``ours_s``, ``devkit_s``, ``devkit_build_s``), ``speedup`` and the
     largest absolute difference of any AP or TP error between the two (``max_abs_diff``).
     """
-    gt, preds = make_benchmark_case(n_frames, n_gt, n_pred, seed)
+    gt, preds = make_benchmark_case(n_frames=n_frames, n_gt=n_gt, n_pred=n_pred, seed=seed)
     protocol = EvalProtocol(classes=("car",), range="radial")  # the devkit's range, so both score the same boxes
     t0 = time.perf_counter()
     ours = evaluate(gt, preds, protocol)
@@ -97,7 +97,7 @@ def benchmark_intervals(n_frames: int = 144, frames_per_scene: int = 8, draws: i
     for _ in range(reps):
         depth_frame_sums(expected, probs, lidar, (2.0, 58.0))
     depth_ms = (time.perf_counter() - t0) / reps * 1e3
-    gt, preds = make_benchmark_case(n_frames, 12, 40, seed)
+    gt, preds = make_benchmark_case(n_frames=n_frames, n_gt=12, n_pred=40, seed=seed)
     scene_of = {f: f"scene-{i // frames_per_scene}" for i, f in enumerate(gt)}
     t0 = time.perf_counter()
     evaluate(gt, preds, EvalProtocol())

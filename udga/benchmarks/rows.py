@@ -62,7 +62,7 @@ def training_rows(args: BenchOptions) -> list:
         name = f"train {preset} ({r['input'][0]}x{r['input'][1]}, {r['cameras']} cams, batch {bs}, amp {r['amp']})"
         rows += _rows(name + ", Eq. 8 step (fresh process)", r,
                       ["samples_per_s", "step_ms", "peak_mem_mib", "baseline_mem_mib", "params_m"])
-        d = benchmark_train_step(cfg.model, cfg.data.input_size, bs, steps=2 if args.quick else 5, device=args.device)
+        d = benchmark_train_step(cfg.model, cfg.data.input_size, batch_size=bs, steps=2 if args.quick else 5, device=args.device)
         rows.append((name + ", detector-only step", "step_ms", 1000 * d["step_s"]))
     return rows
 

@@ -12,12 +12,19 @@ from torchvision.models import resnet18, resnet34, resnet50
 from udga.models.blocks import SecondFPN
 from udga.utils import get_logger
 
-__all__ = ["ImageEncoder", "load_backbone_weights"]
+__all__ = ["ImageEncoder", "load_backbone_weights", "stage_channels"]
 
 logger = get_logger(__name__)
 
 _RESNETS = {18: (resnet18, (64, 128, 256, 512)), 34: (resnet34, (64, 128, 256, 512)), 50: (resnet50, (256, 512, 1024, 2048))}
 _LEVEL_STRIDES = (4, 8, 16, 32)
+
+
+def stage_channels(depth: int) -> tuple[int, int, int, int]:
+    """Output channels of the four ResNet stages of ``depth`` (18, 34 or 50)."""
+    if depth not in _RESNETS:
+        raise ValueError(f"model.backbone.depth must be one of {sorted(_RESNETS)}, got {depth}")
+    return _RESNETS[depth][1]
 # torchvision classifier keys an ImageNet file carries that the trunk does not use
 _IGNORED_PREFIXES = ("fc.",)
 
@@ -93,12 +100,14 @@ class ImageEncoder(nn.Module):
         neck_channels: channels per level; the output has ``L = num_stages`` times this.
         frozen_stages: -1 none, 0 the stem, k the stem and stages 1..k (no grads, BN in eval mode).
         pretrained: local torchvision ResNet ``.pth`` (None: random init).
+        neck: the neck over the trunk's list of stage outputs (None: the SECOND-FPN of ``neck_channels`` at
+            ``out_stride``); it must have ``out_channels``. The BEVFormer detector passes its FPN.
         num_stages: ResNet stages kept (4: the whole trunk; 2: stem + layer1 + layer2, strides 4 and 8,
             0.68M parameters for ResNet-18, the CPU presets' choice).
     """
 
     def __init__(self, depth: int, out_stride: int, neck_channels: int, frozen_stages: int = -1,
-                 pretrained: Optional[str] = None, num_stages: int = 4) -> None:
+                 pretrained: Optional[str] = None, num_stages: int = 4, neck: Optional[nn.Module] = None) -> None:
         super().__init__()
         if depth not in _RESNETS:
             raise ValueError(f"model.backbone.depth must be one of {sorted(_RESNETS)}, got {depth}")
@@ -109,7 +118,9 @@ class ImageEncoder(nn.Module):
         self.trunk = _Trunk(depth, num_stages)
         if pretrained is not None:
             load_backbone_weights(self.trunk, pretrained)
-        self.neck = SecondFPN(_RESNETS[depth][1][:num_stages], _LEVEL_STRIDES[:num_stages], neck_channels, out_stride)
+        if neck is None:
+            neck = SecondFPN(_RESNETS[depth][1][:num_stages], _LEVEL_STRIDES[:num_stages], neck_channels, out_stride)
+        self.neck = neck
         self.out_channels = self.neck.out_channels
         self.out_stride = out_stride
         self.frozen_stages = frozen_stages
@@ -130,5 +141,5 @@ class ImageEncoder(nn.Module):
         return self
 
     def forward(self, imgs: torch.Tensor) -> torch.Tensor:
-        """[B*N, 3, H, W] normalised RGB -> [B*N, out_channels, H/s, W/s]."""
+        """[B*N, 3, H, W] normalised RGB -> [B*N, out_channels, H/s, W/s] (a custom ``neck``: what it returns)."""
         return self.neck(self.trunk(imgs))

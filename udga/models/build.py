@@ -6,8 +6,14 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from udga.models.backbone import ImageEncoder
+from torch import nn
+
+from udga.models.backbone import ImageEncoder, stage_channels
 from udga.models.bev_encoder import BEVEncoder
+from udga.models.bevformer import BEVFormerDetector, SingleScaleFPN
+from udga.models.bevformer_head import DETRHead
+from udga.models.bevformer_transformer import BEVEncoder as BEVFormerEncoder
+from udga.models.bevformer_transformer import Decoder
 from udga.models.config import ModelConfig
 from udga.models.depthnet import DepthNet
 from udga.models.detector import BEVDepthDetector
@@ -16,12 +22,19 @@ from udga.models.view_transform import LiftSplat, num_depth_bins
 from udga.utils import get_logger
 from udga.utils.tensors import parameter_counts
 
-__all__ = ["build_detector"]
+__all__ = ["build_detector", "build_bevdepth", "build_bevformer"]
 
 logger = get_logger(__name__)
 
 
-def build_detector(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetector:
+def build_detector(cfg: ModelConfig, input_size: Sequence[int]) -> nn.Module:
+    """Build the detector of ``model.detector`` for ``input_size`` images; logs the parameter count."""
+    if cfg.detector == "bevformer":
+        return build_bevformer(cfg, input_size)
+    return build_bevdepth(cfg, input_size)
+
+
+def build_bevdepth(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetector:
     """Build the BEVDepth-style detector from the ``model`` section for ``input_size`` images; logs the parameter count.
 
     Args:
@@ -62,4 +75,39 @@ def build_detector(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetec
     counts = parameter_counts(model)
     logger.info("built BEVDepth detector: ResNet-%d (%d stages), %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",
                 bb.depth, bb.num_stages, D, lift.grid[0], lift.grid[1], counts["total"] / 1e6, counts["trainable"] / 1e6)
+    return model
+
+
+def build_bevformer(cfg: ModelConfig, input_size: Sequence[int]) -> BEVFormerDetector:
+    """Build the BEVFormer-style detector (``model.bevformer``, with ``model.backbone``'s ResNet, ``model.bev_range``,
+    ``model.z_range``, ``model.head.tasks`` and ``model.num_cameras``) for ``input_size`` images.
+
+    Raises:
+        ValueError: ``input_size`` is not divisible by the stride of the deepest kept ResNet stage.
+    """
+    bb, bf = cfg.backbone, cfg.bevformer
+    H, W = (int(v) for v in input_size)
+    deepest = 2 ** (bb.num_stages + 1)
+    if H % deepest or W % deepest:
+        raise ValueError(f"data.input_size {H}x{W} must be divisible by {deepest} (the stride of the ResNet's "
+                         f"deepest kept stage, model.backbone.num_stages={bb.num_stages})")
+    if not 1 <= bf.num_levels <= bb.num_stages:
+        raise ValueError(f"model.bevformer.num_levels must be in [1, model.backbone.num_stages={bb.num_stages}], "
+                         f"got {bf.num_levels}")
+    C = bf.embed_dims
+    fpn = SingleScaleFPN(stage_channels(bb.depth)[bb.num_stages - bf.num_levels:bb.num_stages], C)
+    image_encoder = ImageEncoder(bb.depth, deepest, C, bb.frozen_stages, bb.pretrained, bb.num_stages, neck=fpn)
+    encoder = BEVFormerEncoder(bf.encoder_layers, C, bf.num_heads, bf.num_levels, bf.ffn_channels, bf.dropout,
+                               bf.tsa_points, bf.sca_points)
+    decoder = Decoder(bf.decoder_layers, C, bf.num_heads, bf.ffn_channels, bf.dropout, bf.decoder_points)
+    class_ids = sorted({i for task in cfg.head.tasks for i in task})
+    head = DETRHead(C, bf.decoder_layers, class_ids, cfg.bev_range, cfg.z_range, bf.branch_layers,
+                    (bf.cls_weight, bf.bbox_weight), (bf.focal_alpha, bf.focal_gamma), bf.aux_loss,
+                    bf.max_per_sample, bf.score_threshold)
+    model = BEVFormerDetector(image_encoder, encoder, decoder, head, cfg.num_cameras, (H, W), bf.bev_size,
+                              cfg.bev_range, cfg.z_range, bf.pillar_points, bf.num_queries, bf.temporal)
+    counts = parameter_counts(model)
+    logger.info("built BEVFormer detector: ResNet-%d (%d stages), BEV %dx%d queries, %d+%d layers, %d queries, "
+                "%.2fM parameters (%.2fM trainable)", bb.depth, bb.num_stages, bf.bev_size, bf.bev_size,
+                bf.encoder_layers, bf.decoder_layers, bf.num_queries, counts["total"] / 1e6, counts["trainable"] / 1e6)
     return model

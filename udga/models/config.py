@@ -90,9 +90,50 @@ class HeadConfig:
 
 
 @dataclass
-class ModelConfig:
-    """The BEVDepth-style detector."""
+class BEVFormerConfig:
+    """The BEVFormer-style detector (``model.detector: bevformer``): learned BEV queries, temporal self-attention,
+    spatial cross-attention into the cameras, a DETR decoder with 3D reference points and Hungarian matching.
 
+    It reuses ``model.backbone`` (ResNet depth, num_stages, frozen_stages, pretrained; a single-scale FPN on the
+    last ``num_levels`` stages replaces the SECOND-FPN), ``model.bev_range`` / ``model.z_range`` (the BEV extent and
+    the pillar heights), ``model.head.tasks`` (the classes it detects, flattened) and ``model.num_cameras``.
+    """
+
+    embed_dims: int = 256  # C of every query, key and value
+    num_heads: int = 8  # attention heads (C divisible by it)
+    ffn_channels: int = 512  # hidden width of every feed-forward network (FFN)
+    dropout: float = 0.1  # dropout in the attention outputs and the FFNs
+    num_levels: int = 1  # FPN levels: the last num_levels ResNet stages (1: single-scale, BEVFormer-tiny)
+    bev_size: int = 50  # BEV queries per side: bev_size^2 queries over [-bev_range, bev_range]^2
+    pillar_points: int = 4  # reference heights per BEV query, spread over model.z_range
+    encoder_layers: int = 3  # encoder layers (TSA, SCA, FFN each)
+    sca_points: int = 8  # sampling points per head and level of the spatial cross-attention (a multiple of pillar_points)
+    tsa_points: int = 4  # sampling points per head of the temporal self-attention (per BEV of the queue)
+    temporal: bool = False  # TSA attends the previous key frame's BEV (batch['prev'], aligned by ego motion; needs data.load_prev); off: the current queries twice
+    decoder_layers: int = 6  # DETR decoder layers (self-attention, deformable cross-attention into the BEV, FFN)
+    num_queries: int = 900  # object queries
+    decoder_points: int = 4  # sampling points per head of the decoder's cross-attention
+    branch_layers: int = 2  # hidden Linear layers of each classification / regression branch (one branch pair per decoder layer)
+    cls_weight: float = 2.0  # weight of the focal classification loss -> loss_cls (and of the matching cost)
+    bbox_weight: float = 0.25  # weight of the L1 box loss -> loss_bbox (and of the matching cost)
+    focal_alpha: float = 0.25  # sigmoid focal loss alpha
+    focal_gamma: float = 2.0  # sigmoid focal loss gamma
+    aux_loss: bool = True  # also supervise every intermediate decoder layer (loss_cls_d<i>, loss_bbox_d<i>)
+    max_per_sample: int = 300  # decode: top-k (query, class) pairs kept per sample
+    score_threshold: float = 0.0  # decode: minimum sigmoid score
+
+    def __post_init__(self) -> None:
+        if self.embed_dims % self.num_heads:
+            raise ValueError(f"model.bevformer.embed_dims {self.embed_dims} is not divisible by num_heads {self.num_heads}")
+        if self.sca_points % self.pillar_points:
+            raise ValueError(f"model.bevformer.sca_points {self.sca_points} must be a multiple of pillar_points {self.pillar_points}")
+
+
+@dataclass
+class ModelConfig:
+    """The detector: BEVDepth-style (the default) or BEVFormer-style (``detector: bevformer``)."""
+
+    detector: Literal["bevdepth", "bevformer"] = "bevdepth"  # detector family; bevformer has no depth head (no L_d, L_ov, L_p)
     backbone: BackboneConfig = field(default_factory=BackboneConfig)  # image encoder
     num_cameras: int = 6  # cameras per sample the model expects (0: any count, for rigs with different camera counts, e.g. Waymo's 5 -> nuScenes' 6)
     depth_bins: tuple[float, float, float] = (2.0, 58.0, 0.5)  # (min, max, step) in metres; D = (max - min) / step
@@ -103,4 +144,5 @@ class ModelConfig:
     depthnet: DepthNetConfig = field(default_factory=DepthNetConfig)  # camera-aware depth / context network
     bev_encoder: BEVEncoderConfig = field(default_factory=BEVEncoderConfig)  # BEV trunk and neck
     head: HeadConfig = field(default_factory=HeadConfig)  # CenterPoint head
+    bevformer: BEVFormerConfig = field(default_factory=BEVFormerConfig)  # detector: bevformer only
     prev_depth: bool = False  # in training, also predict depth (no grad) on batch['prev'] -> preds['prev_depth'] for the temporal L_ov

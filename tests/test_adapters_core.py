@@ -15,7 +15,6 @@ from udga.adapters.config import (
     AdapterConfig,
     AdapterTargets,
     LocationPrefixes,
-    LOCATIONS,
     LocationTargets,
 )
 from udga.adapters.freeze import (
@@ -147,7 +146,7 @@ def test_every_preset_injects_into_every_location(method, preset):
     assert max_diff(model(make_batch()), y0) > 1e-4
 
 
-@pytest.mark.parametrize("loc", LOCATIONS)
+@pytest.mark.parametrize("loc", AdapterConfig().targets)  # the BEVDepth locations (encoder / decoder: tests/test_bevformer_adapters.py)
 def test_single_location(loc):
     model = make_toy()
     names = inject_adapters(model, AdapterConfig(method="adapter", targets=[loc]))
@@ -246,7 +245,7 @@ def test_parameter_table_sums_and_locations():
     counts = adapter_counts(model)
     assert rows["all"]["total"] == counts["total"] and rows["all"]["trainable"] == counts["trainable"]
     assert rows["other"]["total"] == 0  # every toy parameter lies in a location
-    for loc in LOCATIONS:
+    for loc in AdapterConfig().targets:  # the BEVDepth locations
         assert 0 < rows[loc]["trainable"] == rows[loc]["adapter"] < rows[loc]["total"]
 
 

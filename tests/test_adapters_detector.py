@@ -11,7 +11,7 @@ from test_adapters_core import randomise_adapters
 from test_models_detector import tiny_batch
 
 from udga.adapters.checkpoint import adapter_state_dict, load_adapter_state_dict
-from udga.adapters.config import ADAPTER_PRESETS, LOCATIONS, AdapterConfig
+from udga.adapters.config import ADAPTER_PRESETS, AdapterConfig
 from udga.adapters.freeze import mark_only_adapters_trainable, setup_adaptation, trainable_parameters
 from udga.adapters.inject import inject_adapters, wrapper_modules
 from udga.adapters.report import method_parameter_counts
@@ -107,7 +107,7 @@ def test_every_preset_covers_every_location_of_the_r50_preset():
     for key, rows in table.items():
         assert rows["other"]["total"] == 0  # every parameter lies in one of the four locations
         assert rows["all"]["total"] - rows["all"]["adapter"] == sum(p.numel() for p in base.parameters())
-        for loc in LOCATIONS:
+        for loc in AdapterConfig().targets:  # the BEVDepth locations
             assert 0 < rows[loc]["trainable"] == rows[loc]["adapter"] < rows[loc]["total"], (key, loc)
 
 

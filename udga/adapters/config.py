@@ -21,6 +21,11 @@ version"; H and T as the larger and the smaller ends of the table's parameter co
 | adapter_s | linear | conv | channels / reduction |
 | adapter_t | linear | linear | channels / reduction |
 | udga | conv | linear | channels / reduction |
+
+On a ``Linear`` block or a composite block of Linear layers (a transformer FFN, ``[..., C]`` inputs) the
+projections are linear whatever the preset, with the ``linear_norm`` in front: with ``layer`` it is the
+appendix's LayerNorm adapter (Eq. 11), ``y = ffn(x) + φ_up(σ(φ_down(LN(x))))``, ``φ_up`` zero-initialised.
+``hidden_multiplier`` overrides the preset's width multiplier (the BEVFormer configs: 10, reduction 1).
 """
 
 from __future__ import annotations
@@ -37,7 +42,8 @@ ADAPTER_PRESETS: dict[str, tuple[str, str, int]] = {
     "udga": ("conv", "linear", 1),
 }
 
-LOCATIONS: tuple[str, ...] = ("backbone", "depthnet", "bev_encoder", "head")
+# the BEVDepth locations, then the transformer ones (a query-based detector's BEV encoder and object decoder)
+LOCATIONS: tuple[str, ...] = ("backbone", "depthnet", "bev_encoder", "head", "encoder", "decoder")
 
 
 @dataclass
@@ -62,6 +68,8 @@ class AdapterTargets:
     depthnet: LocationTargets = field(default_factory=lambda: _conv3(["Conv2d", "Linear"]))  # view transform: DepthNet convs and camera MLP
     bev_encoder: LocationTargets = field(default_factory=lambda: _conv3(["Conv2d"]))  # BEV encoder
     head: LocationTargets = field(default_factory=lambda: _conv3(["Conv2d"]))  # detection head
+    encoder: LocationTargets = field(default_factory=lambda: LocationTargets(types=["Linear"]))  # transformer BEV encoder (a config narrows it, e.g. to the FFNs)
+    decoder: LocationTargets = field(default_factory=lambda: LocationTargets(types=["Linear"]))  # transformer object decoder
 
 
 def _ops() -> LocationTargets:
@@ -76,6 +84,8 @@ class SSFTargets:
     depthnet: LocationTargets = field(default_factory=_ops)  # view transform (DepthNet)
     bev_encoder: LocationTargets = field(default_factory=_ops)  # BEV encoder
     head: LocationTargets = field(default_factory=_ops)  # detection head
+    encoder: LocationTargets = field(default_factory=_ops)  # transformer BEV encoder
+    decoder: LocationTargets = field(default_factory=_ops)  # transformer object decoder
 
 
 @dataclass
@@ -85,7 +95,9 @@ class LocationPrefixes:
     backbone: list[str] = field(default_factory=lambda: ["image_encoder."])  # image backbone (trunk) and neck
     depthnet: list[str] = field(default_factory=lambda: ["depthnet.", "lift_splat."])  # view transform: camera-aware DepthNet (+ lift-splat)
     bev_encoder: list[str] = field(default_factory=lambda: ["bev_encoder."])  # BEV backbone + neck
-    head: list[str] = field(default_factory=lambda: ["head."])  # CenterPoint head
+    head: list[str] = field(default_factory=lambda: ["head."])  # CenterPoint head (BEVFormer: the classification / regression branches)
+    encoder: list[str] = field(default_factory=lambda: ["encoder."])  # transformer BEV encoder (BEVFormer: TSA, SCA, FFNs)
+    decoder: list[str] = field(default_factory=lambda: ["decoder."])  # transformer object decoder (BEVFormer: DETR decoder layers)
 
 
 @dataclass
@@ -95,6 +107,7 @@ class AdapterConfig:
     method: Literal["adapter", "ssf", "full_ft"] = "full_ft"  # full_ft: no injection, all trainable (pre-training, the Full FT baseline)
     preset: str = "udga"  # adapter structure preset (udga, adapter_h, adapter_b, adapter_s, adapter_t)
     reduction: int = 4  # channel reduction of the bottleneck: hidden = C_in // reduction (x preset multiplier)
+    hidden_multiplier: Optional[int] = None  # override the preset's hidden width multiplier (None: the preset's; e.g. 10 with reduction 1: hidden = 10 C_in)
     r: int = 2  # spatial rescale ratio of φ_down: the bottleneck runs at [H/r, W/r]
     targets: list[str] = field(default_factory=lambda: ["backbone", "depthnet", "bev_encoder", "head"])  # locations to inject into
     project_down: Optional[Literal["conv", "linear"]] = None  # override the preset's φ_down kind (conv: strided kxk; linear: avg-pool r + 1x1)
@@ -115,6 +128,8 @@ class AdapterConfig:
             raise ValueError(f"adapters.preset: unknown preset {self.preset!r}; choose one of {sorted(ADAPTER_PRESETS)}")
         if self.reduction < 1:
             raise ValueError(f"adapters.reduction must be >= 1, got {self.reduction}")
+        if self.hidden_multiplier is not None and self.hidden_multiplier < 1:
+            raise ValueError(f"adapters.hidden_multiplier must be >= 1 (or null), got {self.hidden_multiplier}")
         if self.r < 1:
             raise ValueError(f"adapters.r must be >= 1, got {self.r}")
         if self.kernel_size < 1 or self.kernel_size % 2 == 0:

@@ -157,7 +157,7 @@ def _build_wrapper(name: str, block: nn.Module, cfg: AdapterConfig) -> nn.Module
         name,
         block,
         reduction=cfg.reduction,
-        multiplier=mult,
+        multiplier=cfg.hidden_multiplier or mult,
         r=cfg.r,
         down=cfg.project_down or down,
         up=cfg.project_up or up,

@@ -27,7 +27,10 @@ ResNet bottleneck) the wrapper computes ``y = B(x) + A(x)`` with
 **Linear blocks** (``x`` is ``[..., C_in]``, e.g. the DepthNet camera MLP): there are no
 spatial axes, so ``r``, the skip and the conv/linear kinds do not apply; the adapter is the
 appendix's linear bottleneck (Eq. 8): ``φ_up(σ(φ_down(Norm(x))))`` with ``Linear``
-projections and a LayerNorm (or BatchNorm over the flattened leading axes, or none).
+projections and a LayerNorm (or BatchNorm over the flattened leading axes, or none). Wrapped around a
+transformer FFN (a composite of Linear layers, ``C_in`` from the first, ``C_out`` from the last) with the
+LayerNorm this is the appendix's Eq. 11, ``y = ffn(x) + φ_up(σ(φ_down(LN(x))))``: the LEDA adapter of a
+query-based detector, on any module whose input is ``[..., C]``.
 """
 
 from __future__ import annotations

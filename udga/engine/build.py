@@ -32,12 +32,13 @@ def check_consistency(cfg: Any, training: bool = True) -> None:
 
     The class lists (``data.class_map``
     values, ``eval.classes``, ``eval.class_max_dist``, ``model.head.tasks`` indices against
-    ``data.classes``). With ``training``, also warns about loss terms the data cannot feed
+    ``data.classes``); no depth-head loss for ``model.detector: bevformer`` (:data:`DEPTH_HEAD_KEYS`). With ``training``, also warns about loss terms the data cannot feed
     (temporal pairs without ``data.load_prev``, λ_d on a domain without LiDAR).
     """
     if cfg.data.num_workers < 0 or cfg.data.batch_size < 1:
         raise ValueError("data.batch_size must be >= 1 and data.num_workers >= 0")
     _check_classes(cfg)
+    _check_detector(cfg)
     if training:
         _warn_unfed_losses(cfg)
 
@@ -58,6 +59,27 @@ def _check_classes(cfg: Any) -> None:
     if bad_task:
         raise ValueError(f"model.head.tasks {cfg.model.head.tasks}: indices {bad_task} outside data.classes "
                          f"{classes} (0..{len(classes) - 1})")
+
+
+# keys that need the BEVDepth depth head (preds["depth"]): L_d, L_ov, L_p and the temporal depth of L_ov
+DEPTH_HEAD_KEYS = ("loss.depth_weight", "loss.overlap_weight", "loss.photometric_weight", "model.prev_depth")
+
+
+def _check_detector(cfg: Any) -> None:
+    """``model.detector: bevformer`` has no depth head: every key of :data:`DEPTH_HEAD_KEYS` must be off (UDGA on
+    BEVFormer uses the detection loss only, the paper's appendix)."""
+    if cfg.model.detector != "bevformer":
+        return
+    on = [key for key in DEPTH_HEAD_KEYS if _config_value(cfg, key)]
+    if on:
+        raise ValueError(f"model.detector=bevformer has no depth head (no preds['depth']), but {', '.join(on)} "
+                         f"{'is' if len(on) == 1 else 'are'} on; set {' and '.join(f'{k}=0' for k in on)} "
+                         "(UDGA on BEVFormer uses the detection loss only)")
+
+
+def _config_value(cfg: Any, dotted: str) -> Any:
+    section, key = dotted.split(".")
+    return getattr(getattr(cfg, section), key)
 
 
 def _warn_unfed_losses(cfg: Any) -> None:

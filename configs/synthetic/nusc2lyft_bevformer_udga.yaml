@@ -1,0 +1,9 @@
+# Synthetic nusc -> lyft on BEVFormer, UDGA ("Ours"): Eq. 11's LayerNorm adapters beside the encoder and decoder FFNs of the frozen
+# Direct Transfer base, fine-tuned on the few labels with the detection loss only (no depth constraints: the
+# appendix).   python tools/adapt.py --config configs/synthetic/nusc2lyft_bevformer_udga.yaml --split 50pct
+base: [../model/bevformer_cpu_tiny.yaml, tasks/nusc2lyft.yaml, methods/adapt_bevformer.yaml]
+adapters:
+  method: adapter
+train:
+  init_checkpoint: work_dirs/synthetic/nusc2lyft_bevformer_dt/latest.pt   # the DT run's checkpoint (tools/adapt.py --base overrides it)
+  init_config: configs/synthetic/nusc2lyft_bevformer_dt.yaml               # the command that makes it: python tools/train.py <this>

@@ -1,5 +1,6 @@
-"""The studies beyond the paper's tables (stages not run by default): depth-map resolution, the
-orientation study and the DG recipe's candidates chosen on the source val split."""
+"""The studies beyond the main tables (stages not run by default): depth-map resolution, the
+orientation study, the DG recipe's candidates chosen on the source val split, and UDGA on the
+BEVFormer-style detector (the appendix's table)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from udga.experiments.plan import Plan
 from udga.experiments.steps import finished, wall
 from udga.results.files import add_run
 
-__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage"]
+__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage", "bevformer_stage"]
 
 ORIENTATION = (  # name, row, overrides
     ("independent", "BEVDepth flips (independent)", ()),
@@ -85,6 +86,43 @@ def dgselect_stage(plan: Plan) -> None:
         meta = {}
 
 
+BEVFORMER_ADAPT = (  # row, method config, split: adapted from the DT run of the same seed
+    ("Full FT", "fullft", "100pct"), ("Ours 50%", "udga", "50pct"), ("Ours 100%", "udga", "100pct"),
+)
+
+
+def bevformer_stage(plan: Plan) -> None:
+    """The appendix's "UDGA on BEVFormer" table on synthetic nusc -> lyft, every seed: Oracle and Direct
+    Transfer trained, Full FT and the LayerNorm adapters (Ours) adapted from DT with 50 / 100 % of the
+    target labels, detection loss only."""
+    s, file = plan.steps, plan.out / "bevformer_nusc2lyft.json"
+    roots = (f"data.source.root={s.data / 'nusc'}", f"data.target.root={s.data / 'lyft'}")
+    meta = dict(kind="main", task="nusc2lyft", title="UDGA on BEVFormer: synthetic nusc -> lyft (bevformer_cpu_tiny, CPU)",
+                note="The BEVFormer-style detector (configs/model/bevformer_cpu_tiny.yaml) with no depth losses; Full FT and Ours (LayerNorm adapters on the encoder and decoder FFNs, Eq. 11) adapt the Direct Transfer run of the same seed with 50 or 100 % of the target's train labels.")
+    for seed in plan.seeds:
+        work = plan.works / "bevformer"
+        for name, row in (("dt", "Direct Transfer"), ("oracle", "Oracle")):
+            run = work / f"{name}_seed{seed}"
+            if not finished(run):
+                s.say(f"bevformer: {row}, seed {seed} (python tools/train.py configs/synthetic/nusc2lyft_bevformer_{name}.yaml)")
+                s.train(run, f"configs/synthetic/nusc2lyft_bevformer_{name}.yaml", *roots, f"train.seed={seed}")
+            add_run(file, row, run, wall=wall(run), **meta)
+            meta = {}
+        base = work / f"dt_seed{seed}" / "latest.pt"
+        for row, method, split in BEVFORMER_ADAPT:
+            run, cfg = work / f"{method}_{split}_seed{seed}", f"configs/synthetic/nusc2lyft_bevformer_{method}.yaml"
+            if not finished(run):
+                s.say(f"bevformer: {row}, seed {seed} (python tools/adapt.py --config {cfg} --split {split} --base {base})")
+                s.timed(run, "adapt", "--config", cfg, "--split", split, "--base", str(base), f"train.work_dir={run}",
+                        *roots, *s.extra, f"train.seed={seed}", "--auto-resume")
+            noad = run / "eval_val_no_adapters"
+            if (run / "adapter.pt").is_file() and not (noad / "metrics_source.json").is_file():
+                s.tool("eval", "--config", cfg, "--checkpoint", str(run / "adapter.pt"), "--base", str(base), "--no-adapters",
+                       "--domains", "source", "--out-dir", str(noad), *roots, *s.extra, quiet=True)
+            add_run(file, row, run, wall=wall(run), no_adapters=noad if (run / "adapter.pt").is_file() else None)
+
+
 STUDIES: dict[str, Callable[[Plan], None]] = {
     "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
+    "bevformer": bevformer_stage,
 }

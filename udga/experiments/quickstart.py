@@ -81,8 +81,8 @@ def four_runs(steps: Steps, task: str, work: Path, scratch: bool = True, release
         steps.say(f"5/5 reusing the --no-adapters evaluation in {noad}")
     else:
         steps.say("5/5 evaluating the UDGA model with its adapters removed (the frozen DG base) on the source")
-        steps.tool("eval", "--config", f"{cfg}_udga.yaml", "--checkpoint", str(udga / "adapter.pt"), "--base", str(base),
-                   "--no-adapters", "--domains", "source", "--out-dir", str(noad), *steps.roots(task), *steps.extra)
+        steps.eval_without_adapters(noad, f"{cfg}_udga.yaml", udga / "adapter.pt", base, *steps.roots(task), *steps.extra,
+                                    quiet=False)
     return base
 
 

@@ -59,8 +59,7 @@ def adapt_row(plan: Plan, task: str, work: Path, method: str, split: str, row: s
     if (run / "adapter.pt").is_file():
         noad = run / "eval_val_no_adapters"
         if not (noad / "metrics_source.json").is_file():
-            s.tool("eval", "--config", cfg, "--checkpoint", str(run / "adapter.pt"), "--base", str(ckpt), "--no-adapters",
-                   "--domains", "source", "--out-dir", str(noad), *s.roots(task), *s.extra, *overrides, quiet=True)
+            s.eval_without_adapters(noad, cfg, run / "adapter.pt", ckpt, *s.roots(task), *s.extra, *overrides)
     add_run(file or plan.out / f"main_{task}.json", row, run, wall=wall(run), no_adapters=noad)
 
 

@@ -98,6 +98,13 @@ class Steps:
         resumes), timed."""
         self.timed(run_dir, "train", config, f"train.work_dir={run_dir}", *overrides, *self.extra, "--auto-resume")
 
+    def eval_without_adapters(self, out: Path, config: str, adapter: Path, base: Path, *overrides: str,
+                              quiet: bool = True) -> None:
+        """Evaluate the adapter checkpoint ``adapter`` with its adapters removed (the frozen ``base``) on
+        the source val split into ``out``; ``overrides`` (data roots, :attr:`extra`, ...) in the caller's order."""
+        self.tool("eval", "--config", config, "--checkpoint", str(adapter), "--base", str(base), "--no-adapters",
+                  "--domains", "source", "--out-dir", str(out), *overrides, quiet=quiet)
+
     def with_extra(self, *first: str, name: str | None = None) -> "Steps":
         """The same steps with ``first`` put before :attr:`extra` (e.g. a seed), under another ``name``."""
         return Steps(self.root, self.data, self.preset, [*first, *self.extra], self.python, name or self.name, self.t0)

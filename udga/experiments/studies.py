@@ -117,8 +117,7 @@ def bevformer_stage(plan: Plan) -> None:
                         *roots, *s.extra, f"train.seed={seed}", "--auto-resume")
             noad = run / "eval_val_no_adapters"
             if (run / "adapter.pt").is_file() and not (noad / "metrics_source.json").is_file():
-                s.tool("eval", "--config", cfg, "--checkpoint", str(run / "adapter.pt"), "--base", str(base), "--no-adapters",
-                       "--domains", "source", "--out-dir", str(noad), *roots, *s.extra, quiet=True)
+                s.eval_without_adapters(noad, cfg, run / "adapter.pt", base, *roots, *s.extra)
             add_run(file, row, run, wall=wall(run), no_adapters=noad if (run / "adapter.pt").is_file() else None)
 
 

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from udga.ops import deformable_attention, deformable_attention_reference
+from udga.ops.benchmark import benchmark_deform_attn, make_deform_inputs
 
 SHAPES = [(5, 7), (3, 4)]
 
@@ -60,3 +61,14 @@ def test_bad_shapes_are_errors():
     value, loc, w = make_inputs()
     with pytest.raises(ValueError, match="level shapes"):
         deformable_attention(value, [(5, 7)], loc, w)
+
+
+def test_benchmark_returns_numbers_on_tiny_size():
+    res = benchmark_deform_attn(repeats=1, warmup=0, B=2, Q=5, M=2, Cd=4, shapes=((3, 4), (2, 2)), P=3)
+    for key in ("grid_sample_ms", "reference_ms", "speedup", "grid_sample_peak_mib", "reference_peak_mib"):
+        assert isinstance(res[key], float)
+    assert res["shape_BQMCdLP"] == [2, 5, 2, 4, 2, 3]
+    assert res["max_abs_diff"] < 1e-5
+    inputs = make_deform_inputs(B=1, Q=3, M=2, Cd=4, shapes=((2, 3),), P=2)
+    assert inputs["value"].shape == (1, 6, 2, 4) and inputs["locations"].shape == (1, 3, 2, 1, 2, 2)
+    torch.testing.assert_close(inputs["weights"].sum((-2, -1)), torch.ones(1, 3, 2))

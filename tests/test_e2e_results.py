@@ -145,3 +145,17 @@ def test_budget_difference_to_the_reference_is_paired_and_seed_matched() -> None
     recs[2]["target"]["fingerprint"] = "another split"  # scored on other scenes: no paired interval
     by = {g["row"]: g for g in aggregate(recs)}
     assert paired_difference(by["DG 1x"], by["DT 1x"]) is None
+
+
+def test_paper_numbers_sit_beside_the_table(tmp_path: Path) -> None:
+    paper = {"source": "tab. X", "columns": ["# Params", "NDS*"], "rows": {"Oracle": ["33.5M", "0.635"]}}
+    path = tmp_path / "t.json"
+    add_record(path, _rec("Direct Transfer", 0, 0.5, 0.1), {"kind": "main", "paper": paper})
+    data = add_record(path, _rec("Oracle", 0, 0.2, 0.55))
+    lines = format_text_table(data).splitlines()
+    assert lines[0].rstrip().endswith("Paper (tab. X): # Params / NDS*")
+    assert lines[2].rstrip().endswith("-") and "Direct Transfer" in lines[2]  # a row the paper has not
+    assert lines[3].rstrip().endswith("33.5M / 0.635") and "Oracle" in lines[3]
+    paper["rows"]["Oracle"] = ["33.5M"]
+    with pytest.raises(ValueError, match="row 'Oracle'"):
+        format_text_table({**data, "paper": paper})

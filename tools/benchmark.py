@@ -9,6 +9,7 @@ Figures: training samples/s + peak memory per model preset (each in a fresh proc
 L_ov + L_p overhead of a cpu_small step (same config, DG losses on vs off); the bevdepth_r50
 adapter parameter table (trainable / total per location, vs the paper's 8.8M / 51.7M); data
 loading samples/s by worker count; nuScenes-schema reader speed; voxel_pool vs QuickCumsum;
+deformable attention (grid_sample) vs its plain reference;
 evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the ``gpu`` group
 (udga.benchmarks.gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
 50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900.
@@ -38,7 +39,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-append", action="store_true", help="print only; do not append to --out")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"), help="markdown file to append to")
     parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
-                        "reader, voxel_pool, other, gpu); default: every group of the device")
+                        "reader, voxel_pool, deform_attn, other, gpu); default: every group of the device")
     parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)

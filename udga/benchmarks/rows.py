@@ -23,7 +23,7 @@ from udga.benchmarks.training import (
 from udga.config.overrides import quote
 from udga.data.synthetic import generate
 from udga.engine.schema import load_config
-from udga.ops.benchmark import benchmark_voxel_pool
+from udga.ops.benchmark import benchmark_deform_attn, benchmark_voxel_pool
 from udga.utils import get_logger
 
 
@@ -117,6 +117,14 @@ def voxel_pool_rows(args: BenchOptions) -> list:
                  ["voxel_pool_ms", "quick_cumsum_ms", "speedup", "voxel_pool_peak_mib", "memory_ratio", "max_abs_diff"])
 
 
+def deform_attn_rows(args: BenchOptions) -> list:
+    r = benchmark_deform_attn(args.device, repeats=3 if args.quick else 10, **({"Q": 400} if args.quick else {}))
+    B, Q, M, Cd, L, P = r["shape_BQMCdLP"]
+    return _rows(f"deformable attention, grid_sample vs plain reference (B*N {B}, {Q} queries, {M} heads x {Cd}, "
+                 f"{L} level, {P} points; bevformer_tiny's spatial cross-attention)", r,
+                 ["grid_sample_ms", "reference_ms", "speedup", "grid_sample_peak_mib", "memory_ratio", "max_abs_diff"])
+
+
 def _gpu_sizes(args: BenchOptions) -> tuple[int, int, int]:
     return ((2, 1) if args.quick else (5, 2)) + (args.batch_size or 8,)
 
@@ -181,6 +189,7 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "data": lambda args, tmp, done: data_rows(args, tmp),
     "reader": lambda args, tmp, done: reader_rows(args),
     "voxel_pool": lambda args, tmp, done: voxel_pool_rows(args),
+    "deform_attn": lambda args, tmp, done: deform_attn_rows(args),
     "other": lambda args, tmp, done: other_rows(args),
     "gpu_steps": gpu_step_rows,
     "gpu_data": gpu_data_rows,

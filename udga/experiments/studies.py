@@ -86,6 +86,12 @@ def dgselect_stage(plan: Plan) -> None:
         meta = {}
 
 
+PAPER_BEVFORMER = {  # the paper's appendix table "UDGA on BEVFormer" (tab:DA2), nuScenes -> Lyft, BEVFormer-small
+    "source": "tab. DA2, real nuScenes -> Lyft", "columns": ["# Params", "NDS*", "mAP"],
+    "rows": {"Oracle": ["33.5M", "0.635", "0.534"], "Direct Transfer": ["33.5M", "0.338", "0.245"],
+             "Full FT": ["33.5M", "0.638", "0.533"], "Ours 50%": ["12.2M", "0.596", "0.477"],
+             "Ours 100%": ["12.2M", "0.638", "0.534"]},
+}
 BEVFORMER_ADAPT = (  # row, method config, split: adapted from the DT run of the same seed
     ("Full FT", "fullft", "100pct"), ("Ours 50%", "udga", "50pct"), ("Ours 100%", "udga", "100pct"),
 )
@@ -98,7 +104,7 @@ def bevformer_stage(plan: Plan) -> None:
     s, file = plan.steps, plan.out / "bevformer_nusc2lyft.json"
     roots = (f"data.source.root={s.data / 'nusc'}", f"data.target.root={s.data / 'lyft'}")
     meta = dict(kind="main", task="nusc2lyft", title="UDGA on BEVFormer: synthetic nusc -> lyft (bevformer_cpu_tiny, CPU)",
-                note="The BEVFormer-style detector (configs/model/bevformer_cpu_tiny.yaml) with no depth losses; Full FT and Ours (LayerNorm adapters on the encoder and decoder FFNs, Eq. 11) adapt the Direct Transfer run of the same seed with 50 or 100 % of the target's train labels.")
+                note="The BEVFormer-style detector (configs/model/bevformer_cpu_tiny.yaml) with no depth losses; Full FT and Ours (LayerNorm adapters on the encoder and decoder FFNs, Eq. 11) adapt the Direct Transfer run of the same seed with 50 or 100 % of the target's train labels.", paper=PAPER_BEVFORMER)
     for seed in plan.seeds:
         work = plan.works / "bevformer"
         for name, row in (("dt", "Direct Transfer"), ("oracle", "Oracle")):

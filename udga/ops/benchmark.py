@@ -1,7 +1,9 @@
-"""Benchmark of :func:`udga.ops.voxel_pool` against LSS's QuickCumsum (forward + backward).
+"""Benchmarks of the ops against the implementation beside them (forward + backward):
+:func:`udga.ops.voxel_pool` against LSS's QuickCumsum, and :func:`udga.ops.deform_attn.deformable_attention`
+(one ``grid_sample`` per level) against its plain reference.
 
-``benchmark_voxel_pool()`` returns a dict of numbers (medians in milliseconds, peak extra
-memory in MiB, ratios). Peak extra memory is the highest allocator total during one
+``benchmark_voxel_pool()`` and ``benchmark_deform_attn()`` return dicts of numbers (medians in
+milliseconds, peak extra memory in MiB, ratios). Peak extra memory is the highest allocator total during one
 forward + backward above the total before it, read from the PyTorch profiler's memory
 events (CPU allocator on CPU, CUDA caching allocator on CUDA), so both ops are measured the
 same way in the same process.
@@ -18,10 +20,11 @@ from typing import Callable
 
 import torch
 
+from udga.ops.deform_attn import deformable_attention, deformable_attention_reference
 from udga.ops.voxel_pool import quick_cumsum_pool, voxel_pool
 from udga.utils import get_logger
 
-__all__ = ["benchmark_voxel_pool", "make_pool_inputs"]
+__all__ = ["benchmark_deform_attn", "benchmark_voxel_pool", "make_deform_inputs", "make_pool_inputs"]
 
 logger = get_logger(__name__)
 
@@ -43,11 +46,14 @@ def make_pool_inputs(
     return {"depth": depth.to(device), "context": context.to(device), "coords": coords.to(device), "grid": grid}
 
 
-def _step(fn: PoolFn, inputs: dict) -> None:
-    depth = inputs["depth"].detach().requires_grad_(True)
-    context = inputs["context"].detach().requires_grad_(True)
-    out = fn(depth, context, inputs["coords"], inputs["grid"])
-    out.backward(torch.ones_like(out))
+def _pool_step(fn: PoolFn, inputs: dict) -> Callable[[], None]:
+    """One forward + backward of a pooling op on fresh leaf copies of ``inputs``."""
+    def step() -> None:
+        depth = inputs["depth"].detach().requires_grad_(True)
+        context = inputs["context"].detach().requires_grad_(True)
+        out = fn(depth, context, inputs["coords"], inputs["grid"])
+        out.backward(torch.ones_like(out))
+    return step
 
 
 def _sync(device: torch.device) -> None:
@@ -55,28 +61,26 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
-def _median_ms(fn: PoolFn, inputs: dict, repeats: int, warmup: int) -> float:
-    device = inputs["depth"].device
+def _median_ms(step: Callable[[], None], device: torch.device, repeats: int, warmup: int) -> float:
     for _ in range(warmup):
-        _step(fn, inputs)
+        step()
     times = []
     for _ in range(repeats):
         _sync(device)
         start = time.perf_counter()
-        _step(fn, inputs)
+        step()
         _sync(device)
         times.append((time.perf_counter() - start) * 1e3)
     return statistics.median(times)
 
 
-def _peak_extra_mib(fn: PoolFn, inputs: dict) -> float:
-    """Highest allocator total above the starting total during one forward + backward, MiB."""
-    device = inputs["depth"].device
+def _peak_extra_mib(step: Callable[[], None], device: torch.device) -> float:
+    """Highest allocator total above the starting total during one ``step()`` (a forward + backward), MiB."""
     activities = [torch.profiler.ProfilerActivity.CPU]
     if device.type == "cuda":
         activities.append(torch.profiler.ProfilerActivity.CUDA)
     with torch.profiler.profile(activities=activities, profile_memory=True) as prof:
-        _step(fn, inputs)
+        step()
         _sync(device)
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "trace.json")
@@ -111,6 +115,7 @@ def benchmark_voxel_pool(
         ``max_abs_diff`` (forward agreement) and the sizes used.
     """
     inputs = make_pool_inputs(device=device, **sizes)
+    device = inputs["depth"].device
     ours = voxel_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
     theirs = quick_cumsum_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
     result = {
@@ -118,12 +123,69 @@ def benchmark_voxel_pool(
         "shape_BNDHWC": list(inputs["depth"].shape) + [inputs["context"].shape[2]],
         "grid": list(inputs["grid"]),
         "max_abs_diff": float((ours - theirs).abs().max()),
-        "voxel_pool_ms": _median_ms(voxel_pool, inputs, repeats, warmup),
-        "quick_cumsum_ms": _median_ms(quick_cumsum_pool, inputs, repeats, warmup),
-        "voxel_pool_peak_mib": _peak_extra_mib(voxel_pool, inputs),
-        "quick_cumsum_peak_mib": _peak_extra_mib(quick_cumsum_pool, inputs),
+        "voxel_pool_ms": _median_ms(_pool_step(voxel_pool, inputs), device, repeats, warmup),
+        "quick_cumsum_ms": _median_ms(_pool_step(quick_cumsum_pool, inputs), device, repeats, warmup),
+        "voxel_pool_peak_mib": _peak_extra_mib(_pool_step(voxel_pool, inputs), device),
+        "quick_cumsum_peak_mib": _peak_extra_mib(_pool_step(quick_cumsum_pool, inputs), device),
     }
     result["speedup"] = result["quick_cumsum_ms"] / result["voxel_pool_ms"]
     result["memory_ratio"] = result["voxel_pool_peak_mib"] / result["quick_cumsum_peak_mib"]
     logger.info("voxel_pool benchmark: %s", result)
+    return result
+
+
+def make_deform_inputs(
+    B: int = 6, Q: int = 2500, M: int = 8, Cd: int = 32, shapes: tuple[tuple[int, int], ...] = ((15, 25),),
+    P: int = 8, device: str | torch.device = "cpu", seed: int = 0,
+) -> dict:
+    """Random inputs at the size of the paper-size BEVFormer's spatial cross-attention
+    (configs/model/bevformer_tiny.yaml: 6 cameras x 50x50 BEV queries, 8 heads of 32 channels, one
+    15x25 level of a 480x800 input at stride 32, 8 points): value ``[B, S, M, Cd]``, locations
+    ``[B, Q, M, L, P, 2]`` with ~10 % outside ``[0, 1]``, softmax-ed weights ``[B, Q, M, L, P]``."""
+    gen = torch.Generator().manual_seed(seed)
+    S, L = sum(h * w for h, w in shapes), len(shapes)
+    value = torch.randn(B, S, M, Cd, generator=gen)
+    locations = torch.rand(B, Q, M, L, P, 2, generator=gen) * 1.1 - 0.05
+    weights = torch.randn(B, Q, M, L * P, generator=gen).softmax(-1).view(B, Q, M, L, P)
+    return {"value": value.to(device), "shapes": [tuple(s) for s in shapes], "locations": locations.to(device),
+            "weights": weights.to(device)}
+
+
+def _deform_step(fn: Callable[..., torch.Tensor], inputs: dict) -> Callable[[], None]:
+    """One forward + backward of a deformable-attention implementation (gradients to value, locations, weights)."""
+    def step() -> None:
+        value, loc, w = (inputs[k].detach().requires_grad_(True) for k in ("value", "locations", "weights"))
+        out = fn(value, inputs["shapes"], loc, w)
+        out.backward(torch.ones_like(out))
+    return step
+
+
+def benchmark_deform_attn(
+    device: str | torch.device = "cpu", repeats: int = 10, warmup: int = 2, **sizes
+) -> dict:
+    """Forward + backward of :func:`deformable_attention` vs :func:`deformable_attention_reference` at the
+    paper-size BEVFormer's spatial cross-attention (or ``sizes``, the arguments of :func:`make_deform_inputs`).
+
+    Returns:
+        dict with ``grid_sample_ms``, ``reference_ms`` (medians), ``speedup``, ``grid_sample_peak_mib``,
+        ``reference_peak_mib``, ``memory_ratio`` (fast / reference), ``max_abs_diff`` (forward agreement)
+        and the shape ``[B, Q, M, Cd, L, P]``.
+    """
+    inputs = make_deform_inputs(device=device, **sizes)
+    device = inputs["value"].device
+    args = (inputs["value"], inputs["shapes"], inputs["locations"], inputs["weights"])
+    fast, slow = _deform_step(deformable_attention, inputs), _deform_step(deformable_attention_reference, inputs)
+    B, Q, M, L, P, _ = inputs["locations"].shape
+    result = {
+        "device": str(device),
+        "shape_BQMCdLP": [B, Q, M, inputs["value"].shape[-1], L, P],
+        "max_abs_diff": float((deformable_attention(*args) - deformable_attention_reference(*args)).abs().max()),
+        "grid_sample_ms": _median_ms(fast, device, repeats, warmup),
+        "reference_ms": _median_ms(slow, device, repeats, warmup),
+        "grid_sample_peak_mib": _peak_extra_mib(fast, device),
+        "reference_peak_mib": _peak_extra_mib(slow, device),
+    }
+    result["speedup"] = result["reference_ms"] / result["grid_sample_ms"]
+    result["memory_ratio"] = result["grid_sample_peak_mib"] / result["reference_peak_mib"]
+    logger.info("deformable attention benchmark: %s", result)
     return result

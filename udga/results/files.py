@@ -20,19 +20,20 @@ from udga.utils import get_logger
 __all__ = ["add_run", "add_pending", "render_results"]
 
 logger = get_logger(__name__)
-TABLE_META = ("kind", "task", "title", "note")  # what a new results file takes from the first row added
+TABLE_META = ("kind", "task", "title", "note", "paper")  # what a results file takes from the row added with them
 
 
 def add_run(file: str | os.PathLike, row: str, run: str | os.PathLike, *, metrics: Optional[str | os.PathLike] = None,
             no_adapters: Optional[str | os.PathLike] = None, wall: Optional[float] = None,
             domains: Sequence[str] = ("source", "target"), series: Optional[str] = None, x: Optional[float] = None,
-            **table: Optional[str]) -> dict[str, Any]:
+            **table: Any) -> dict[str, Any]:
     """Add (or replace, by row and seed) the evaluated run ``run`` as ``row`` of the results file ``file``.
 
     ``metrics``: the folder of its ``metrics_<domain>.json`` (default: the run's own evaluation);
     ``no_adapters``: the folder of its ``--no-adapters`` evaluation (the source column without adapters);
     ``series`` and ``x``: a point of a curve table (kind ``budget``), given together; ``table``: the
-    file's ``kind``, ``task``, ``title``, ``note``. Returns the record.
+    file's ``kind``, ``task``, ``title``, ``note`` and ``paper`` (the paper's numbers beside the table,
+    :func:`udga.results.report.paper_column`). Returns the record.
     """
     unknown = set(table) - set(TABLE_META)
     if unknown:

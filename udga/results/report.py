@@ -359,7 +359,23 @@ def table_cells(table: Mapping[str, Any]) -> tuple[list[str], list[list[str]]]:
     groups = aggregate(table["rows"])
     columns = {"carla": carla_columns, "study": study_columns, "selection": selection_columns,
                "budget": budget_columns, "ablation": ablation_columns}.get(table.get("kind"), main_columns)
-    return columns(groups)
+    head, cells = columns(groups)
+    return paper_column(table.get("paper"), head, cells, [g["row"] for g in groups])
+
+
+def paper_column(paper: Optional[Mapping[str, Any]], head: list[str], cells: list[list[str]],
+                 rows: Sequence[str]) -> tuple[list[str], list[list[str]]]:
+    """Add the paper's numbers beside a table: ``paper`` is ``{"source": "Tab. ...", "columns": [...],
+    "rows": {row: [value, ...]}}`` (a results file's ``paper`` field); rows the paper has not are ``-``.
+    No ``paper``: ``head`` and ``cells`` unchanged."""
+    if not paper:
+        return head, cells
+    columns, values = list(paper["columns"]), paper["rows"]
+    for row, vals in values.items():
+        if len(vals) != len(columns):
+            raise ValueError(f"paper numbers of row '{row}': {len(vals)} values for the columns {columns}")
+    head = [*head, f"Paper ({paper['source']}): {' / '.join(columns)}"]
+    return head, [[*c, " / ".join(str(v) for v in values[r]) if r in values else "-"] for c, r in zip(cells, rows)]
 
 
 def format_text_table(table: Mapping[str, Any]) -> str:

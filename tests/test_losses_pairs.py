@@ -12,6 +12,7 @@ import torch
 from test_losses_scene import BINS, geometry, make_losses, render_frame
 from udga.data.synthetic.rigs import load_rig
 from udga.geometry import camera_to_ego_from_mount, invert_transform
+from udga.losses.dg import NO_PAIR_PATIENCE
 from udga.losses.pairs import NoOverlapError, frustum_overlap, spatial_pairs
 from udga.losses.warp import augmented_extrinsics, augmented_intrinsics
 
@@ -50,13 +51,30 @@ def test_cameras_facing_apart_have_no_pair_and_the_error_names_them(caplog):
     assert spatial_pairs(frustum_overlap(K, A, (64, 176), (2.0, 58.0)), 0.02) == []
     depth = torch.full((1, 2, 16, 44), 10.0)
     geo = dict(intrinsics=K, cam2ego=A, img_aug=torch.eye(3).expand(1, 2, 3, 3), bev_aug=torch.eye(4)[None], input_hw=(64, 176))
-    with pytest.raises(NoOverlapError, match=r"camera 0.*camera 1.*loss.pairs.min_overlap=0.02"):
-        make_losses(photometric=False)(depth, **geo)
+    strict = make_losses(photometric=False)
+    for _ in range(NO_PAIR_PATIENCE - 1):  # a few batches without a pair may be the augmentation's doing
+        assert float(strict(depth, **geo)["ov_pairs"]) == 0.0
+    with pytest.raises(NoOverlapError, match=r"camera 0.*camera 1.*loss.pairs.min_overlap=0.02.*5 consecutive batches"):
+        strict(depth, **geo)
     losses = make_losses(photometric=False, no_overlap_policy="warn")
     with caplog.at_level(logging.WARNING, logger="udga"):
         out = losses(depth, **geo)
     assert "camera 1" in caplog.text and "disabled" in caplog.text
     assert float(out["ov_raw"]) == 0.0 and float(out["ov_pairs"]) == 0.0
+
+
+def test_a_batch_without_pairs_on_a_rig_with_pairs_only_skips_the_spatial_terms():
+    """Once a batch had adjacent views, a batch whose (augmented) cameras face apart is no error, ever."""
+    K, A = _apart_rig()
+    yaws = (0.0, math.radians(45.0))  # two 60-degree cameras 45 degrees apart: they overlap
+    A_close = torch.stack([torch.tensor(camera_to_ego_from_mount(1.5, 0, 1.5, 0, 0, y), dtype=torch.float32) for y in yaws])[None]
+    depth = torch.full((1, 2, 16, 44), 10.0)
+    geo = dict(intrinsics=K, img_aug=torch.eye(3).expand(1, 2, 3, 3), bev_aug=torch.eye(4)[None], input_hw=(64, 176))
+    losses = make_losses(photometric=False)
+    assert float(losses(depth, cam2ego=A_close, **geo)["ov_pairs"]) == 2.0  # both orders of the one pair
+    for _ in range(2 * NO_PAIR_PATIENCE):
+        out = losses(depth, cam2ego=A, **geo)
+        assert float(out["ov_pairs"]) == 0.0 and float(out["ov_raw"]) == 0.0
 
 
 def _prev_dict(cur: dict, prev: dict, cur_from_prev: torch.Tensor, static_only: bool) -> tuple[torch.Tensor, dict]:

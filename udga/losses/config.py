@@ -56,5 +56,5 @@ class LossConfig:
     overlap: OverlapConfig = field(default_factory=OverlapConfig)  # form and masks of L_ov
     photometric: PhotometricConfig = field(default_factory=PhotometricConfig)  # resolution and masks of L_p
     pairs: PairConfig = field(default_factory=PairConfig)  # adjacency from calibration, temporal pairs
-    no_overlap_policy: Literal["error", "warn"] = "error"  # rig without adjacent cameras while L_ov/L_p is on: raise, or warn once and skip the spatial term
+    no_overlap_policy: Literal["error", "warn"] = "error"  # rig without adjacent cameras while L_ov/L_p is on (no spatial pair in 5 consecutive batches, none before): raise, or warn once and skip the spatial term
     self_supervised_on_unlabelled: bool = False  # L_ov and L_p also use frames with labelled=False (L_det never does)

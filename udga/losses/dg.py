@@ -34,6 +34,10 @@ from udga.utils import get_logger
 __all__ = ["DGLosses", "build_dg_losses"]
 
 log = get_logger(__name__)
+# A rig is taken to have no adjacent views (loss.no_overlap_policy applies) only when this many consecutive
+# batches, and none before them, have no spatial pair: a strong crop or rotation can leave one batch of a rig
+# whose cameras do overlap without a pair above loss.pairs.min_overlap.
+NO_PAIR_PATIENCE = 5
 
 
 class DGLosses:
@@ -47,7 +51,9 @@ class DGLosses:
             serves L_p's ``occlusion_mask``. None: the section's defaults.
         photometric_config: resolution and masks of L_p (``loss.photometric``). None: the defaults.
         pair_config: adjacency from the calibration and temporal pairs (``loss.pairs``). None: the defaults.
-        no_overlap_policy: ``loss.no_overlap_policy`` (rig without adjacent cameras: raise or warn once).
+        no_overlap_policy: ``loss.no_overlap_policy`` (rig without adjacent cameras: raise, or warn once).
+            The rig has none when ``NO_PAIR_PATIENCE`` consecutive batches, and none before, have no
+            spatial pair; once one had, a batch whose augmentation left none only skips its spatial terms.
         self_supervised_on_unlabelled: ``loss.self_supervised_on_unlabelled``.
     """
 
@@ -68,6 +74,9 @@ class DGLosses:
         self.pair_depth_range = tuple(depth_range) if depth_range is not None else (self.depth_bins[0], self.depth_bins[1])
         self.no_overlap_policy, self.self_supervised_on_unlabelled = no_overlap_policy, self_supervised_on_unlabelled
         self._warned: set[int] = set()
+        self._pairs_seen = False  # some batch had a spatial pair: the rig has adjacent views
+        self._batches_without_pairs = 0  # consecutive batches without one (before any was seen)
+        self._warned_batch = False  # the one log line of a batch whose augmentation left no pair
 
     @property
     def active(self) -> bool:
@@ -156,14 +165,25 @@ class DGLosses:
         overlap = frustum_overlap(v.K[:, :N], v.A[:, :N], v.input_hw, self.pair_depth_range, self.pairs.grid)
         pairs = spatial_pairs(overlap, self.pairs.min_overlap)
         if pairs:
+            self._pairs_seen, self._batches_without_pairs = True, 0
             return pairs
+        self._batches_without_pairs += 1
+        if self._pairs_seen or (self.no_overlap_policy == "error" and self._batches_without_pairs < NO_PAIR_PATIENCE):
+            # the rig has adjacent views (or may have: fewer than NO_PAIR_PATIENCE batches so far), but this batch's
+            # crop / rotation left none above the threshold: no spatial term for it (logged as ov_pairs 0)
+            if not self._warned_batch:
+                self._warned_batch = True
+                log.info("a batch without adjacent camera pairs after augmentation (largest overlap %.3f < "
+                         "loss.pairs.min_overlap=%g): its spatial L_ov / L_p terms are skipped (ov_pairs 0)",
+                         float(overlap.max()) if N > 1 else 0.0, self.pairs.min_overlap)
+            return []
         names = [f"camera {i}" for i in range(N)]
         best = float(overlap.max()) if N > 1 else 0.0
         msg = (f"no two of the {N} cameras {names} have overlapping frustums within {self.pair_depth_range[0]:g}-"
                f"{self.pair_depth_range[1]:g} m (largest overlap {best:.3f} < loss.pairs.min_overlap={self.pairs.min_overlap:g}); "
                "L_ov / L_p need adjacent views")
         if self.no_overlap_policy == "error":
-            raise NoOverlapError(msg + "; set loss.no_overlap_policy=warn to train without the spatial terms")
+            raise NoOverlapError(msg + f" (in {self._batches_without_pairs} consecutive batches, none before); set loss.no_overlap_policy=warn to train without the spatial terms")
         if N not in self._warned:
             self._warned.add(N)
             log.warning("%s; the spatial L_ov / L_p terms are disabled (loss.no_overlap_policy=warn)", msg)

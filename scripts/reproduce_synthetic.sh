@@ -14,6 +14,8 @@
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
 # - stage dgselect (not in the default STAGES): the DG recipe's candidates (temporal pairs, L_p resolution and masks,
 #   λ_p, the L_ov form), chosen on the source val split;
+# - stage bfselect (not in the default STAGES): the BEVFormer CPU preset's schedule candidates for Direct Transfer
+#   (epochs, BEV queries, lr), chosen on the source val split;
 # - stage bevformer (not in the default STAGES): UDGA on the BEVFormer-style detector, synthetic nusc -> lyft
 #   (Oracle, Direct Transfer, Full FT 100 %, Ours 50 % and 100 %: LayerNorm adapters), every seed;
 # - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB

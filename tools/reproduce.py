@@ -6,7 +6,7 @@ call this; every finished run is reused, a stopped one resumes):
     python tools/reproduce.py budget --budgets 2 --budget-runs dg --seeds 2 --out work_dirs/pending
     python tools/reproduce.py quickstart [--from-scratch] [--fresh] [--task lyft2nusc] [--work DIR]
 
-Stages: main, carla, ablation, budget, resolution, camnorm, orientation, dgselect, bevformer, ship, render
+Stages: main, carla, ablation, budget, resolution, camnorm, orientation, dgselect, bfselect, bevformer, ship, render
 (udga.experiments.reproduce), or quickstart alone (udga.experiments.quickstart).
 Exit codes: 0 done; a failed run's own status (2 bad input, ...), after one line naming its command.
 """

@@ -3,3 +3,5 @@
 base: [../model/bevformer_cpu_tiny.yaml, tasks/nusc2lyft.yaml]
 data:
   train_domain: target
+train:
+  epochs: 40   # chosen on the source val split (stage bfselect: 10 epochs, 32x32 queries, lr 2e-4, 40 epochs)

@@ -10,7 +10,7 @@ reused, a stopped one resumes) and adds its rows to ``<out>/<table>.json``:
 - ``camnorm``: DT, DG and UDGA 5 % with the scaled camera vector;
 - ``ship``: the first seed's lyft2nusc DT, Oracle and DG released for the quickstart;
 - ``render``: docs/results.md and its figures;
-- ``resolution``, ``orientation``, ``dgselect``, ``bevformer`` (not in the default stages): :mod:`udga.experiments.studies`.
+- ``resolution``, ``orientation``, ``dgselect``, ``bfselect``, ``bevformer`` (not in the default stages): :mod:`udga.experiments.studies`.
 """
 
 from __future__ import annotations
@@ -210,7 +210,7 @@ STAGES: dict[str, Callable[[Plan], None]] = {
     "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
     "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
 }
-ALL_STAGES = ("main", "carla", "ablation", "budget", "resolution", "camnorm", "orientation", "dgselect", "bevformer", "ship",
+ALL_STAGES = ("main", "carla", "ablation", "budget", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
               "render")
 
 

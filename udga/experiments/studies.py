@@ -1,16 +1,16 @@
 """The studies beyond the main tables (stages not run by default): depth-map resolution, the
-orientation study, the DG recipe's candidates chosen on the source val split, and UDGA on the
-BEVFormer-style detector (the appendix's table)."""
+orientation study, the DG recipe's and the BEVFormer CPU preset's candidates chosen on the source
+val split, and UDGA on the BEVFormer-style detector (the appendix's table)."""
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
 from udga.experiments.plan import Plan
 from udga.experiments.steps import finished, wall
 from udga.results.files import add_run
 
-__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage", "bevformer_stage"]
+__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
 
 ORIENTATION = (  # name, row, overrides
     ("independent", "BEVDepth flips (independent)", ()),
@@ -29,6 +29,14 @@ DGSELECT = (  # name, row, overrides
     ("p30", "temporal pairs, L_p at full resolution with masks, λ_p 30", ("loss.photometric_weight=30.0",)),
     ("p10_dist", "the same, λ_p 10, distribution L_ov (λ_ov 30)",
      ("loss.photometric_weight=10.0", "loss.overlap.form=distribution", "loss.overlap_weight=30.0")),
+)
+
+
+BFSELECT = (  # name, row, overrides of configs/synthetic/nusc2lyft_bevformer_dt.yaml (40 epochs)
+    ("dt_e10", "10 epochs (the main tables' budget)", ("train.epochs=10",)),
+    ("dt_bev32", "10 epochs, 32x32 BEV queries", ("train.epochs=10", "model.bevformer.bev_size=32")),
+    ("dt_lr2e-4", "10 epochs, lr 2e-4 (BEVFormer's)", ("train.epochs=10", "optim.lr=2e-4")),
+    ("dt_e40", "40 epochs", ()),
 )
 
 
@@ -72,18 +80,38 @@ def orientation_stage(plan: Plan) -> None:
             meta = {}
 
 
+def _select(plan: Plan, cfg: str, file: str, folder: str, candidates, roots: Sequence[str], **meta: str) -> None:
+    """Train each ``(name, row, overrides)`` candidate of ``cfg`` (first seed) into ``<works>/<folder>/<name>_seed<s>``
+    and add it to the selection table ``<out>/<file>``."""
+    s = plan.steps
+    meta = dict(kind="selection", note="Candidates are ranked by the source columns (val split of the training rig); "
+                "the target columns are reported, never used to choose.", **meta)
+    for name, row, overrides in candidates:
+        run = plan.works / folder / f"{name}_seed{plan.first}"
+        if not finished(run):
+            s.say(f"{folder}: {row} (python tools/train.py {cfg} {' '.join(overrides)})")
+            s.train(run, cfg, *roots, f"train.seed={plan.first}", *overrides)
+        add_run(plan.out / file, row, run, wall=wall(run), **meta)
+        meta = {}
+
+
 def dgselect_stage(plan: Plan) -> None:
     """The DG recipe's candidates on lyft2nusc (first seed), ranked on the source val split (docs/results.md)."""
-    s, cfg, file = plan.steps, "configs/synthetic/lyft2nusc_dg.yaml", plan.out / "dgselect_lyft2nusc.json"
-    meta = dict(kind="selection", task="lyft2nusc", title="DG recipe candidates: synthetic lyft -> nusc, chosen on the source val split",
-                note="Candidates are ranked by the source columns (val split of the training rig); the target columns are reported, never used to choose.")
-    for name, row, overrides in DGSELECT:
-        run = plan.works / "dgselect" / f"{name}_seed{plan.first}"
-        if not finished(run):
-            s.say(f"dgselect: {row} (python tools/train.py {cfg} {' '.join(overrides)})")
-            s.train(run, cfg, *s.roots("lyft2nusc"), f"train.seed={plan.first}", *overrides)
-        add_run(file, row, run, wall=wall(run), **meta)
-        meta = {}
+    _select(plan, "configs/synthetic/lyft2nusc_dg.yaml", "dgselect_lyft2nusc.json", "dgselect", DGSELECT,
+            plan.steps.roots("lyft2nusc"), task="lyft2nusc",
+            title="DG recipe candidates: synthetic lyft -> nusc, chosen on the source val split")
+
+
+def _bevformer_roots(plan: Plan) -> tuple[str, str]:
+    return f"data.source.root={plan.steps.data / 'nusc'}", f"data.target.root={plan.steps.data / 'lyft'}"
+
+
+def bfselect_stage(plan: Plan) -> None:
+    """The BEVFormer CPU preset's schedule candidates for Direct Transfer on nusc2lyft (first seed), ranked on the
+    source val split; the chosen one is the DT / Oracle recipe of the bevformer stage."""
+    _select(plan, "configs/synthetic/nusc2lyft_bevformer_dt.yaml", "bfselect_nusc2lyft.json", "bfselect", BFSELECT,
+            _bevformer_roots(plan), task="nusc2lyft",
+            title="BEVFormer CPU preset candidates (Direct Transfer): synthetic nusc -> lyft, chosen on the source val split")
 
 
 PAPER_BEVFORMER = {  # the paper's appendix table "UDGA on BEVFormer" (tab:DA2), nuScenes -> Lyft, BEVFormer-small
@@ -101,8 +129,7 @@ def bevformer_stage(plan: Plan) -> None:
     """The appendix's "UDGA on BEVFormer" table on synthetic nusc -> lyft, every seed: Oracle and Direct
     Transfer trained, Full FT and the LayerNorm adapters (Ours) adapted from DT with 50 / 100 % of the
     target labels, detection loss only."""
-    s, file = plan.steps, plan.out / "bevformer_nusc2lyft.json"
-    roots = (f"data.source.root={s.data / 'nusc'}", f"data.target.root={s.data / 'lyft'}")
+    s, file, roots = plan.steps, plan.out / "bevformer_nusc2lyft.json", _bevformer_roots(plan)
     meta = dict(kind="main", task="nusc2lyft", title="UDGA on BEVFormer: synthetic nusc -> lyft (bevformer_cpu_tiny, CPU)",
                 note="The BEVFormer-style detector (configs/model/bevformer_cpu_tiny.yaml) with no depth losses; Full FT and Ours (LayerNorm adapters on the encoder and decoder FFNs, Eq. 11) adapt the Direct Transfer run of the same seed with 50 or 100 % of the target's train labels.", paper=PAPER_BEVFORMER)
     for seed in plan.seeds:
@@ -129,5 +156,5 @@ def bevformer_stage(plan: Plan) -> None:
 
 STUDIES: dict[str, Callable[[Plan], None]] = {
     "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
-    "bevformer": bevformer_stage,
+    "bfselect": bfselect_stage, "bevformer": bevformer_stage,
 }

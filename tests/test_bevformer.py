@@ -1,5 +1,6 @@
 """The BEVFormer-style detector: Hungarian matching, the set loss, the batch contract, a one-frame overfit, the
-paper-size preset's parameter count and the config check that it has no depth head."""
+paper-size preset's parameter count, the config check that it has no depth head, and the reference points
+of the spatial cross-attention against the renderer."""
 
 from __future__ import annotations
 
@@ -127,3 +128,50 @@ def test_depth_losses_are_refused_for_bevformer(override, key):
     with pytest.raises(ValueError, match=key.replace(".", r"\.")):
         check_consistency(cfg)
     check_consistency(load_config(ROOT / "configs/synthetic/nusc2lyft_bevformer_dt.yaml"))
+
+
+def _pillar_hits(bev_aug_in_batch: bool) -> tuple[int, int, int]:
+    """Box centres of a synthetic frame, moved into a rotated / scaled / flipped BEV frame and projected by
+    ``project_pillars`` into crop-and-resized views: how many land on their own object's pixels in the
+    renderer's image of those same augmented views (an independent projection), how many on no object, of
+    how many seen."""
+    import numpy as np
+
+    from udga.data.synthetic.frame import boxes_in_ego
+    from udga.data.synthetic.render import render_camera, scene_primitives
+    from udga.data.synthetic.rigs import load_rig
+    from udga.data.synthetic.world import sample_world
+    from udga.models.bevformer_transformer import project_pillars
+
+    rig, world = load_rig("nusc"), sample_world(0, 0, 12)  # scene 0 of seed 0, 12 key frames; its first
+    prims, ego = scene_primitives(world, 0.0), world.ego_pose(0.0)
+    H, W = 64, 176
+    img_aug = np.array([[0.5, 0.0, -6.0], [0.0, 0.5, -17.0], [0.0, 0.0, 1.0]])  # half size, then a crop
+    cams = [c.scaled(352, 198) for c in rig.cameras]
+    ids = np.stack([render_camera(world, prims, img_aug @ c.K, ego @ c.cam2ego, W, H)["ids"] for c in cams])  # [N, H, W]
+    c, s = math.cos(0.3), math.sin(0.3)
+    bev_aug = torch.tensor([[1.05 * c, -1.05 * s, 0, 0], [-1.05 * s, -1.05 * c, 0, 0], [0, 0, 1.05, 0], [0, 0, 0, 1]])  # rot, scale, flip y
+    centres = torch.tensor(boxes_in_ego(world.boxes_at(0.0), ego)[:, :3], dtype=torch.float32)  # [M, 3] ego frame
+    points = (centres @ bev_aug[:3, :3].T).view(-1, 1, 3)  # [M, 1, 3] in the augmented BEV frame
+    batch = {"intrinsics": torch.tensor(np.stack([c.K for c in cams]), dtype=torch.float32)[None],
+             "cam2ego": torch.tensor(np.stack([c.cam2ego for c in cams]), dtype=torch.float32)[None],
+             "img_aug": torch.tensor(img_aug, dtype=torch.float32).expand(1, len(cams), 3, 3),
+             "bev_aug": bev_aug[None] if bev_aug_in_batch else torch.eye(4)[None]}
+    refs, visible = project_pillars(points, batch, (H, W))  # [1, N, M, 1, 2], [1, N, M, 1]
+    hits = background = seen = 0
+    for n, m in torch.nonzero(visible[0, :, :, 0]).tolist():
+        u, v = (refs[0, n, m, 0] * torch.tensor([W, H]) - 0.5).round().long().tolist()
+        seen += 1
+        hit = ids[n, min(max(v, 0), H - 1), min(max(u, 0), W - 1)]
+        hits, background = hits + int(hit == m), background + int(hit < 0)
+    return hits, background, seen
+
+
+def test_pillar_points_project_onto_their_objects():
+    """The spatial cross-attention's reference points agree with the renderer: a box centre given in the augmented
+    BEV frame lands on that box in the augmented image, or on a nearer object in front of it, never on the
+    background (the rest are occluded in this busy scene)."""
+    hits, background, seen = _pillar_hits(bev_aug_in_batch=True)
+    assert seen >= 20 and hits >= 0.6 * seen and background == 0, (hits, background, seen)
+    wrong, _, seen_wrong = _pillar_hits(bev_aug_in_batch=False)  # the BEV augmentation not undone: the test can fail
+    assert wrong <= 0.3 * max(seen_wrong, 1), (wrong, seen_wrong)

@@ -9,7 +9,7 @@
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc, every seed: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
 # - stage budget: DT, DG and L_ov at BUDGETS (1 2 4) x the main table's training frames, same val frames (every seed);
 # - stage resolution (not in the default STAGES): DT and DG with 16x44 depth cells (128x352 input), first seed;
-# - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (lyft2nusc);
+# - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (every task, first seed);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);
 # - stage dgselect (not in the default STAGES): the DG recipe's candidates (temporal pairs, L_p resolution and masks,

@@ -162,21 +162,23 @@ def budget_stage(plan: Plan) -> None:
 
 
 def camnorm_stage(plan: Plan) -> None:
-    """DT, DG and UDGA 5 % again with ``model.depthnet.camera_norm=scaled`` (lyft2nusc, first seed)."""
-    s, work, cam = plan.steps, plan.work_of("lyft2nusc", plan.first), "model.depthnet.camera_norm=scaled"
-    file = plan.out / "main_lyft2nusc_camscaled.json"
-    for name in ("dt", "dg"):
-        if not finished(work / f"{name}_scaled"):
-            s.say(f"camnorm: {name} with {cam}")
-            s.train(work / f"{name}_scaled", f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"),
-                    f"train.seed={plan.first}", cam)
-    add_run(file, "Direct Transfer", work / "dt_scaled", wall=wall(work / "dt_scaled"), kind="main", task="lyft2nusc",
-            title=f"Main table with the scaled camera vector ({cam}): synthetic lyft -> nusc (cpu_tiny, CPU)",
-            note=f"DT, DG and UDGA 5 % retrained with {cam} (unit-free input intrinsics, no BatchNorm statistics on the camera vector); the Oracle row is the main table's run (trained and evaluated on the target rig only).")
-    add_run(file, "Oracle", work / "oracle", wall=wall(work / "oracle"))
-    add_run(file, "DG", work / "dg_scaled", wall=wall(work / "dg_scaled"))
-    adapt_row(plan, "lyft2nusc", work, "udga", "5pct", "UDGA 5%", f"train.seed={plan.first}", cam, base="dg_scaled",
-              tag="_scaled", file=file)
+    """DT, DG and UDGA 5 % again with ``model.depthnet.camera_norm=scaled``, every task, first seed."""
+    s, cam = plan.steps, "model.depthnet.camera_norm=scaled"
+    for task in plan.tasks:
+        work, file = plan.work_of(task, plan.first), plan.out / f"main_{task}_camscaled.json"
+        src, tgt = RIGS_OF[task]
+        for name in ("dt", "dg"):
+            if not finished(work / f"{name}_scaled"):
+                s.say(f"camnorm: {task} {name} with {cam}")
+                s.train(work / f"{name}_scaled", f"configs/synthetic/{task}_{name}.yaml", *s.roots(task),
+                        f"train.seed={plan.first}", cam)
+        add_run(file, "Direct Transfer", work / "dt_scaled", wall=wall(work / "dt_scaled"), kind="main", task=task,
+                title=f"Main table with the scaled camera vector ({cam}): synthetic {src} -> {tgt} (cpu_tiny, CPU)",
+                note=f"DT, DG and UDGA 5 % retrained with {cam} (unit-free input intrinsics, no BatchNorm statistics on the camera vector); the Oracle row is the main table's run (trained and evaluated on the target rig only).")
+        add_run(file, "Oracle", work / "oracle", wall=wall(work / "oracle"))
+        add_run(file, "DG", work / "dg_scaled", wall=wall(work / "dg_scaled"))
+        adapt_row(plan, task, work, "udga", "5pct", "UDGA 5%", f"train.seed={plan.first}", cam, base="dg_scaled",
+                  tag="_scaled", file=file)
 
 
 def ship_stage(plan: Plan) -> None:

@@ -42,3 +42,27 @@ def test_dt_trains_evaluates_and_udga_adapts_it(world):
     adapter = torch.load(world / "udga_run" / "adapter.pt", weights_only=True)
     names = {k.rsplit(".adapter.", 1)[0] for k in adapter["tensors"]}
     assert names == {"encoder.layers.0.ffn", "decoder.layers.0.ffn", "decoder.layers.1.ffn"}
+
+
+def test_input_probes(world):
+    """tools/eval.py --probe: with black images every val frame of one rig gets the same boxes (the model's prior
+    alone: the calibration is the rig's and the eval has no augmentation); rolled cameras move each calibration
+    to the next camera, images untouched."""
+    from udga.engine.evaluate import PROBES
+
+    dt = world / "dt_run"
+    if not (dt / "latest.pt").is_file():
+        run_tool("train.py", str(world / "dt.yaml"), *SMALL, f"train.work_dir={dt}", "train.max_iters=2")
+    run_tool("eval.py", "--config", str(world / "dt.yaml"), "--checkpoint", str(dt / "latest.pt"), "--domains", "source",
+             "--probe", "zero_images", f"train.work_dir={dt}")
+    out = dt / "eval_val_zero_images"
+    assert json.loads((out / "metrics_source.json").read_text())["probe"] == "zero_images"
+    frames = json.loads((out / "results_source.json").read_text())["results"]
+    ego = [sorted((round(b["size"][0], 4), round(b["detection_score"], 4)) for b in boxes) for boxes in frames.values()]
+    assert len(frames) >= 2 and ego[0] and all(e == ego[0] for e in ego)  # the same boxes, whatever the frame
+    batch = {"imgs": torch.rand(1, 3, 3, 4, 5), "intrinsics": torch.arange(3.0).view(1, 3, 1, 1).expand(1, 3, 3, 3),
+             "cam2ego": torch.arange(3.0).view(1, 3, 1, 1).expand(1, 3, 4, 4)}
+    rolled = PROBES["roll_cameras"](batch)
+    assert torch.equal(rolled["imgs"], batch["imgs"]) and rolled["cam2ego"][0, :, 0, 0].tolist() == [2.0, 0.0, 1.0]
+    assert rolled["intrinsics"][0, :, 0, 0].tolist() == [2.0, 0.0, 1.0]
+    assert not PROBES["zero_images"](batch)["imgs"].any()

@@ -67,6 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ignore-base-mismatch", action="store_true",
                    help="model mode: load adapters trained on a different base checkpoint anyway (a warning)")
     p.add_argument("--domains", nargs="+", choices=["source", "target"], help="model mode: domains to score (default: all configured)")
+    p.add_argument("--probe", choices=["zero_images", "roll_cameras"],
+                   help="model mode: score altered inputs, black images (the box prior alone) or each image with the next "
+                        "camera's calibration (what the geometry is worth); default out dir eval_<split>_<probe>")
     p.add_argument("--out-dir", help="model mode: folder for results/metrics (default: <the config's work dir>/eval_<split>, "
                                      "never beside the checkpoint)")
     add_config_arguments(p, what="model mode: the run's YAML config")
@@ -97,7 +100,7 @@ def model_mode(args: argparse.Namespace, parser: argparse.ArgumentParser, config
                                   out_dir=args.out_dir, dt=args.dt, oracle=args.oracle,
                                   no_adapters=args.no_adapters, base=args.base,
                                   ignore_base_mismatch=args.ignore_base_mismatch,
-                                  allow_protocol_mismatch=args.allow_protocol_mismatch)
+                                  allow_protocol_mismatch=args.allow_protocol_mismatch, probe=args.probe)
     for name, metrics in results.items():
         print(f"== {name}\n{format_table(metrics)}")
     return 0

@@ -87,11 +87,13 @@ def _depth_sums(preds: Mapping[str, Any], batch: Mapping[str, Any], depth_range:
 @torch.no_grad()
 def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Callable], ctx: DistContext,
                     classes: Sequence[str], batch_size: int = 1, num_workers: int = 0, max_frames: Optional[int] = None,
-                    depth_range: Optional[tuple[float, float]] = None) -> Predictions:
+                    depth_range: Optional[tuple[float, float]] = None,
+                    probe: Optional[Callable[[dict], dict]] = None) -> Predictions:
     """Run the model over ``dataset`` (each rank its shard, in fp32) and gather every rank's frames.
 
     With ``depth_range`` (dmin, dmax of the depth bins) and a model whose predictions hold
     ``depth`` and ``depth_probs``, the per-frame depth sums against the batch's LiDAR depth are kept too.
+    ``probe``: a function of the batch the model sees instead of it (one of ``PROBES``); the GT is untouched.
     """
     length = len(dataset) if max_frames is None else min(len(dataset), max_frames)
     subset = torch.utils.data.Subset(dataset, range(length))
@@ -103,6 +105,8 @@ def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Cal
     depth: dict[str, DepthSums] = {}
     for batch in loader:
         batch = move_to_device(batch, ctx.device)
+        if probe is not None:
+            batch = probe(batch)
         preds = model(batch)
         dets = model.predict(batch, preds)
         boxes.update(predictions_to_frames(dets, batch, classes))
@@ -114,6 +118,30 @@ def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Cal
         merged.boxes.update(part.boxes)
         merged.depth.update(part.depth)
     return merged
+
+
+def _zero_images(batch: dict) -> dict:
+    """The model sees black images (the previous frame's too): what it scores from its box prior alone."""
+    out = {**batch, "imgs": torch.zeros_like(batch["imgs"])}
+    if isinstance(batch.get("prev"), dict) and "imgs" in batch["prev"]:
+        out["prev"] = {**batch["prev"], "imgs": torch.zeros_like(batch["prev"]["imgs"])}
+    return out
+
+
+def _roll_cameras(batch: dict) -> dict:
+    """Each camera's image paired with the previous camera's intrinsics and extrinsics (camera ``n`` gets
+    ``n - 1``'s, the previous frame's too): what the geometry is worth."""
+    def roll(views: dict) -> dict:
+        return {**views, **{k: views[k].roll(1, 1) for k in ("intrinsics", "cam2ego") if k in views}}
+    out = roll(batch)
+    if isinstance(batch.get("prev"), dict):
+        out["prev"] = roll(batch["prev"])
+    return out
+
+
+PROBES: dict[str, Callable[[dict], dict]] = {  # tools/eval.py --probe: input ablations of a trained model
+    "zero_images": _zero_images, "roll_cameras": _roll_cameras,
+}
 
 
 class EvalSet:
@@ -259,7 +287,7 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
                         domains: Optional[Sequence[str]] = None, out_dir: Optional[str] = None,
                         dt: Optional[str] = None, oracle: Optional[str] = None, no_adapters: bool = False,
                         base: Optional[str] = None, ignore_base_mismatch: bool = False,
-                        allow_protocol_mismatch: bool = False) -> dict[str, Any]:
+                        allow_protocol_mismatch: bool = False, probe: Optional[str] = None) -> dict[str, Any]:
     """Model mode of ``tools/eval.py``: predict with ``checkpoint`` on each domain's ``split``,
     write ``results_<domain>.json`` + ``metrics_<domain>.json`` + ``metrics.json`` into ``out_dir``
     (default: ``<work dir>/eval_<split>[_no_adapters]``, the config's ``train.work_dir`` or its default
@@ -267,7 +295,10 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
     return ``{domain: metrics}``.
 
     Closed Gap (``dt`` and ``oracle`` metrics files, target-domain) is added to the target.
+    ``probe`` (a name of ``PROBES``): score the model on altered inputs (default out dir ``eval_<split>_<probe>``).
     """
+    if probe is not None and probe not in PROBES:
+        raise ValueError(f"unknown probe {probe!r}; known: {sorted(PROBES)}")
 
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
@@ -279,11 +310,15 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
                              ignore_base_mismatch)
         model.to(ctx.device)
         domains = list(domains or [d for d in ("source", "target") if getattr(cfg.data, d) is not None])
-        out = Path(out_dir) if out_dir else resolve_work_dir(cfg, config) / f"eval_{split}{'_no_adapters' if no_adapters else ''}"
+        suffix = ("_no_adapters" if no_adapters else "") + (f"_{probe}" if probe else "")
+        out = Path(out_dir) if out_dir else resolve_work_dir(cfg, config) / f"eval_{split}{suffix}"
+        if probe:
+            info = {**info, "probe": probe}
         protocol, results, opts = build_protocol(cfg.eval), {}, _eval_options(cfg)
         for es in build_eval_sets(cfg, domains, split):
             preds = predict_dataset(model, es.dataset, collate, ctx, cfg.data.classes, cfg.data.batch_size,
-                                    cfg.data.num_workers, depth_range=opts["depth_range"])
+                                    cfg.data.num_workers, depth_range=opts["depth_range"],
+                                    probe=PROBES[probe] if probe else None)
             if ctx.is_main:
                 refs = (dt, oracle) if es.name == "target" else (None, None)
                 results[es.name] = evaluate_predictions(preds, es, protocol, out, es.name, *refs, extra=info,

@@ -42,7 +42,7 @@ def test_the_engine_assembles_eq8_from_unweighted_terms():
     terms = make_detector_loss_fn(None, weights, (0.5, 0.5, 0.5), (0.25, 0.25, 0.25))(model, batch)
     raw = model.loss(model(batch), batch)
     total = sum(float(v.detach()) for k, v in terms.items() if k.startswith("loss"))
-    want = 1.5 * (float(raw["loss_heatmap"]) + float(raw["loss_bbox"])) + 3.0 * float(raw["loss_depth"])
+    want = 1.5 * (float(raw["loss_heatmap"].detach()) + float(raw["loss_bbox"].detach())) + 3.0 * float(raw["loss_depth"].detach())
     assert total == pytest.approx(want, rel=1e-6)
     assert "depth_entropy_frac" in terms
     off = make_detector_loss_fn(None, {**weights, "depth": 0.0}, (0.5,) * 3, (0.25,) * 3)(model, batch)

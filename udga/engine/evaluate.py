@@ -120,23 +120,23 @@ def predict_dataset(model: nn.Module, dataset: Dataset, collate_fn: Optional[Cal
     return merged
 
 
+def _each_view(batch: dict, fn: Callable[[dict], dict]) -> dict:
+    """``fn`` applied to the batch's views and to its previous frame's (``batch["prev"]``), when it has one."""
+    out = fn(batch)
+    if isinstance(batch.get("prev"), dict):
+        out["prev"] = fn(batch["prev"])
+    return out
+
+
 def _zero_images(batch: dict) -> dict:
     """The model sees black images (the previous frame's too): what it scores from its box prior alone."""
-    out = {**batch, "imgs": torch.zeros_like(batch["imgs"])}
-    if isinstance(batch.get("prev"), dict) and "imgs" in batch["prev"]:
-        out["prev"] = {**batch["prev"], "imgs": torch.zeros_like(batch["prev"]["imgs"])}
-    return out
+    return _each_view(batch, lambda v: {**v, **({"imgs": torch.zeros_like(v["imgs"])} if "imgs" in v else {})})
 
 
 def _roll_cameras(batch: dict) -> dict:
     """Each camera's image paired with the previous camera's intrinsics and extrinsics (camera ``n`` gets
     ``n - 1``'s, the previous frame's too): what the geometry is worth."""
-    def roll(views: dict) -> dict:
-        return {**views, **{k: views[k].roll(1, 1) for k in ("intrinsics", "cam2ego") if k in views}}
-    out = roll(batch)
-    if isinstance(batch.get("prev"), dict):
-        out["prev"] = roll(batch["prev"])
-    return out
+    return _each_view(batch, lambda v: {**v, **{k: v[k].roll(1, 1) for k in ("intrinsics", "cam2ego") if k in v}})
 
 
 PROBES: dict[str, Callable[[dict], dict]] = {  # tools/eval.py --probe: input ablations of a trained model

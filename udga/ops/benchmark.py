@@ -16,7 +16,7 @@ import os
 import statistics
 import tempfile
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import torch
 
@@ -46,14 +46,16 @@ def make_pool_inputs(
     return {"depth": depth.to(device), "context": context.to(device), "coords": coords.to(device), "grid": grid}
 
 
-def _pool_step(fn: PoolFn, inputs: dict) -> Callable[[], None]:
-    """One forward + backward of a pooling op on fresh leaf copies of ``inputs``."""
+def _step(fn: Callable[..., torch.Tensor], inputs: dict, args: Sequence[str], leaves: Sequence[str]) -> Callable[[], None]:
+    """One forward + backward of ``fn(*inputs[a] for a in args)``; the ``leaves`` are fresh copies that take gradients."""
     def step() -> None:
-        depth = inputs["depth"].detach().requires_grad_(True)
-        context = inputs["context"].detach().requires_grad_(True)
-        out = fn(depth, context, inputs["coords"], inputs["grid"])
+        out = fn(*(inputs[a].detach().requires_grad_(True) if a in leaves else inputs[a] for a in args))
         out.backward(torch.ones_like(out))
     return step
+
+
+POOL_ARGS, POOL_LEAVES = ("depth", "context", "coords", "grid"), ("depth", "context")
+DEFORM_ARGS, DEFORM_LEAVES = ("value", "shapes", "locations", "weights"), ("value", "locations", "weights")
 
 
 def _sync(device: torch.device) -> None:
@@ -116,6 +118,7 @@ def benchmark_voxel_pool(
     """
     inputs = make_pool_inputs(device=device, **sizes)
     device = inputs["depth"].device
+    ours_step, theirs_step = (_step(f, inputs, POOL_ARGS, POOL_LEAVES) for f in (voxel_pool, quick_cumsum_pool))
     ours = voxel_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
     theirs = quick_cumsum_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
     result = {
@@ -123,10 +126,10 @@ def benchmark_voxel_pool(
         "shape_BNDHWC": list(inputs["depth"].shape) + [inputs["context"].shape[2]],
         "grid": list(inputs["grid"]),
         "max_abs_diff": float((ours - theirs).abs().max()),
-        "voxel_pool_ms": _median_ms(_pool_step(voxel_pool, inputs), device, repeats, warmup),
-        "quick_cumsum_ms": _median_ms(_pool_step(quick_cumsum_pool, inputs), device, repeats, warmup),
-        "voxel_pool_peak_mib": _peak_extra_mib(_pool_step(voxel_pool, inputs), device),
-        "quick_cumsum_peak_mib": _peak_extra_mib(_pool_step(quick_cumsum_pool, inputs), device),
+        "voxel_pool_ms": _median_ms(ours_step, device, repeats, warmup),
+        "quick_cumsum_ms": _median_ms(theirs_step, device, repeats, warmup),
+        "voxel_pool_peak_mib": _peak_extra_mib(ours_step, device),
+        "quick_cumsum_peak_mib": _peak_extra_mib(theirs_step, device),
     }
     result["speedup"] = result["quick_cumsum_ms"] / result["voxel_pool_ms"]
     result["memory_ratio"] = result["voxel_pool_peak_mib"] / result["quick_cumsum_peak_mib"]
@@ -151,15 +154,6 @@ def make_deform_inputs(
             "weights": weights.to(device)}
 
 
-def _deform_step(fn: Callable[..., torch.Tensor], inputs: dict) -> Callable[[], None]:
-    """One forward + backward of a deformable-attention implementation (gradients to value, locations, weights)."""
-    def step() -> None:
-        value, loc, w = (inputs[k].detach().requires_grad_(True) for k in ("value", "locations", "weights"))
-        out = fn(value, inputs["shapes"], loc, w)
-        out.backward(torch.ones_like(out))
-    return step
-
-
 def benchmark_deform_attn(
     device: str | torch.device = "cpu", repeats: int = 10, warmup: int = 2, **sizes
 ) -> dict:
@@ -174,7 +168,7 @@ def benchmark_deform_attn(
     inputs = make_deform_inputs(device=device, **sizes)
     device = inputs["value"].device
     args = (inputs["value"], inputs["shapes"], inputs["locations"], inputs["weights"])
-    fast, slow = _deform_step(deformable_attention, inputs), _deform_step(deformable_attention_reference, inputs)
+    fast, slow = (_step(f, inputs, DEFORM_ARGS, DEFORM_LEAVES) for f in (deformable_attention, deformable_attention_reference))
     B, Q, M, L, P, _ = inputs["locations"].shape
     result = {
         "device": str(device),

@@ -58,6 +58,21 @@ POOL_ARGS, POOL_LEAVES = ("depth", "context", "coords", "grid"), ("depth", "cont
 DEFORM_ARGS, DEFORM_LEAVES = ("value", "shapes", "locations", "weights"), ("value", "locations", "weights")
 
 
+def _compare(ours: Callable[..., torch.Tensor], theirs: Callable[..., torch.Tensor], names: tuple[str, str], inputs: dict,
+             args: Sequence[str], leaves: Sequence[str], device: torch.device, repeats: int, warmup: int) -> dict:
+    """``max_abs_diff`` of the two forwards, then per implementation ``<name>_ms`` (median forward + backward) and
+    ``<name>_peak_mib``, and ``speedup`` (theirs / ours time) and ``memory_ratio`` (ours / theirs memory)."""
+    values = [inputs[a] for a in args]
+    result = {"max_abs_diff": float((ours(*values) - theirs(*values)).abs().max())}
+    for name, fn in zip(names, (ours, theirs)):
+        step = _step(fn, inputs, args, leaves)
+        result[f"{name}_ms"] = _median_ms(step, device, repeats, warmup)
+        result[f"{name}_peak_mib"] = _peak_extra_mib(step, device)
+    result["speedup"] = result[f"{names[1]}_ms"] / result[f"{names[0]}_ms"]
+    result["memory_ratio"] = result[f"{names[0]}_peak_mib"] / result[f"{names[1]}_peak_mib"]
+    return result
+
+
 def _sync(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
@@ -118,21 +133,13 @@ def benchmark_voxel_pool(
     """
     inputs = make_pool_inputs(device=device, **sizes)
     device = inputs["depth"].device
-    ours_step, theirs_step = (_step(f, inputs, POOL_ARGS, POOL_LEAVES) for f in (voxel_pool, quick_cumsum_pool))
-    ours = voxel_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
-    theirs = quick_cumsum_pool(inputs["depth"], inputs["context"], inputs["coords"], inputs["grid"])
     result = {
         "device": str(torch.device(device)),
         "shape_BNDHWC": list(inputs["depth"].shape) + [inputs["context"].shape[2]],
         "grid": list(inputs["grid"]),
-        "max_abs_diff": float((ours - theirs).abs().max()),
-        "voxel_pool_ms": _median_ms(ours_step, device, repeats, warmup),
-        "quick_cumsum_ms": _median_ms(theirs_step, device, repeats, warmup),
-        "voxel_pool_peak_mib": _peak_extra_mib(ours_step, device),
-        "quick_cumsum_peak_mib": _peak_extra_mib(theirs_step, device),
+        **_compare(voxel_pool, quick_cumsum_pool, ("voxel_pool", "quick_cumsum"), inputs, POOL_ARGS, POOL_LEAVES,
+                   device, repeats, warmup),
     }
-    result["speedup"] = result["quick_cumsum_ms"] / result["voxel_pool_ms"]
-    result["memory_ratio"] = result["voxel_pool_peak_mib"] / result["quick_cumsum_peak_mib"]
     logger.info("voxel_pool benchmark: %s", result)
     return result
 
@@ -167,19 +174,12 @@ def benchmark_deform_attn(
     """
     inputs = make_deform_inputs(device=device, **sizes)
     device = inputs["value"].device
-    args = (inputs["value"], inputs["shapes"], inputs["locations"], inputs["weights"])
-    fast, slow = (_step(f, inputs, DEFORM_ARGS, DEFORM_LEAVES) for f in (deformable_attention, deformable_attention_reference))
     B, Q, M, L, P, _ = inputs["locations"].shape
     result = {
         "device": str(device),
         "shape_BQMCdLP": [B, Q, M, inputs["value"].shape[-1], L, P],
-        "max_abs_diff": float((deformable_attention(*args) - deformable_attention_reference(*args)).abs().max()),
-        "grid_sample_ms": _median_ms(fast, device, repeats, warmup),
-        "reference_ms": _median_ms(slow, device, repeats, warmup),
-        "grid_sample_peak_mib": _peak_extra_mib(fast, device),
-        "reference_peak_mib": _peak_extra_mib(slow, device),
+        **_compare(deformable_attention, deformable_attention_reference, ("grid_sample", "reference"), inputs,
+                   DEFORM_ARGS, DEFORM_LEAVES, device, repeats, warmup),
     }
-    result["speedup"] = result["reference_ms"] / result["grid_sample_ms"]
-    result["memory_ratio"] = result["grid_sample_peak_mib"] / result["reference_peak_mib"]
     logger.info("deformable attention benchmark: %s", result)
     return result

@@ -8,7 +8,7 @@
 #   i.e. the DT recipe on nusc's train split), evaluated on nusc, nusc_pitch, nusc_height and nusc_all;
 # - the DG ablation (Tab. "ab_depth") on lyft -> nusc, every seed: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; L_ov + L_p + ext aug;
 # - stage budget: DT, DG and L_ov at BUDGETS (1 2 4) x the main table's training frames, same val frames (every seed);
-# - stage resolution (not in the default STAGES): DT and DG with 16x44 depth cells (128x352 input), first seed;
+# - stage resolution (not in the default STAGES): DT and DG with 8x20 and 16x44 depth cells (64x160 and 128x352 inputs), every seed;
 # - stage camnorm: DT, DG and UDGA 5 % again with model.depthnet.camera_norm=scaled (every task, first seed);
 # - stage orientation (not in the default STAGES): the Oracle with BEVDepth's flips, mirror-consistent flips, no
 #   flips and the view-angle head, on nusc val and on a turned-car copy of it (docs/results.md, orientation study);

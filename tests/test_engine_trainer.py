@@ -250,11 +250,12 @@ def test_sigint_stops_at_the_step_boundary_with_a_consistent_checkpoint(tmp_path
         return mse_terms(model, batch)
 
     trainer = make_trainer(tmp_path / "a", loss_fn=interrupting, max_iters=6)
+    before = signal.getsignal(signal.SIGINT)  # default_int_handler, or SIG_IGN in a background job
     with pytest.raises(TrainingInterrupted) as err:
         trainer.fit()
     ckpt = load_checkpoint(err.value.checkpoint)
     assert ckpt["step"] == 3 and ckpt["batches_in_epoch"] == 3 and not ckpt["finished"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    assert signal.getsignal(signal.SIGINT) is before  # handlers restored
     resumed = make_trainer(tmp_path / "b", max_iters=6)
     resumed.resume_from(ckpt)
     resumed.fit()

@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from udga.experiments.plan import Plan
 from udga.experiments.reproduce import ALL_STAGES, DEFAULT_STAGES, run_stages
@@ -67,3 +68,21 @@ def test_budget_stage_trains_adds_curve_rows_and_reuses(tmp_path) -> None:
     assert bad.returncode == 2, bad.stderr[-3000:]  # the failing run's own status
     assert "train.no_such_key" in bad.stderr
     assert "tools/train.py configs/synthetic/lyft2nusc_dg_dovp.yaml" in bad.stderr.splitlines()[-1]
+
+
+@pytest.mark.slow
+def test_resolution_stage_trains_both_depth_maps_on_the_same_seeds(tmp_path) -> None:
+    proc = _reproduce(tmp_path, "resolution", "--seeds", "1", "--extra", EXTRA)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    work = tmp_path / "works" / "lyft2nusc_seed1"
+    table = json.loads((tmp_path / "results" / "resolution_lyft2nusc.json").read_text())
+    rows = {r["row"]: r for r in table["rows"]}
+    assert set(rows) == {f"{m}, {c} depth cells" for m in ("DT", "DG") for c in ("8x20", "16x44")}
+    assert {r["seed"] for r in rows.values()} == {1}
+    for name in ("dt", "dg"):  # 8x20: the main table's own run folder; 16x44: the same config at 128x352
+        small, large = rows[f"{name.upper()}, 8x20 depth cells"], rows[f"{name.upper()}, 16x44 depth cells"]
+        assert Path(small["work_dir"]) == work / name and Path(large["work_dir"]) == work / f"{name}_128x352"
+        sizes = [yaml.safe_load((Path(r["work_dir"]) / "config.yaml").read_text())["data"]["input_size"] for r in (small, large)]
+        assert sizes == [[64, 160], [128, 352]]
+        assert large["config"] == small["config"] == f"configs/synthetic/lyft2nusc_{name}.yaml"
+        assert "depth_abs_rel" in large["target"]

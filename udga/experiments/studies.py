@@ -40,20 +40,26 @@ BFSELECT = (  # name, row, overrides of configs/synthetic/nusc2lyft_bevformer_dt
 )
 
 
+RESOLUTION = (("8x20", "64x160", ()), ("16x44", "128x352", ("data.input_size=[128,352]",)))  # depth cells, input, overrides
+
+
 def resolution_stage(plan: Plan) -> None:
-    """DT and DG with a 16x44 depth map (128x352 input at stride 8, BEVDepth's feature resolution), first seed."""
-    s, work, size = plan.steps, plan.work_of("lyft2nusc", plan.first), "data.input_size=[128,352]"
-    file = plan.out / "resolution_lyft2nusc.json"
-    add_run(file, "DT, 8x20 depth cells", work / "dt", wall=wall(work / "dt"), kind="study", task="lyft2nusc",
-            title="Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)",
-            note=f"The 8x20 rows are the main table's first-seed runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input ({size}), BEVDepth's feature resolution at stride 8.")
-    add_run(file, "DG, 8x20 depth cells", work / "dg", wall=wall(work / "dg"))
-    for name in ("dt", "dg"):
-        run = work / f"{name}_128x352"
-        if not finished(run):
-            s.say(f"resolution: {name} at 128x352")
-            s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={plan.first}", size)
-        add_run(file, f"{name.upper()}, 16x44 depth cells", run, wall=wall(run))
+    """DT and DG with 8x20 and 16x44 depth maps (64x160 and 128x352 inputs at stride 8; 16x44 is
+    BEVDepth's feature resolution), every seed. The 8x20 runs are the main table's (trained here when missing)."""
+    s, file = plan.steps, plan.out / "resolution_lyft2nusc.json"
+    meta = dict(kind="study", task="lyft2nusc",
+                title="Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)",
+                note="The 8x20 rows are the main table's runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input (data.input_size=[128,352]), BEVDepth's feature resolution at stride 8. The same seeds in both.")
+    for seed in plan.seeds:
+        work = plan.work_of("lyft2nusc", seed)
+        for name in ("dt", "dg"):
+            for cells, size, overrides in RESOLUTION:
+                run = work / (name if not overrides else f"{name}_{size}")
+                if not finished(run):
+                    s.say(f"resolution seed {seed}: {name} at {size} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml {' '.join(overrides)})")
+                    s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)
+                add_run(file, f"{name.upper()}, {cells} depth cells", run, wall=wall(run), **meta)
+                meta = {}
 
 
 def orientation_stage(plan: Plan) -> None:

@@ -49,7 +49,7 @@ def resolution_stage(plan: Plan) -> None:
     s, file = plan.steps, plan.out / "resolution_lyft2nusc.json"
     meta = dict(kind="study", task="lyft2nusc",
                 title="Resolution: DT and DG with 8x20 and 16x44 depth cells (synthetic lyft -> nusc, cpu_tiny, CPU)",
-                note="The 8x20 rows are the main table's runs (64x160 input); the 16x44 rows train the same configs at a 128x352 input (data.input_size=[128,352]), BEVDepth's feature resolution at stride 8. The same seeds in both.")
+                note="The 8x20 rows are the main table's DT and DG commands and run folders (64x160 input; trained by this stage where missing); the 16x44 rows train the same configs at a 128x352 input (data.input_size=[128,352]), BEVDepth's feature resolution at stride 8. The same seeds in both.")
     for seed in plan.seeds:
         work = plan.work_of("lyft2nusc", seed)
         for name in ("dt", "dg"):

@@ -40,7 +40,8 @@ BFSELECT = (  # name, row, overrides of configs/synthetic/nusc2lyft_bevformer_dt
 )
 
 
-RESOLUTION = (("8x20", "64x160", ()), ("16x44", "128x352", ("data.input_size=[128,352]",)))  # depth cells, input, overrides
+RESOLUTION = (  # depth cells, input, run folder suffix (none: the main table's run), overrides
+    ("8x20", "64x160", "", ()), ("16x44", "128x352", "_128x352", ("data.input_size=[128,352]",)))
 
 
 def resolution_stage(plan: Plan) -> None:
@@ -53,8 +54,8 @@ def resolution_stage(plan: Plan) -> None:
     for seed in plan.seeds:
         work = plan.work_of("lyft2nusc", seed)
         for name in ("dt", "dg"):
-            for cells, size, overrides in RESOLUTION:
-                run = work / (name if not overrides else f"{name}_{size}")
+            for cells, size, suffix, overrides in RESOLUTION:
+                run = work / f"{name}{suffix}"
                 if not finished(run):
                     s.say(f"resolution seed {seed}: {name} at {size} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml {' '.join(overrides)})")
                     s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)

@@ -2,19 +2,26 @@
 
     python tools/make_synthetic.py --out data/synthetic --rigs nusc,nusc_height --scenes 4 --frames 6 --seed 0
     python tools/make_synthetic.py --out data/synthetic --preset demo
+    python tools/make_synthetic.py --out data/synthetic --preset demo --format rig_log   # also rig.yaml, frames.jsonl, ...
+
+With --format rig_log each root also gets the rig-and-log files (docs/datasets.md), converted from
+its tables and pointing at the same images: read it with format: rig_log (no LiDAR) or nuscenes.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # run from a checkout without installing
 
+from udga.data.formats.rig_log_write import convert_to_rig_log  # noqa: E402
 from udga.data.synthetic import available_rigs, generate, get_preset  # noqa: E402
 from udga.data.synthetic.presets import PRESETS, Preset  # noqa: E402
+from udga.data.synthetic.writer import VERSION  # noqa: E402
 from udga.engine.cli import run_cli  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
@@ -37,7 +44,15 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--save-depth", action="store_true", help="also write the true per-pixel depth as depth/<CHANNEL>/*.npz")
     p.add_argument("--turn-cars", action="store_true", help="diagnostic world: every car turned by pi (driving backwards)")
     p.add_argument("--workers", type=int, default=1, help="parallel scene processes")
+    p.add_argument("--format", default="nuscenes", choices=["nuscenes", "rig_log"],
+                   help="rig_log: also write each root in the rig-and-log format (beside its nuScenes tables, same images)")
     return p.parse_args(argv)
+
+
+def _nonempty_splits(root: str) -> list[str]:
+    """The split names of a generated root's splits.json that list at least one scene."""
+    with open(Path(root) / VERSION / "splits.json", encoding="utf-8") as f:
+        return [name for name, scenes in json.load(f).items() if scenes]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,6 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     for rig, root in summary["roots"].items():
         log.info("%s: %s (%d samples, %d annotations)", rig, root, summary["tables"][rig]["sample"], summary["tables"][rig]["sample_annotation"])
+        if args.format == "rig_log":
+            convert_to_rig_log("nuscenes", root, VERSION, _nonempty_splits(root), root, overwrite=True)  # the root was just rewritten
     log.info("done in %.1f s", time.time() - start)
     return 0
 

@@ -33,6 +33,8 @@ def reader_options(ds: DatasetConfig) -> dict:
     if ds.format == "waymo":
         return dict(box_component=ds.waymo_box_component, cache_dir=ds.waymo_cache_dir or None,
                     ego_z_offset=ds.ego_z_offset, frame_step=ds.waymo_frame_step)
+    if ds.format == "rig_log":  # no LiDAR
+        return dict(ego_z_offset=ds.ego_z_offset, cameras=list(ds.cameras) or None)
     return dict(repair_lidar=ds.repair_lidar, ego_z_offset=ds.ego_z_offset, cameras=list(ds.cameras) or None)
 
 

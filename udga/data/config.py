@@ -10,7 +10,7 @@ from typing import Literal, Optional
 class DatasetConfig:
     """One dataset on disk (a domain)."""
 
-    format: Literal["nuscenes", "lyft", "waymo"] = "nuscenes"  # reader: nuScenes schema (nuScenes, Lyft, synthetic) or Waymo v2 parquet
+    format: Literal["nuscenes", "lyft", "waymo", "rig_log"] = "nuscenes"  # reader: nuScenes schema (nuScenes, Lyft, synthetic), Waymo v2 parquet or rig_log (docs/datasets.md)
     root: str = "data/nuscenes"  # dataset root folder
     version: str = "v1.0-trainval"  # nuScenes-schema table folder under root (Waymo: the split folder, e.g. training)
     train_split: str = "train"  # split name (official list, splits.json key) or a scene-list file

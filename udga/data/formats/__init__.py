@@ -5,7 +5,9 @@
 - ``nuscenes``: :class:`NuScenesSchemaReader` (nuScenes and the synthetic world);
 - ``lyft``: the same reader with ``lyft=True``;
 - ``waymo``: :class:`WaymoV2Reader` (``version`` is the split folder, e.g. ``training``;
-  ``split`` an optional segment-list file).
+  ``split`` an optional segment-list file);
+- ``rig_log``: :class:`RigLogReader` (a fixed camera rig and a frame table under ``root``;
+  ``version`` is not used; ``split`` a key of ``splits.yaml`` or a log-list file).
 """
 
 from __future__ import annotations
@@ -16,12 +18,13 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from udga.data.formats.nuscenes import NuScenesSchemaReader, official_splits
+from udga.data.formats.rig_log import RigLogReader
 from udga.data.formats.waymo import WaymoV2Reader
 from udga.data.records import FrameRecord
 
-__all__ = ["FORMATS", "read_frames", "NuScenesSchemaReader", "official_splits", "estimate_ground_offset"]
+__all__ = ["FORMATS", "read_frames", "NuScenesSchemaReader", "RigLogReader", "official_splits", "estimate_ground_offset"]
 
-FORMATS = ("nuscenes", "lyft", "waymo")
+FORMATS = ("nuscenes", "lyft", "waymo", "rig_log")
 
 
 def read_frames(fmt: str, root: str, version: str, split: Optional[str], **options: Any) -> list[FrameRecord]:
@@ -30,14 +33,15 @@ def read_frames(fmt: str, root: str, version: str, split: Optional[str], **optio
     Args:
         fmt: one of :data:`FORMATS`.
         root: dataset root folder.
-        version: nuScenes-schema table folder (``v1.0-trainval``), or Waymo split folder.
+        version: nuScenes-schema table folder (``v1.0-trainval``), or Waymo split folder (not used by ``rig_log``).
         split: split name / scene-list file (nuScenes schema); for Waymo a segment-list file, the
             name of a split folder under ``root`` (``training``, ``validation``, ``testing``: all its
             segments, read from that folder instead of ``version``; ``testing*`` has no labels, its
-            frames have no boxes), or None for all segments of ``version``.
+            frames have no boxes), or None for all segments of ``version``; for ``rig_log`` a key
+            of ``splits.yaml``, a log-list file, or None for all logs.
         options: reader keyword arguments (``repair_lidar``, ``ego_z_offset``, ``cameras``,
             ``require_labels``, ...; Waymo: ``box_component``, ``cache_dir``, ``frame_step``,
-            ``require_labels``).
+            ``require_labels``; rig_log: ``ego_z_offset``, ``cameras``).
     """
     if fmt in ("nuscenes", "lyft"):
         return NuScenesSchemaReader(root, version, lyft=fmt == "lyft", **options).frames(split)
@@ -45,6 +49,8 @@ def read_frames(fmt: str, root: str, version: str, split: Optional[str], **optio
         if split is not None and "/" not in split and (Path(root) / split).is_dir():
             version, split = split, None  # train_split: training, val_split: validation
         return WaymoV2Reader(root, version, **options).frames(split)
+    if fmt == "rig_log":
+        return RigLogReader(root, **options).frames(split)
     raise ValueError(f"unknown dataset format '{fmt}'; available: {list(FORMATS)}")
 
 

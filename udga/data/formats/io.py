@@ -6,6 +6,7 @@ Every failure raises an error that names the file (``DataFileError`` subclasses
 
 from __future__ import annotations
 
+import functools
 import os
 from typing import Optional
 
@@ -30,15 +31,28 @@ def _require_file(path: str, what: str) -> None:
         raise DataFileError(f"{what} file not found: {path}")
 
 
+@functools.lru_cache(maxsize=64)
+def _undistort_maps(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """OpenCV remap tables of one camera (undistorted pixel -> stored pixel), computed once per process."""
+    K = np.frombuffer(K_bytes, dtype=np.float64).reshape(3, 3)
+    dist = np.frombuffer(dist_bytes, dtype=np.float64)
+    return cv2.initUndistortRectifyMap(K, dist, None, K, (width, height), cv2.CV_16SC2)
+
+
 def undistort_image(img: np.ndarray, K: np.ndarray, distortion: np.ndarray) -> np.ndarray:
-    """Undistort an image [H, W, 3] with OpenCV (k1, k2, p1, p2, k3), keeping the same K."""
+    """Undistort an image [H, W, 3] with OpenCV (k1, k2, p1, p2, k3), keeping the same K.
+
+    The remap tables are computed once per (K, distortion, image size), i.e. once per camera,
+    and reused for every later image of that camera (bilinear, black outside the stored image).
+    """
     dist = np.asarray(distortion, dtype=np.float64).reshape(-1)
     if dist.shape[0] != 5:
         raise ValueError(f"distortion must have 5 coefficients (k1, k2, p1, p2, k3), got {dist.shape[0]}")
     if not np.any(dist):
         return img
-    K64 = np.asarray(K, dtype=np.float64)
-    return cv2.undistort(img, K64, dist, None, K64)
+    K64 = np.ascontiguousarray(K, dtype=np.float64)
+    map1, map2 = _undistort_maps(K64.tobytes(), np.ascontiguousarray(dist).tobytes(), img.shape[1], img.shape[0])
+    return cv2.remap(img, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
 
 def load_image(

@@ -45,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", help="nuScenes detection results JSON (global frame) to score")
     p.add_argument("--data-root", help="dataset root with the annotations")
     p.add_argument("--version", default="v1.0-trainval", help="table folder (nuScenes schema) or Waymo split folder")
-    p.add_argument("--format", default="nuscenes", choices=["nuscenes", "lyft", "waymo"], help="dataset reader")
+    p.add_argument("--format", default="nuscenes", choices=["nuscenes", "lyft", "waymo", "rig_log"], help="dataset reader")
     p.add_argument("--split", default="val", help="split name or scene-list file")
     p.add_argument("--class-map", help="JSON file raw category -> unified class (default: the devkit's nuScenes map + data.class_map default)")
     d = EvalConfig()  # protocol switches override the eval config section only where given

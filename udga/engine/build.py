@@ -89,9 +89,9 @@ def _warn_unfed_losses(cfg: Any) -> None:
         logger.warning("loss.pairs.temporal is true but data.load_prev is false: temporal pairs are off, "
                        "L_ov / L_p use the spatial (overlapping-camera) pairs only")
     domain = getattr(cfg.data, cfg.data.train_domain, None)
-    if cfg.loss.depth_weight > 0 and domain is not None and domain.format == "waymo":
-        logger.warning("loss.depth_weight %.3g but data.%s is format waymo (no LiDAR depth maps): loss_depth will be 0",
-                       cfg.loss.depth_weight, cfg.data.train_domain)
+    if cfg.loss.depth_weight > 0 and domain is not None and domain.format in ("waymo", "rig_log"):
+        logger.warning("loss.depth_weight %.3g but data.%s is format %s (no LiDAR depth maps): loss_depth will be 0",
+                       cfg.loss.depth_weight, cfg.data.train_domain, domain.format)
 
 
 def check_data_roots(cfg: Any) -> None:

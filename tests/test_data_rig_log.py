@@ -233,7 +233,7 @@ def test_tools_convert_and_make_synthetic(world, tmp_path, capsys):
     assert len(made) == 2 and made[1].prev_id == made[0].frame_id
 
 
-def test_shipped_example_reads(tmp_path):
+def test_shipped_example_reads():
     frames = RigLogReader(str(REPO / "examples" / "rig_log")).frames("train")
     assert frames and all(f.lidar_path is None for f in frames) and frames[1].prev_id == frames[0].frame_id
     assert frames[0].cameras[0].distortion is not None and frames[0].num_boxes >= 1

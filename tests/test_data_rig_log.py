@@ -174,6 +174,18 @@ def test_bad_input_is_one_line_naming_file_and_field(tmp_path, name):
     assert isinstance(info.value, ValueError)  # tools map it to exit code 2 (run_cli)
 
 
+def test_a_key_given_twice_is_an_error(tmp_path):
+    root = _write(tmp_path)
+    text = (root / "rig.yaml").read_text()
+    (root / "rig.yaml").write_text(text.replace("fx: 40.0", "fx: 40.0\n  fx: 41.0"))
+    with pytest.raises(RigLogError, match=r"rig.yaml: not valid YAML: field 'fx' appears twice"):
+        RigLogReader(str(root))
+    root = _write(tmp_path / "b")
+    (root / "frames.jsonl").write_text('{"frame": "f0", "log": "a", "log": "b", "timestamp": 0, "images": {"CAM_A": "a.png"}}\n')
+    with pytest.raises(RigLogError, match=r"frames.jsonl:1: field 'log': appears twice"):
+        RigLogReader(str(root))
+
+
 def test_distorted_images_are_undistorted_on_load_with_tables_made_once(tmp_path):
     dist = [0.6, 0.0, 0.01, 0.0, 0.0]
     root = _write(tmp_path, rig={"cameras": [_camera(distortion=dist)]})

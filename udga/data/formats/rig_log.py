@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from typing import Any, Iterator, Optional, Sequence
+from typing import Any, Hashable, Iterator, Optional, Sequence
 
 import numpy as np
 import yaml
@@ -193,10 +193,23 @@ def _rig_camera(row: Any, where: str, index: int) -> RigCamera:
     return RigCamera(name=name, width=width, height=height, K=K, cam2ego=_rigid(row, where, p), distortion=dist)
 
 
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """The safe YAML loader, refusing a key given twice in one mapping (the second would silently replace the first)."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: set = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if isinstance(key, Hashable) and key in seen:
+                raise yaml.constructor.ConstructorError(None, None, f"field '{key}' appears twice", key_node.start_mark)
+            seen.add(key if isinstance(key, Hashable) else id(key_node))
+        return super().construct_mapping(node, deep=deep)
+
+
 def _load_yaml(path: str) -> Any:
     try:
         with open(path, encoding="utf-8") as f:
-            return yaml.safe_load(f)
+            return yaml.load(f, Loader=_UniqueKeyLoader)  # noqa: S506 (a SafeLoader subclass)
     except yaml.YAMLError as err:
         raise RigLogError(f"{path}: not valid YAML: {' '.join(str(err).split())}") from None
 
@@ -220,17 +233,32 @@ def read_rig(path: str) -> Rig:
     return Rig(cameras=cams, ego_z_offset=offset, label_range=tuple(float(v) for v in rng))
 
 
+class _DuplicateKey(Exception):
+    """A key given twice in one JSON object (raised by :func:`_unique_pairs`)."""
+
+
+def _unique_pairs(pairs: list[tuple[str, Any]]) -> dict:
+    keys = [k for k, _ in pairs]
+    dup = next((k for i, k in enumerate(keys) if k in keys[:i]), None)
+    if dup is not None:
+        raise _DuplicateKey(dup)
+    return dict(pairs)
+
+
 def read_jsonl(path: str) -> Iterator[tuple[str, Any]]:
-    """(``path:line``, parsed object) of every non-blank line of a JSON-lines file."""
+    """(``path:line``, parsed object) of every non-blank line of a JSON-lines file (a key given twice is an error)."""
     with open(path, encoding="utf-8") as f:
         for lineno, line in enumerate(f, start=1):
             if not line.strip():
                 continue
             where = f"{path}:{lineno}"
             try:
-                yield where, json.loads(line)
+                obj = json.loads(line, object_pairs_hook=_unique_pairs)
+            except _DuplicateKey as err:
+                raise _fail(where, str(err.args[0]), "appears twice in one object") from None
             except ValueError as err:
                 raise RigLogError(f"{where}: not valid JSON: {err}") from None
+            yield where, obj
 
 
 def _ego_pose(value: Any, where: str) -> np.ndarray:

@@ -104,7 +104,7 @@ def _write(root: Path, rig: Optional[dict] = None, frames: Optional[list] = None
     rig = {"cameras": [_camera()]} if rig is None else rig
     if frames is None:
         frames = [{"frame": f"f{i}", "log": "log0", "timestamp": 1000 + 500_000 * i, "images": {"CAM_A": f"img/{i}.png"},
-                   "ego_pose": {"translation": [10.0 * i, 0.0, 0.0], "rotation": [1.0, 0.0, 0.0, 0.0]}} for i in range(2)]
+                   "ego_pose": {"translation": [10.0 * i, 0.0, 0.0], "quaternion": [1.0, 0.0, 0.0, 0.0]}} for i in range(2)]
     labels = [{"frame": "f0", "box": [10.0, 1.0, 0.8, 4.5, 1.9, 1.6, 0.1], "class": "car"}] if labels is None else labels
     (root / "rig.yaml").write_text(yaml.safe_dump(rig), encoding="utf-8")
     (root / "frames.jsonl").write_text("".join(json.dumps(r) + "\n" for r in frames), encoding="utf-8")
@@ -153,8 +153,8 @@ BAD = {  # name: (rig, frames, labels, file, field, message)
                           "labels.jsonl:1", "colour", "unknown field"),
     "camera not in rig": (None, [_frame(images={"CAM_A": "a.png", "CAM_B": "b.png"})], [], "frames.jsonl:1", "images.CAM_B",
                           "camera not in rig.yaml"),
-    "quaternion norm": (None, [_frame(ego_pose={"translation": [0, 0, 0], "rotation": [1.0, 0.1, 0, 0]})], [], "frames.jsonl:1",
-                        "ego_pose.rotation", "norm"),
+    "quaternion norm": (None, [_frame(ego_pose={"translation": [0, 0, 0], "quaternion": [1.0, 0.1, 0, 0]})], [], "frames.jsonl:1",
+                        "ego_pose.quaternion", "norm"),
     "unknown label frame": (None, None, [{"frame": "nope", "box": [1, 2, 0, 4, 2, 1.5, 0], "class": "car"}], "labels.jsonl:1",
                             "frame", "not a frame"),
     "duplicate frame": (None, [_frame(), _frame(timestamp=5)], [], "frames.jsonl:2", "frame", "duplicate"),

@@ -9,7 +9,8 @@ A root holds (docs/datasets.md, "Rig and log"):
   ``label_range`` (xmin, ymin, zmin, xmax, ymax, zmax: label centres outside it are an error);
 - ``frames.jsonl``: one JSON object per line, ``frame`` (id), ``log`` (scene id), ``timestamp``
   (microseconds), ``images`` (camera name -> path relative to the root), optional ``ego_pose``
-  (ego -> global: a 4x4 matrix, or ``{"translation": [3], "rotation": [w, x, y, z]}``);
+  (ego -> global: a 4x4 matrix, or ``translation`` with ``quaternion`` (w, x, y, z) or ``rotation`` (3x3),
+  as in ``rig.yaml``);
 - ``labels.jsonl`` (optional): one box per line, ``frame``, ``box`` (x, y, z, l, w, h, yaw; ego
   frame, geometric centre), ``class``, optional ``instance``, ``id``, ``velocity`` (vx, vy m/s,
   ego frame; null = unknown), ``num_points`` (-1 = unknown) and ``attribute``;
@@ -51,7 +52,7 @@ _CAMERA_KEYS = ({"name", "width", "height", "translation"},
                 {"fx", "fy", "cx", "cy", "K", "rotation", "quaternion", "distortion"})
 _FRAME_KEYS = ({"frame", "log", "timestamp", "images"}, {"ego_pose"})
 _LABEL_KEYS = ({"frame", "box", "class"}, {"instance", "id", "velocity", "num_points", "attribute"})
-_POSE_KEYS = ({"translation", "rotation"}, set())
+_POSE_KEYS = ({"translation"}, {"rotation", "quaternion"})
 _PINHOLE = ("fx", "fy", "cx", "cy")
 
 
@@ -262,11 +263,9 @@ def read_jsonl(path: str) -> Iterator[tuple[str, Any]]:
 
 
 def _ego_pose(value: Any, where: str) -> np.ndarray:
-    """ego -> global [4, 4] from a 4x4 matrix or ``{"translation": [3], "rotation": [w, x, y, z]}``."""
+    """ego -> global [4, 4] from a 4x4 matrix, or ``translation`` [3] with ``quaternion`` (w, x, y, z) or ``rotation`` [3, 3]."""
     if isinstance(value, dict):
-        row = _check_keys(value, _POSE_KEYS, where, "ego_pose")
-        R = _quaternion(row["rotation"], where, "ego_pose.rotation")
-        return make_transform(R, _array(row["translation"], (3,), where, "ego_pose.translation"))
+        return _rigid(_check_keys(value, _POSE_KEYS, where, "ego_pose"), where, "ego_pose.")
     T = _array(value, (4, 4), where, "ego_pose")
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise _fail(where, "ego_pose", f"the last row of a 4x4 pose must be (0, 0, 0, 1), got {T[3].tolist()}")

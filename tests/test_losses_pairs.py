@@ -126,7 +126,9 @@ def test_augmented_geometry_helpers_compose_as_documented():
     assert torch.allclose(augmented_extrinsics(f["cam2ego"], bev), bev[:, None] @ f["cam2ego"])
 
 
-def test_distribution_form_without_previous_logits_keeps_temporal_pairs_for_l_p_only():
+def test_distribution_form_needs_the_previous_logits():
+    """The previous frame's depth without its logits is an error for the distribution form, never a silent drop
+    of the temporal pairs; with them, L_ov and L_p both use all 2N temporal pairs."""
     cur, prev = render_frame(frame=1), render_frame(frame=0)
     motion = (invert_transform(cur["ego2global"]) @ prev["ego2global"]).float()[None]
     depth, p = _prev_dict(cur, prev, motion, static_only=False)
@@ -134,7 +136,19 @@ def test_distribution_form_without_previous_logits_keeps_temporal_pairs_for_l_p_
 
     losses = make_losses(ov={"form": "distribution"})
     kw = dict(images=cur["images"], depth_logits=_logits_from_depth(depth))
-    with_prev = losses(depth, **geometry(cur), prev=p, **kw)  # prev depth but no prev logits
-    without = losses(depth, **geometry(cur), **kw)
-    assert float(with_prev["ov_valid_frac"]) == pytest.approx(float(without["ov_valid_frac"]))
-    assert float(with_prev["p_valid_frac"]) > float(without["p_valid_frac"]) + 0.2
+    with pytest.raises(ValueError, match="prev_depth_logits"):
+        losses(depth, **geometry(cur), prev=p, **kw)
+    out = losses(depth, **geometry(cur), prev={**p, "depth_logits": _logits_from_depth(p["depth"])}, **kw)
+    N = depth.shape[1]
+    assert float(out["ov_pairs_temporal"]) == 2 * N and float(out["p_pairs_temporal"]) == 2 * N
+
+
+def test_l_ov_with_temporal_pairs_needs_the_previous_depth():
+    cur, prev = render_frame(frame=1), render_frame(frame=0)
+    motion = (invert_transform(cur["ego2global"]) @ prev["ego2global"]).float()[None]
+    depth, p = _prev_dict(cur, prev, motion, static_only=False)
+    p.pop("depth")
+    with pytest.raises(ValueError, match="model.prev_depth"):
+        make_losses()(depth, **geometry(cur), images=cur["images"], prev=p)
+    only_p = make_losses(overlap=False)(depth, **geometry(cur), images=cur["images"], prev=p)  # L_p alone needs no prev depth
+    assert float(only_p["p_pairs_temporal"]) == depth.shape[1]

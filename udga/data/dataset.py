@@ -17,7 +17,11 @@ One sample (``DetectionDataset[i]``), ``N`` cameras, input ``H x W``, stride ``s
 - ``prev`` (only with ``load_prev``): dict of ``imgs``, ``intrinsics``, ``cam2ego`` (previous
   key frame's ego frame), ``img_aug`` (the same per-camera augmentation as the current frame),
   ``cur_from_prev`` float32 [4, 4] (previous ego -> current ego, before BEV augmentation) and
-  ``valid`` bool (False at the first frame of a scene: the current frame is repeated, identity motion);
+  ``valid`` bool (False at the first frame of a scene: the current frame is repeated, identity motion) and
+  ``moving`` bool [N, H/s, W/s] (that frame's cells on an object that moved between the two key frames);
+- ``moving`` (only with ``load_prev``) bool [N, H/s, W/s]: the current frame's depth cells whose ray hits an
+  annotated object that moved since the previous key frame (:mod:`udga.data.motion`); all False on frames
+  that are not ``labelled`` or have no previous frame (unknown there);
 - ``meta`` dict: ``frame_id``, ``scene_id``, ``timestamp``, ``ego2global`` [4, 4] float64.
 
 :func:`collate` stacks samples into the batch dict (``B`` leading), keeping ``gt_boxes``,
@@ -41,6 +45,7 @@ from udga.data.augment import (ImageAugParams, image_aug_matrix, mirror_parity, 
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
 from udga.data.formats.io import load_image, load_lidar_points
+from udga.data.motion import moving_cells, moving_objects
 from udga.data.records import FrameRecord
 from udga.geometry import invert_transform
 from udga.utils import get_logger
@@ -252,7 +257,8 @@ class DetectionDataset(Dataset):
             meta={"frame_id": fr.frame_id, "scene_id": fr.scene_id, "timestamp": fr.timestamp, "ego2global": fr.ego2global.copy()},
         )
         if self.load_prev:
-            out["prev"] = self._prev(fr, params, views)
+            out["prev"] = self._prev(fr, params, views, labelled)
+            out["moving"] = out["prev"].pop("cur_moving")
         return out
 
     def _views(self, fr: FrameRecord, params: list[tuple[tuple[int, int], ImageAugParams]]) -> dict[str, np.ndarray]:
@@ -290,10 +296,20 @@ class DetectionDataset(Dataset):
         inside = np.all((boxes[:, :3] >= lo) & (boxes[:, :3] <= hi), axis=1)
         return boxes[inside], labels[keep][inside]
 
-    def _prev(self, fr: FrameRecord, params, cur_views: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+    def prev_frame(self, idx: int) -> Optional[FrameRecord]:
+        """The previous key frame of frame ``idx`` when it is in this dataset, of the same scene and
+        camera count (the temporal pairs' partner), else None."""
+        fr = self.frames[idx]
         j = self._index.get(fr.prev_id) if fr.prev_id else None
         prev = self.frames[j] if j is not None else None
-        valid = prev is not None and prev.scene_id == fr.scene_id and len(prev.cameras) == len(fr.cameras)
+        return prev if prev is not None and prev.scene_id == fr.scene_id and len(prev.cameras) == len(fr.cameras) else None
+
+    def _prev(self, fr: FrameRecord, params, cur_views: dict[str, np.ndarray], labelled: bool) -> dict[str, torch.Tensor]:
+        """The previous key frame's views with the current one's image augmentation, ``cur_from_prev``, ``valid``,
+        and the moving-object cells of both frames (``moving``, and ``cur_moving`` for the current frame): known
+        on labelled frames only, all False elsewhere (see :mod:`udga.data.motion`)."""
+        prev = self.prev_frame(self._index[fr.frame_id])
+        valid = prev is not None
         if valid:
             views = self._views(prev, params)
             motion = invert_transform(fr.ego2global) @ prev.ego2global  # previous ego -> current ego
@@ -302,7 +318,18 @@ class DetectionDataset(Dataset):
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in views.items()}
         out["cur_from_prev"] = torch.from_numpy(motion.astype(np.float32))
         out["valid"] = torch.tensor(valid)
+        cur_mov, prev_mov = self._moving(fr, prev, cur_views, views) if valid and labelled else (None, None)
+        cells = (len(fr.cameras), self.input_size[0] // self.stride, self.input_size[1] // self.stride)
+        out["cur_moving"] = torch.from_numpy(cur_mov if cur_mov is not None else np.zeros(cells, dtype=bool))
+        out["moving"] = torch.from_numpy(prev_mov if prev_mov is not None else np.zeros(cells, dtype=bool))
         return out
+
+    def _moving(self, fr: FrameRecord, prev: FrameRecord, cur_views: dict[str, np.ndarray],
+                prev_views: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+        """[N, h, w] bool per frame: depth cells whose ray hits an object that moved between the two key frames."""
+        cur_m, prev_m = moving_objects(fr, prev)
+        return tuple(moving_cells(r.boxes, m, v["intrinsics"], v["cam2ego"], v["img_aug"], self.input_size, self.stride)
+                     for r, m, v in ((fr, cur_m, cur_views), (prev, prev_m, prev_views)))
 
 
 def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
@@ -315,6 +342,8 @@ def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:
     batch["gt_boxes"] = [s["gt_boxes"] for s in samples]
     batch["gt_labels"] = [s["gt_labels"] for s in samples]
     batch["meta"] = [s["meta"] for s in samples]
+    if "moving" in samples[0]:
+        batch["moving"] = torch.stack([s["moving"] for s in samples])
     if "prev" in samples[0]:
         batch["prev"] = {k: torch.stack([s["prev"][k] for s in samples]) for k in samples[0]["prev"]}
     return batch

@@ -212,7 +212,7 @@ STAGES: dict[str, Callable[[Plan], None]] = {
     "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
     "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
 }
-ALL_STAGES = ("main", "carla", "ablation", "budget", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
+ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
               "render")
 
 

@@ -98,6 +98,13 @@ class Steps:
         resumes), timed."""
         self.timed(run_dir, "train", config, f"train.work_dir={run_dir}", *overrides, *self.extra, "--auto-resume")
 
+    def train_unless_finished(self, run_dir: str | os.PathLike, config: str, *overrides: str, say: str) -> None:
+        """:meth:`train` ``config`` into ``run_dir`` unless that run finished; ``say`` is the progress line
+        (the command is appended)."""
+        if not finished(run_dir):
+            self.say(f"{say} (python tools/train.py {config} {' '.join(overrides)})")
+            self.train(run_dir, config, *overrides)
+
     def eval_without_adapters(self, out: Path, config: str, adapter: Path, base: Path, *overrides: str,
                               quiet: bool = True) -> None:
         """Evaluate the adapter checkpoint ``adapter`` with its adapters removed (the frozen ``base``) on

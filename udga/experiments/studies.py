@@ -10,7 +10,7 @@ from udga.experiments.plan import Plan
 from udga.experiments.steps import finished, wall
 from udga.results.files import add_run
 
-__all__ = ["STUDIES", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
+__all__ = ["STUDIES", "ovfix_stage", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
 
 ORIENTATION = (  # name, row, overrides
     ("independent", "BEVDepth flips (independent)", ()),
@@ -61,6 +61,30 @@ def resolution_stage(plan: Plan) -> None:
                     s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)
                 add_run(file, f"{name.upper()}, {cells} depth cells", run, wall=wall(run), **meta)
                 meta = {}
+
+
+OVFIX = (  # run folder, row, config suffix; the first three are the main table's runs and folders
+    ("dg_ovfix", "DG, truth-minimal L_ov", "dg_ovfix"), ("dg", "DG", "dg"), ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"))
+
+
+def ovfix_stage(plan: Plan) -> None:
+    """DG (paper text) with the truth-minimal L_ov (``configs/synthetic/methods/ovfix.yaml``) beside today's DG, DT
+    and the Oracle, every seed of every task; the DT / Oracle / DG runs are the main table's (trained here when missing)."""
+    s = plan.steps
+    for task in plan.tasks:
+        file = plan.out / f"ovfix_{task}.json"
+        meta = dict(kind="main", task=task, title=f"DG with the truth-minimal L_ov: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
+                    note="'DG, truth-minimal L_ov' is DG (paper text: L_ov + L_p + ext aug, no LiDAR depth) with the static-scene "
+                         "and far-side masks of configs/synthetic/methods/ovfix.yaml, chosen by the truth test (tools/depth_truth.py); "
+                         "every other setting is DG's. All rows of a seed trained on one machine (paired intervals).")
+        for group in (OVFIX[:2], OVFIX[2:3], OVFIX[3:]):  # the two DG rows of every seed first, then DT, then the Oracle
+            for seed in plan.seeds:
+                for folder, row, suffix in group:
+                    run = plan.work_of(task, seed) / folder
+                    s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
+                                            say=f"ovfix {task} seed {seed}: {row}")
+                    add_run(file, row, run, wall=wall(run), **meta)
+                    meta = {}
 
 
 def orientation_stage(plan: Plan) -> None:
@@ -162,6 +186,6 @@ def bevformer_stage(plan: Plan) -> None:
 
 
 STUDIES: dict[str, Callable[[Plan], None]] = {
-    "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
+    "ovfix": ovfix_stage, "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
     "bfselect": bfselect_stage, "bevformer": bevformer_stage,
 }

@@ -13,7 +13,8 @@ class PairConfig:
     min_overlap: float = 0.02  # a pair is adjacent when this fraction of one camera's frustum samples lands inside the other image, in front of it
     depth_range: Optional[tuple[float, float]] = None  # (near, far) metres of the frustum samples; None: the model's depth-bin range
     grid: tuple[int, int, int] = (12, 24, 12)  # frustum samples per camera: (rows, columns, depths), depths log-spaced
-    temporal: bool = True  # also pair every camera with itself in the previous key frame (needs batch["prev"]; L_ov only when prev depth is given)
+    temporal: bool = True  # also pair every camera with itself in the previous key frame (needs batch["prev"]; L_ov needs the previous frame's depth, model.prev_depth)
+    spatial: bool = True  # pair overlapping cameras of the same key frame; false leaves the temporal pairs only (an ablation)
 
 
 @dataclass
@@ -25,6 +26,10 @@ class OverlapConfig:
     occlusion_tolerance: float = 0.15  # drop a pixel when view j sees a surface closer than (1 - tol) * D*_{i->j} (occluded in j); <= 0 disables
     edge_tolerance: float = 0.03  # skip cells next to a depth edge in either view (bilinear samples there mix surfaces): |2nd difference of inverse depth| > tol * inverse depth; <= 0 disables
     max_rel_diff: float = 0.0  # also drop pixels with |D_j - D*| / D* above this, either sign (gross outliers); 0 disables
+    far_tolerance: float = 0.0  # also drop a pixel when view j sees a surface farther than (1 + tol) * D*_{i->j} (j sees behind the point: a depth edge, a moving object); <= 0 disables
+    static_temporal: bool = False  # temporal pairs: leave out cells whose ray hits an annotated object that moved between the key frames, in either view (batch["moving"], data.load_prev; labelled frames only)
+    robust: Literal["none", "huber", "log"] = "none"  # expected form: the residual r through a robust function of scale robust_scale c; huber: r^2 / 2c below c, r - c / 2 above; log: c log(1 + r / c), ~r below c
+    robust_scale: float = 0.1  # c of robust (the residual's units: relative for residual rel, metres for abs)
     min_over_sources: bool = False  # per pixel of i keep only the smallest residual over its source views
     bce_eps: float = 1e-4  # distribution form: probabilities are clamped to [eps, 1 - eps] inside the log
 

@@ -8,7 +8,8 @@ calling it on one batch's predicted depth and geometry returns a dict:
   λ_d, in the one place Eq. 8 is assembled.
 - diagnostics (no gradient): ``ov_raw`` / ``p_raw`` (the unweighted values, logged), ``ov_valid_frac`` and
   ``p_valid_frac`` (share of current-camera pixels with a valid correspondence),
-  ``ov_pairs`` (adjacent ordered camera pairs found), ``nonfinite_depth`` (non-finite
+  ``ov_pairs`` (adjacent ordered camera pairs found), ``ov_pairs_temporal`` / ``p_pairs_temporal`` (ordered
+  temporal pairs each term used: 2N with the previous frame's depth, N for L_p without), ``nonfinite_depth`` (non-finite
   depth values masked out in this batch; log it).
 
 Views 0..N-1 are the current key frame's cameras; with ``prev`` and temporal pairs on,
@@ -87,6 +88,7 @@ class DGLosses:
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor,
         images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None, prev: Optional[dict[str, Any]] = None,
         labelled: Optional[Tensor] = None, input_hw: Optional[tuple[int, int]] = None, image_valid: Optional[Tensor] = None,
+        moving: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
         """The unweighted terms ``loss_ov`` / ``loss_p`` (λ is applied by ``udga.losses.objective``) and
         diagnostics for one batch.
@@ -97,20 +99,25 @@ class DGLosses:
             images: [B, N, 3, H, W] network-input RGB in [0, 1] (de-normalised); needed for L_p.
             depth_logits: [B, N, D, h, w] depth-bin logits; needed for the distribution form.
             prev: the batch's ``prev`` dict (``intrinsics``, ``cam2ego``, ``img_aug``,
-                ``cur_from_prev``, ``valid``) plus ``images`` [B, N, 3, H, W] in [0, 1] and
-                optionally ``depth`` / ``depth_logits`` predicted on the previous frame.
+                ``cur_from_prev``, ``valid``, ``moving``) plus ``images`` [B, N, 3, H, W] in [0, 1] and
+                ``depth`` / ``depth_logits`` predicted on the previous frame (needed by L_ov's temporal pairs).
             labelled: [B] bool; unless self_supervised_on_unlabelled, only labelled samples count.
             input_hw: network input (H, W); taken from ``images`` when given.
             image_valid: [B, N, H, W] bool, input pixels that show the image (``batch["img_valid"]``;
                 ``prev["image_valid"]`` for the previous frame); needed with ``photometric_mask_padding``.
+            moving: [B, N, h, w] bool, cells on an object that moved since the previous key frame
+                (``batch["moving"]``; ``prev["moving"]`` for the previous frame); needed with ``loss.overlap.static_temporal``.
         """
         if not self.active:
             return {}
         if self.photometric and self.ph.mask_padding and image_valid is None:
             raise ValueError("loss.photometric.mask_padding is on but no 'image_valid' (batch['img_valid']) was given")
+        static = self.overlap and self.ov.static_temporal and self.pairs.temporal and prev is not None
+        if static and moving is None:
+            raise ValueError("loss.overlap.static_temporal is on but no 'moving' mask (batch['moving'], made with data.load_prev) was given")
         with torch.autocast(device_type=depth.device.type, enabled=False):  # geometry and SSIM need fp32
             return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw,
-                                 image_valid if self.ph.mask_padding else None)
+                                 image_valid if self.ph.mask_padding else None, moving if static else None)
 
     def forward_batch(
         self, batch: dict[str, Any], depth: Tensor, images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None,
@@ -124,35 +131,42 @@ class DGLosses:
         """
         prev = None
         if batch.get("prev") is not None:
-            prev = {k: batch["prev"].get(k) for k in ("intrinsics", "cam2ego", "img_aug", "cur_from_prev", "valid")}
+            prev = {k: batch["prev"].get(k) for k in ("intrinsics", "cam2ego", "img_aug", "cur_from_prev", "valid", "moving")}
             prev.update(images=prev_images, depth=prev_depth, depth_logits=prev_depth_logits, image_valid=batch["prev"].get("img_valid"))
         H, W = batch["imgs"].shape[-2:] if "imgs" in batch else (None, None)
         return self(depth, batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"], images=images,
                     depth_logits=depth_logits, prev=prev, labelled=batch.get("labelled"),
-                    input_hw=(int(H), int(W)) if H is not None else None, image_valid=batch.get("img_valid"))
+                    input_hw=(int(H), int(W)) if H is not None else None, image_valid=batch.get("img_valid"),
+                    moving=batch.get("moving"))
 
     def _compute(
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
         depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor], input_hw: Optional[tuple[int, int]],
-        image_valid: Optional[Tensor],
+        image_valid: Optional[Tensor], moving: Optional[Tensor],
     ) -> dict[str, Tensor]:
         """The body of ``__call__`` (fp32)."""
         out: dict[str, Tensor] = {}
         use_prev = prev if self.pairs.temporal else None
+        if self.overlap and use_prev is not None and use_prev.get("depth") is None:
+            raise ValueError("L_ov's temporal pairs (loss.pairs.temporal) need the depth predicted on the previous frame "
+                             "('prev.depth': model.prev_depth=true); set loss.pairs.temporal=false for spatial pairs only")
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
                         input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.ov.form == "distribution",
-                        image_valid=image_valid)
+                        image_valid=image_valid, moving=moving)
         out["nonfinite_depth"] = v.nonfinite.float()
-        spatial = self._spatial_pairs(v)
+        spatial = self._spatial_pairs(v) if self.pairs.spatial else []
         out["ov_pairs"] = torch.tensor(float(len(spatial)), device=depth.device)
+        count = lambda pairs: torch.tensor(float(len(pairs)), device=depth.device)  # noqa: E731
         if self.overlap:
-            raw, frac = self._overlap(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=True))
-            out.update(loss_ov=raw, ov_raw=raw.detach(), ov_valid_frac=frac)
+            temporal = self._temporal(v, symmetric=True, need_dst_depth=True)
+            raw, frac = self._overlap(v, spatial + temporal)
+            out.update(loss_ov=raw, ov_raw=raw.detach(), ov_valid_frac=frac, ov_pairs_temporal=count(temporal))
         if self.photometric:
             if v.images is None:
                 raise ValueError("L_p (loss.photometric_weight > 0) needs the de-normalised input images (argument 'images')")
-            raw, frac, auto = self._photometric(v, spatial + self._temporal(v, symmetric=True, need_dst_depth=False))
-            out.update(loss_p=raw, p_raw=raw.detach(), p_valid_frac=frac)
+            temporal = self._temporal(v, symmetric=True, need_dst_depth=False)
+            raw, frac, auto = self._photometric(v, spatial + temporal)
+            out.update(loss_p=raw, p_raw=raw.detach(), p_valid_frac=frac, p_pairs_temporal=count(temporal))
             if self.ph.auto_mask:
                 out["p_automask_frac"] = auto
         return out
@@ -221,13 +235,19 @@ class DGLosses:
         if not pairs:
             return v.depth.sum() * 0.0, v.depth.new_zeros(())
         src, dst, T, ok = self._gather(v, pairs)
-        pb = PairBatch(v.depth[:, src], v.depth[:, dst], v.valid[:, src], v.valid[:, dst], v.K[:, src], v.K[:, dst], T, ok, v.stride)
+        valid_src, valid_dst = v.valid[:, src], v.valid[:, dst]
+        if v.moving is not None:  # temporal pairs (one view of the previous frame) leave the moving objects out
+            temporal = torch.tensor([(i < v.num_cameras) != (j < v.num_cameras) for i, j in pairs], device=ok.device)[None, :, None, None]
+            valid_src = valid_src & ~(v.moving[:, src] & temporal)
+            valid_dst = valid_dst & ~(v.moving[:, dst] & temporal)
+        pb = PairBatch(v.depth[:, src], v.depth[:, dst], valid_src, valid_dst, v.K[:, src], v.K[:, dst], T, ok, v.stride)
         ov = self.ov
         if ov.form == "expected":
-            res, mask = expected_residuals(pb, ov.residual, ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance)
+            res, mask = expected_residuals(pb, ov.residual, ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance,
+                                           ov.far_tolerance, ov.robust, ov.robust_scale)
         else:
             res, mask = distribution_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins,
-                                               ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance, ov.bce_eps)
+                                               ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance, ov.bce_eps, ov.far_tolerance)
         return self._reduce(res, mask, pairs, v, ov.min_over_sources)
 
     def _photometric(self, v: Views, pairs: list[tuple[int, int]]) -> tuple[Tensor, Tensor, Tensor]:

@@ -23,9 +23,11 @@ Masks (both forms): the source cell is valid (finite, > 0), off depth edges and 
 of j; p* lies inside j's depth map with all four neighbours valid and off depth edges
 (bilinear samples across an edge mix two surfaces; see ``planar_cells``); and the point
 is not occluded in j:
-a pixel is dropped when j sees a surface clearly closer (D_j<p*> < (1 - tol) D*); the
-opposite sign (j sees *behind* a point i claims) is a free-space violation and always
-penalised. ``max_rel_diff`` optionally drops gross outliers of either sign.
+a pixel is dropped when j sees a surface clearly closer (D_j<p*> < (1 - tol) D*). The
+opposite sign (j sees *behind* a point i claims) is a free-space violation for a wrong depth,
+but at the true depth it also arises at depth edges and on moving objects: ``far_tolerance``
+optionally drops it too (D_j<p*> > (1 + far_tol) D*). ``max_rel_diff`` optionally drops gross
+outliers of either sign; the expected form's ``robust`` function bounds their influence instead.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from torch import Tensor
 
 from udga.losses.warp import cell_centres, inside, reproject, sample_at
 
-__all__ = ["PairBatch", "planar_cells", "correspond", "expected_residuals", "distribution_residuals"]
+__all__ = ["PairBatch", "planar_cells", "correspond", "robust_residual", "expected_residuals", "distribution_residuals"]
 
 
 @dataclass
@@ -92,8 +94,9 @@ def planar_cells(depth: Tensor, tolerance: float) -> Tensor:
     return curv <= tolerance * inv
 
 
-def correspond(pb: PairBatch, occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float = 0.0, eps: float = 1e-3) -> Correspondence:
-    """Eq. 3 at every cell of the source views plus the validity / occlusion / depth-edge masks."""
+def correspond(pb: PairBatch, occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float = 0.0, eps: float = 1e-3,
+               far_tolerance: float = 0.0) -> Correspondence:
+    """Eq. 3 at every cell of the source views plus the validity / occlusion (both ways) / depth-edge masks."""
     B, P, h, w = pb.depth_src.shape
     s = pb.stride
     uv = cell_centres(h, w, s, pb.depth_src.device)  # [M, 2] input pixels
@@ -109,19 +112,38 @@ def correspond(pb: PairBatch, occlusion_tolerance: float, max_rel_diff: float, e
         mask = src_ok.reshape(B, P, h * w) & pb.pair_valid[..., None] & (z > eps) & inside(cells, (h, w)) & dst_ok
         if occlusion_tolerance > 0:
             mask &= d_dst >= (1 - occlusion_tolerance) * z
+        if far_tolerance > 0:
+            mask &= d_dst <= (1 + far_tolerance) * z
         if max_rel_diff > 0:
             mask &= (d_dst - z).abs() <= max_rel_diff * z.clamp(min=eps)
     return Correspondence(cells, z, ray_z, d_dst, mask)
 
 
-def expected_residuals(pb: PairBatch, residual: str, occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float) -> tuple[Tensor, Tensor]:
+def robust_residual(r: Tensor, kind: str, scale: float) -> Tensor:
+    """A non-negative residual ``r`` through the robust function ``kind`` of scale ``c = scale``:
+    ``none`` r; ``huber`` r^2 / 2c below c, r - c / 2 above; ``log`` c log(1 + r / c) (about r below c,
+    the influence of a large residual falls as 1 / (1 + r / c))."""
+    if kind == "none":
+        return r
+    if scale <= 0:
+        raise ValueError(f"loss.overlap.robust_scale must be > 0 with robust={kind!r}, got {scale}")
+    if kind == "huber":
+        return torch.where(r <= scale, 0.5 * r * r / scale, r - 0.5 * scale)
+    if kind == "log":
+        return scale * torch.log1p(r / scale)
+    raise ValueError(f"loss.overlap.robust must be 'none', 'huber' or 'log', got {kind!r}")
+
+
+def expected_residuals(pb: PairBatch, residual: str, occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float,
+                       far_tolerance: float = 0.0, robust: str = "none", robust_scale: float = 0.1) -> tuple[Tensor, Tensor]:
     """Expected-depth L_ov residuals [B, P, M] (h*w cells of i) and their mask [B, P, M]."""
-    c = correspond(pb, occlusion_tolerance, max_rel_diff, edge_tolerance)
+    c = correspond(pb, occlusion_tolerance, max_rel_diff, edge_tolerance, far_tolerance=far_tolerance)
     diff = (c.d_dst - c.z).abs()
     if residual == "rel":
         diff = diff / c.z.clamp(min=1e-3)
     elif residual != "abs":
         raise ValueError(f"loss.overlap.residual must be 'abs' or 'rel', got {residual!r}")
+    diff = robust_residual(diff, robust, robust_scale)
     return torch.where(c.mask, diff, torch.zeros_like(diff)), c.mask
 
 
@@ -146,7 +168,7 @@ def _reproject_distribution(probs_src: Tensor, ray_z: Tensor, t_z: Tensor, bins:
 
 def distribution_residuals(
     pb: PairBatch, probs_src: Tensor, probs_dst: Tensor, bins: tuple[float, float, float],
-    occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float, eps: float = 1e-4,
+    occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float, eps: float = 1e-4, far_tolerance: float = 0.0,
 ) -> tuple[Tensor, Tensor]:
     """Distribution-form L_ov residuals [B, P, M] (BCE averaged over bins) and mask [B, P, M].
 
@@ -160,7 +182,7 @@ def distribution_residuals(
         raise ValueError(f"the distribution form of L_ov needs at least 2 depth bins, got {D}")
     with torch.no_grad():
         detached = PairBatch(pb.depth_src.detach(), pb.depth_dst.detach(), pb.valid_src, pb.valid_dst, pb.K_src, pb.K_dst, pb.T, pb.pair_valid, pb.stride)
-        c = correspond(detached, occlusion_tolerance, max_rel_diff, edge_tolerance)
+        c = correspond(detached, occlusion_tolerance, max_rel_diff, edge_tolerance, far_tolerance=far_tolerance)
         target = sample_at(probs_dst.detach(), c.cells)  # [B, P, D, M]
     moved = _reproject_distribution(probs_src.reshape(B, P, D, h * w), c.ray_z, pb.T[..., 2, 3], bins)
     moved = moved.clamp(eps, 1 - eps)

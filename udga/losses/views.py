@@ -21,7 +21,8 @@ class Views:
     current ego; view_ok [B, V] bool (sample counts, previous frame valid); depth / valid
     [B, Vd, h, w] sanitised depth and validity of the first Vd views (Vd = N, or V with
     previous depth); probs [B, Vd, D, h, w] or None; images [B, V, 3, H, W] in [0, 1] or None;
-    image_valid [B, V, H, W] bool (input pixels that show the image, not crop / rotation padding) or None.
+    image_valid [B, V, H, W] bool (input pixels that show the image, not crop / rotation padding) or None;
+    moving [B, Vd, h, w] bool (cells on an object that moved between the key frames, batch["moving"]) or None.
     """
 
     K: Tensor
@@ -36,6 +37,7 @@ class Views:
     stride: float
     nonfinite: Tensor
     image_valid: Optional[Tensor] = None
+    moving: Optional[Tensor] = None
 
     @property
     def num_views(self) -> int:
@@ -80,6 +82,7 @@ def build_views(
     depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
     depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor],
     input_hw: Optional[tuple[int, int]], ss_on_unlabelled: bool, need_probs: bool, image_valid: Optional[Tensor] = None,
+    moving: Optional[Tensor] = None,
 ) -> Views:
     """Validate the inputs (errors name the key) and assemble the views; see DGLosses.__call__."""
     B, N, h, w = depth.shape
@@ -105,16 +108,20 @@ def build_views(
     if image_valid is not None:
         _expect("image_valid", image_valid, (B, N, *input_hw))
         image_valid = image_valid.to(torch.bool)
+    if moving is not None:
+        _expect("moving", moving, (B, N, h, w))
+        moving = moving.to(device=depth.device, dtype=torch.bool)
     views = Views(K, A, ok, d, valid, probs, images.float() if images is not None else None, N, tuple(input_hw), stride, nonfinite,
-                  image_valid)
+                  image_valid, moving)
     return _add_prev(views, prev, bev_aug, need_probs) if prev is not None else views
 
 
 def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool) -> Views:
     """Append the previous key frame's N cameras as views N..2N-1.
 
-    Their depth (views with depth: 2N) is used only when ``prev['depth']`` is given and, for the
-    distribution form, ``prev['depth_logits']`` too; otherwise temporal pairs serve L_p only.
+    Their depth (views with depth: 2N) is used when ``prev['depth']`` is given; the forms that read
+    logits then need ``prev['depth_logits']`` too (an error without them). Without ``prev['depth']``
+    the temporal pairs serve L_p only (``DGLosses`` refuses that while L_ov is on).
     """
     B, N, h, w = v.depth.shape
     for key, shape in (("intrinsics", (B, N, 3, 3)), ("cam2ego", (B, N, 4, 4)), ("img_aug", (B, N, 3, 3)), ("cur_from_prev", (B, 4, 4))):
@@ -136,9 +143,12 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool)
             raise ValueError("'image_valid' is given for the current frame but 'prev' has none (batch['prev']['img_valid'])")
         _expect("prev.image_valid", prev["image_valid"], tuple(image_valid.shape))
         image_valid = torch.cat([image_valid, prev["image_valid"].to(torch.bool)], 1)
-    depth, valid, probs, nonfinite = v.depth, v.valid, v.probs, v.nonfinite
-    # previous-frame depth joins the views only with what the form needs (the distribution form: its logits too)
-    if prev.get("depth") is not None and (not need_probs or prev.get("depth_logits") is not None):
+    depth, valid, probs, nonfinite, moving = v.depth, v.valid, v.probs, v.nonfinite, v.moving
+    if prev.get("depth") is not None and need_probs and prev.get("depth_logits") is None:
+        raise ValueError("the L_ov form needs the previous frame's depth logits ('prev.depth_logits', the model's "
+                         "preds['prev_depth_logits']) for its temporal pairs, but only 'prev.depth' was given")
+    # previous-frame depth joins the views (with its logits for the forms that read them): temporal L_ov pairs
+    if prev.get("depth") is not None:
         _expect("prev.depth", prev["depth"], (B, N, h, w))
         d_p, val_p, bad = sanitize_depth(prev["depth"].float())
         nonfinite = nonfinite + bad
@@ -147,5 +157,10 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool)
             p_p, val_p, bad = _probs(prev["depth_logits"], val_p)
             probs, nonfinite = torch.cat([probs, p_p], 1), nonfinite + bad
         depth, valid = torch.cat([depth, d_p], 1), torch.cat([valid, val_p], 1)
+        if moving is not None:
+            if prev.get("moving") is None:
+                raise ValueError("'moving' is given for the current frame but 'prev' has none (batch['prev']['moving'])")
+            _expect("prev.moving", prev["moving"], (B, N, h, w))
+            moving = torch.cat([moving, prev["moving"].to(device=moving.device, dtype=torch.bool)], 1)
     return Views(torch.cat([v.K, K_p], 1), torch.cat([v.A, A_p], 1), torch.cat([v.view_ok, ok_p], 1), depth, valid,
-                 probs, images, N, v.input_hw, v.stride, nonfinite, image_valid)
+                 probs, images, N, v.input_hw, v.stride, nonfinite, image_valid, moving)

@@ -135,3 +135,64 @@ def test_outlier_cut_and_min_over_sources_options():
     true_v = float(mos(f["depth"], **geometry(f), input_hw=(128, 352))["ov_raw"])
     wrong_v = float(mos(depth, **geometry(f), input_hw=(128, 352))["ov_raw"])
     assert true_v < 1e-3 * wrong_v
+
+
+def _logits_pair(T: torch.Tensor, h: int = 3, w: int = 5, s: int = 8) -> tuple:
+    """Two cameras with one K at h x w cells of stride s (principal point on the centre cell), src -> dst ``T``."""
+    from udga.losses.overlap import PairBatch
+
+    K = torch.tensor([[20.0, 0, (w // 2) * s + (s - 1) / 2], [0, 20.0, (h // 2) * s + (s - 1) / 2], [0, 0, 1]])
+    ones = torch.ones(1, 1, h, w)
+    return PairBatch(ones, ones, ones.bool(), ones.bool(), K[None, None], K[None, None], T[None, None], torch.ones(1, 1, dtype=torch.bool), float(s))
+
+
+def _logits_reference(pb, ls: torch.Tensor, ld: torch.Tensor, bins) -> torch.Tensor:
+    """The logits form by loops: every (cell, bin) of i to j's nearest cell and depth bin, voxels averaged."""
+    import numpy as np
+
+    D, h, w = ls.shape
+    dmin, _, step = bins
+    K, T, s = pb.K_src[0, 0].double().numpy(), pb.T[0, 0].double().numpy(), pb.stride
+    acc, cnt = np.zeros((D, h, w)), np.zeros((D, h, w))
+    for k in range(D):
+        for r in range(h):
+            for c in range(w):
+                p = np.linalg.inv(K) @ np.array([c * s + (s - 1) / 2, r * s + (s - 1) / 2, 1.0]) * (dmin + (k + 0.5) * step)
+                q = T[:3, :3] @ p + T[:3, 3]
+                u = K @ q / q[2]
+                cc, rr, kk = round((u[0] - (s - 1) / 2) / s), round((u[1] - (s - 1) / 2) / s), int(np.floor((q[2] - dmin) / step))
+                if 0 <= cc < w and 0 <= rr < h and 0 <= kk < D:
+                    acc[kk, rr, cc] += float(ls[k, r, c])
+                    cnt[kk, rr, cc] += 1
+    moved = torch.tensor(acc / np.maximum(cnt, 1), dtype=torch.float32)
+    loss = torch.nn.functional.smooth_l1_loss(moved, ld, reduction="none")
+    hit = torch.tensor(cnt > 0)
+    return torch.where(hit, loss, torch.zeros_like(loss)).sum(0) / hit.sum(0).clamp(min=1)
+
+
+@pytest.mark.parametrize("shift", [0.0, 1.0, 2.5])
+def test_logits_form_moves_each_bin_to_the_neighbours_voxel(shift):
+    """Two cameras on one axis, the second ``shift`` m behind: bin k of i lands in j's bin k + shift at the
+    centre cell; the residual map equals the loop reference, and is 0 where j's logits are i's moved ones."""
+    from udga.losses.overlap import logits_residuals
+
+    bins = (2.0, 10.0, 1.0)
+    T = torch.eye(4)
+    T[2, 3] = shift
+    pb = _logits_pair(T)
+    torch.manual_seed(0)
+    ls, ld = torch.randn(8, 3, 5) * 3, torch.randn(8, 3, 5) * 3
+    res, mask = logits_residuals(pb, ls[None, None], ld[None, None], bins)
+    ref = _logits_reference(pb, ls, ld, bins)
+    torch.testing.assert_close(res[0, 0].reshape(3, 5), ref, atol=1e-5, rtol=1e-5)
+    assert bool(mask[0, 0].reshape(3, 5)[1, 2])
+    if shift == 1.0:  # j's centre cell holds i's logits one bin later: zero residual there
+        ld2 = ld.clone()
+        ld2[1:, 1, 2] = ls[:-1, 1, 2]
+        res2, _ = logits_residuals(pb, ls[None, None], ld2[None, None], bins)
+        assert float(res2[0, 0].reshape(3, 5)[1, 2]) == pytest.approx(0.0, abs=1e-6)
+        ls.requires_grad_(True)
+        ld.requires_grad_(True)
+        out, m = logits_residuals(pb, ls[None, None], ld[None, None], bins)
+        out[m].sum().backward()
+        assert ls.grad.abs().sum() > 0 and ld.grad.abs().sum() > 0  # both sides train, as in the released code

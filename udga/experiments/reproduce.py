@@ -107,9 +107,8 @@ def carla_stage(plan: Plan) -> None:
     """One model trained on nusc (the lyft2nusc Oracle: the DT recipe on nusc's train split) on the four CARLA-style rigs."""
     s, work, cfg = plan.steps, plan.work_of("lyft2nusc", plan.first), "configs/synthetic/lyft2nusc_oracle.yaml"
     lyft = f"data.source.root={s.data / 'lyft'}"
-    if not finished(work / "oracle"):
-        s.say(f"carla: training the nusc model (python tools/train.py {cfg})")
-        s.train(work / "oracle", cfg, lyft, f"data.target.root={s.data / 'nusc'}", f"train.seed={plan.first}")
+    s.train_unless_finished(work / "oracle", cfg, lyft, f"data.target.root={s.data / 'nusc'}", f"train.seed={plan.first}",
+                            say="carla: training the nusc model")
     meta = dict(kind="carla", task="nusc", title="CARLA-style study: one model trained on synthetic nusc (DT recipe with L_d; the lyft2nusc Oracle run), evaluated on each rig")
     for rig in CARLA_RIGS:
         run = work / "oracle" / f"carla_{rig}"
@@ -129,9 +128,8 @@ def ablation_stage(plan: Plan) -> None:
     for seed in plan.seeds:
         work = plan.work_of("lyft2nusc", seed)
         for name, row in ABLATION:
-            if not finished(work / name):
-                s.say(f"ablation seed {seed}: {row} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml)")
-                s.train(work / name, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}")
+            s.train_unless_finished(work / name, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}",
+                                    say=f"ablation seed {seed}: {row}")
             add_run(file, row, work / name, wall=wall(work / name), **meta)
             meta = {}
 
@@ -150,10 +148,8 @@ def budget_stage(plan: Plan) -> None:
                 if name not in plan.budget_runs:
                     continue
                 run = work / name
-                if not finished(run):
-                    s.say(f"budget {mult}x seed {seed}: {series} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml data.source.root={data / 'lyft'})")
-                    s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", f"data.source.root={data / 'lyft'}",
-                            f"data.target.root={s.data / 'nusc'}", f"train.seed={seed}")
+                s.train_unless_finished(run, f"configs/synthetic/lyft2nusc_{name}.yaml", f"data.source.root={data / 'lyft'}",
+                                        f"data.target.root={s.data / 'nusc'}", f"train.seed={seed}", say=f"budget {mult}x seed {seed}: {series}")
                 meta = {} if not first else dict(
                     kind="budget", task="lyft2nusc", title="Budget curve: synthetic lyft -> nusc, training frames x 1, 2, 4 (cpu_tiny, CPU)",
                     note="Budget = training frames x epochs, as a multiple of the main table's (144 lyft train frames x 10 epochs): the same configs and schedule on worlds with more train scenes (python tools/make_synthetic.py --preset demo --rigs lyft --extra-train-scenes N), scored on the same val frames. Each point is the mean over its seeds; [lo, hi] is the 95 % scene-bootstrap interval.")
@@ -168,10 +164,8 @@ def camnorm_stage(plan: Plan) -> None:
         work, file = plan.work_of(task, plan.first), plan.out / f"main_{task}_camscaled.json"
         src, tgt = RIGS_OF[task]
         for name in ("dt", "dg"):
-            if not finished(work / f"{name}_scaled"):
-                s.say(f"camnorm: {task} {name} with {cam}")
-                s.train(work / f"{name}_scaled", f"configs/synthetic/{task}_{name}.yaml", *s.roots(task),
-                        f"train.seed={plan.first}", cam)
+            s.train_unless_finished(work / f"{name}_scaled", f"configs/synthetic/{task}_{name}.yaml", *s.roots(task),
+                                    f"train.seed={plan.first}", cam, say=f"camnorm: {task} {name} with {cam}")
         add_run(file, "Direct Transfer", work / "dt_scaled", wall=wall(work / "dt_scaled"), kind="main", task=task,
                 title=f"Main table with the scaled camera vector ({cam}): synthetic {src} -> {tgt} (cpu_tiny, CPU)",
                 note=f"DT, DG and UDGA 5 % retrained with {cam} (unit-free input intrinsics, no BatchNorm statistics on the camera vector); the Oracle row is the main table's run (trained and evaluated on the target rig only).")

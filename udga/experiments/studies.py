@@ -56,9 +56,8 @@ def resolution_stage(plan: Plan) -> None:
         for name in ("dt", "dg"):
             for cells, size, suffix, overrides in RESOLUTION:
                 run = work / f"{name}{suffix}"
-                if not finished(run):
-                    s.say(f"resolution seed {seed}: {name} at {size} (python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml {' '.join(overrides)})")
-                    s.train(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)
+                s.train_unless_finished(run, f"configs/synthetic/lyft2nusc_{name}.yaml", *s.roots("lyft2nusc"), f"train.seed={seed}",
+                                        *overrides, say=f"resolution seed {seed}: {name} at {size}")
                 add_run(file, f"{name.upper()}, {cells} depth cells", run, wall=wall(run), **meta)
                 meta = {}
 
@@ -99,9 +98,8 @@ def orientation_stage(plan: Plan) -> None:
     for name, row, overrides in ORIENTATION:
         for seed in plan.seeds:
             run = plan.works / "orientation" / f"{name}_seed{seed}"
-            if not finished(run):
-                s.say(f"orientation: {row}, seed {seed} (python tools/train.py {cfg} {' '.join(overrides)})")
-                s.train(run, cfg, *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides)
+            s.train_unless_finished(run, cfg, *s.roots("lyft2nusc"), f"train.seed={seed}", *overrides,
+                                    say=f"orientation: {row}, seed {seed}")
             for folder, nusc in (("eval_val", s.data / "nusc"), ("eval_turned", turned / "nusc")):  # scored here: the same metrics in every row
                 if not (run / folder / "metrics_target.json").is_file():
                     s.tool("eval", "--config", cfg, "--checkpoint", str(run / "latest.pt"), "--domains", "target", "--out-dir",
@@ -119,9 +117,7 @@ def _select(plan: Plan, cfg: str, file: str, folder: str, candidates, roots: Seq
                 "the target columns are reported, never used to choose.", **meta)
     for name, row, overrides in candidates:
         run = plan.works / folder / f"{name}_seed{plan.first}"
-        if not finished(run):
-            s.say(f"{folder}: {row} (python tools/train.py {cfg} {' '.join(overrides)})")
-            s.train(run, cfg, *roots, f"train.seed={plan.first}", *overrides)
+        s.train_unless_finished(run, cfg, *roots, f"train.seed={plan.first}", *overrides, say=f"{folder}: {row}")
         add_run(plan.out / file, row, run, wall=wall(run), **meta)
         meta = {}
 
@@ -167,9 +163,8 @@ def bevformer_stage(plan: Plan) -> None:
         work = plan.works / "bevformer"
         for name, row in (("dt", "Direct Transfer"), ("oracle", "Oracle")):
             run = work / f"{name}_seed{seed}"
-            if not finished(run):
-                s.say(f"bevformer: {row}, seed {seed} (python tools/train.py configs/synthetic/nusc2lyft_bevformer_{name}.yaml)")
-                s.train(run, f"configs/synthetic/nusc2lyft_bevformer_{name}.yaml", *roots, f"train.seed={seed}")
+            s.train_unless_finished(run, f"configs/synthetic/nusc2lyft_bevformer_{name}.yaml", *roots, f"train.seed={seed}",
+                                    say=f"bevformer: {row}, seed {seed}")
             add_run(file, row, run, wall=wall(run), **meta)
             meta = {}
         base = work / f"dt_seed{seed}" / "latest.pt"

@@ -21,7 +21,7 @@ class PairConfig:
 class OverlapConfig:
     """Overlap depth constraint L_ov (Eq. 3-4)."""
 
-    form: Literal["expected", "distribution"] = "expected"  # expected: distance of expected depths; distribution: BCE of reprojected depth distributions
+    form: Literal["expected", "distribution", "logits"] = "expected"  # expected: distance of expected depths; distribution: BCE of reprojected depth distributions; logits: the released code's SmoothL1 of per-bin logits moved into the neighbour's frustum
     residual: Literal["abs", "rel"] = "abs"  # expected form: |D_j - D*| in metres, or the relative |D_j - D*| / D*
     occlusion_tolerance: float = 0.15  # drop a pixel when view j sees a surface closer than (1 - tol) * D*_{i->j} (occluded in j); <= 0 disables
     edge_tolerance: float = 0.03  # skip cells next to a depth edge in either view (bilinear samples there mix surfaces): |2nd difference of inverse depth| > tol * inverse depth; <= 0 disables
@@ -31,6 +31,7 @@ class OverlapConfig:
     robust: Literal["none", "huber", "log"] = "none"  # expected form: the residual r through a robust function of scale robust_scale c; huber: r^2 / 2c below c, r - c / 2 above; log: c log(1 + r / c), ~r below c
     robust_scale: float = 0.1  # c of robust (the residual's units: relative for residual rel, metres for abs)
     min_over_sources: bool = False  # per pixel of i keep only the smallest residual over its source views
+    logits_beta: float = 1.0  # logits form: SmoothL1's beta (torch's; the released code's default 1)
     bce_eps: float = 1e-4  # distribution form: probabilities are clamped to [eps, 1 - eps] inside the log
 
 

@@ -24,7 +24,7 @@ import torch
 from torch import Tensor
 
 from udga.losses.config import LossConfig, OverlapConfig, PairConfig, PhotometricConfig
-from udga.losses.overlap import PairBatch, distribution_residuals, expected_residuals
+from udga.losses.overlap import PairBatch, distribution_residuals, expected_residuals, logits_residuals
 from udga.losses.pairs import NoOverlapError, frustum_overlap, spatial_pairs, temporal_pairs
 from udga.losses.photometric import auto_mask, pair_identity_residuals, photometric_residuals, resize_images, resize_masks, upsample_depth
 from udga.losses.reduce import masked_mean, min_over_sources
@@ -151,8 +151,8 @@ class DGLosses:
             raise ValueError("L_ov's temporal pairs (loss.pairs.temporal) need the depth predicted on the previous frame "
                              "('prev.depth': model.prev_depth=true); set loss.pairs.temporal=false for spatial pairs only")
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
-                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.ov.form == "distribution",
-                        image_valid=image_valid, moving=moving)
+                        input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.ov.form in ("distribution", "logits"),
+                        image_valid=image_valid, moving=moving, raw_logits=self.ov.form == "logits")
         out["nonfinite_depth"] = v.nonfinite.float()
         spatial = self._spatial_pairs(v) if self.pairs.spatial else []
         out["ov_pairs"] = torch.tensor(float(len(spatial)), device=depth.device)
@@ -245,6 +245,10 @@ class DGLosses:
         if ov.form == "expected":
             res, mask = expected_residuals(pb, ov.residual, ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance,
                                            ov.far_tolerance, ov.robust, ov.robust_scale)
+        elif ov.form == "logits":
+            res, mask = logits_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins, ov.logits_beta)
+        elif ov.form != "distribution":
+            raise ValueError(f"loss.overlap.form must be 'expected', 'distribution' or 'logits', got {ov.form!r}")
         else:
             res, mask = distribution_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins,
                                                ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance, ov.bce_eps, ov.far_tolerance)

@@ -19,6 +19,10 @@ p*_{i->j} and the depth D*_{i->j} of the same 3D point in view j. Two forms:
     is averaged over bins (L_d of the detector sums them), hence λ_ov ~ 30 for this form.
     Gradients reach i's logits; the symmetric pair (j -> i) reaches j's.
 
+``logits`` (the released code's form, ``logits_residuals``)
+    every frustum point of i (cell, bin) reprojected into j's nearest cell and bin; SmoothL1 between
+    the moved per-bin logits and j's logits there. No occlusion or edge mask.
+
 Masks (both forms): the source cell is valid (finite, > 0), off depth edges and in front
 of j; p* lies inside j's depth map with all four neighbours valid and off depth edges
 (bilinear samples across an edge mix two surfaces; see ``planar_cells``); and the point
@@ -39,7 +43,8 @@ from torch import Tensor
 
 from udga.losses.warp import cell_centres, inside, reproject, sample_at
 
-__all__ = ["PairBatch", "planar_cells", "correspond", "robust_residual", "expected_residuals", "distribution_residuals"]
+__all__ = ["PairBatch", "planar_cells", "correspond", "robust_residual", "expected_residuals", "distribution_residuals",
+           "logits_residuals"]
 
 
 @dataclass
@@ -188,3 +193,49 @@ def distribution_residuals(
     moved = moved.clamp(eps, 1 - eps)
     bce = -(target * moved.log() + (1 - target) * (1 - moved).log()).mean(2)  # [B, P, M]
     return torch.where(c.mask, bce, torch.zeros_like(bce)), c.mask
+
+
+def logits_residuals(pb: PairBatch, logits_src: Tensor, logits_dst: Tensor, bins: tuple[float, float, float],
+                     beta: float = 1.0, eps: float = 1e-3) -> tuple[Tensor, Tensor]:
+    """The released code's L_ov (``get_stereo_depth_loss``): per-bin logits of i moved into j's frustum,
+    SmoothL1 against j's logits there. Residuals [B, P, M] and mask [B, P, M] over the cells of **j**.
+
+    Every frustum point of i (cell p, bin k at its centre d_k) is reprojected into j (Eq. 3 with depth d_k);
+    it lands in j's nearest cell (rounded) and the bin holding its depth z_j. Its logit goes there; points
+    landing in one voxel of j are averaged (the released code keeps one of them, unordered). The residual
+    of a cell of j is the SmoothL1 (``beta``) of the voxels that received a logit, averaged over them.
+    Gradients reach both sides (the released SmoothL1 path does not detach j). No occlusion test and no
+    depth edges: the released code has neither (the depths only enter through the bins).
+
+    Args:
+        pb: pairs (only the calibration, validity and stride are used, not the depths).
+        logits_src, logits_dst: [B, P, D, h, w] depth-bin logits of i and j.
+        bins: (dmin, dmax, step); bin k holds [dmin + k step, dmin + (k + 1) step).
+    """
+    B, P, D, h, w = logits_src.shape
+    M = h * w
+    dmin, _, step = bins
+    s = pb.stride
+    centres = dmin + (torch.arange(D, device=logits_src.device, dtype=torch.float32) + 0.5) * step  # [D]
+    uv = cell_centres(h, w, s, logits_src.device).repeat(D, 1)  # [D*M, 2] (bin-major)
+    depth = centres.repeat_interleave(M).expand(B, P, D * M)  # [B, P, D*M]
+    with torch.no_grad():
+        uv_j, z, _ = reproject(uv, depth, pb.K_src, pb.K_dst, pb.T, eps)
+        col = torch.round((uv_j[..., 0] - (s - 1) / 2) / s)
+        row = torch.round((uv_j[..., 1] - (s - 1) / 2) / s)
+        k = torch.floor((z - dmin) / step)
+        src_ok = pb.valid_src.reshape(B, P, 1, M).expand(B, P, D, M).reshape(B, P, D * M)
+        ok = (src_ok & pb.pair_valid[..., None] & (z > eps) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+              & (k >= 0) & (k < D))
+        voxel = torch.where(ok, (k * M + row * w + col).long(), torch.zeros_like(k, dtype=torch.long))  # [B, P, D*M] into j's D*M
+        count = torch.zeros(B, P, D * M, device=logits_src.device).scatter_add_(2, voxel, ok.float())
+    moved = torch.zeros(B, P, D * M, device=logits_src.device, dtype=torch.float32)
+    moved = moved.scatter_add(2, voxel, torch.where(ok, logits_src.float().reshape(B, P, D * M), torch.zeros_like(moved)))
+    hit = count > 0  # [B, P, D*M] voxels of j that received a logit
+    moved = moved / count.clamp(min=1.0)
+    loss = torch.nn.functional.smooth_l1_loss(moved, logits_dst.float().reshape(B, P, D * M), reduction="none", beta=beta)
+    hit = hit.reshape(B, P, D, M)
+    per_cell = torch.where(hit, loss.reshape(B, P, D, M), torch.zeros_like(loss).reshape(B, P, D, M)).sum(2)  # [B, P, M]
+    n = hit.sum(2)
+    mask = (n > 0) & pb.valid_dst.reshape(B, P, M)
+    return torch.where(mask, per_cell / n.clamp(min=1), torch.zeros_like(per_cell)), mask

@@ -20,7 +20,8 @@ class Views:
     K [B, V, 3, 3] augmented intrinsics (input pixels); A [B, V, 4, 4] camera -> augmented
     current ego; view_ok [B, V] bool (sample counts, previous frame valid); depth / valid
     [B, Vd, h, w] sanitised depth and validity of the first Vd views (Vd = N, or V with
-    previous depth); probs [B, Vd, D, h, w] or None; images [B, V, 3, H, W] in [0, 1] or None;
+    previous depth); probs [B, Vd, D, h, w] or None: the depth bins' probabilities (the distribution form), or
+    their raw logits (the logits form, ``raw_logits``); images [B, V, 3, H, W] in [0, 1] or None;
     image_valid [B, V, H, W] bool (input pixels that show the image, not crop / rotation padding) or None;
     moving [B, Vd, h, w] bool (cells on an object that moved between the key frames, batch["moving"]) or None.
     """
@@ -56,12 +57,13 @@ def _expect(name: str, t: Optional[Tensor], shape: tuple) -> None:
         raise ValueError(f"'{name}' has shape {list(t.shape)}, expected {['*' if s is None else s for s in shape]}")
 
 
-def _probs(logits: Tensor, valid: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-    """Softmax over bins of [B, N, D, h, w] logits with non-finite cells masked; (probs, valid, count)."""
+def _probs(logits: Tensor, valid: Tensor, raw: bool = False) -> tuple[Tensor, Tensor, Tensor]:
+    """Softmax over bins of [B, N, D, h, w] logits (``raw``: the logits themselves) with non-finite cells
+    masked; (probs, valid, count)."""
     finite = torch.isfinite(logits)
     cell_ok = finite.all(2)  # [B, N, h, w]
-    safe = torch.where(cell_ok[:, :, None], logits, torch.zeros_like(logits))
-    return safe.float().softmax(2), valid & cell_ok, (~finite).sum()
+    safe = torch.where(cell_ok[:, :, None], logits, torch.zeros_like(logits)).float()
+    return (safe if raw else safe.softmax(2)), valid & cell_ok, (~finite).sum()
 
 
 def _check_images(name: str, images: Tensor, shape: tuple) -> None:
@@ -82,7 +84,7 @@ def build_views(
     depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
     depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor],
     input_hw: Optional[tuple[int, int]], ss_on_unlabelled: bool, need_probs: bool, image_valid: Optional[Tensor] = None,
-    moving: Optional[Tensor] = None,
+    moving: Optional[Tensor] = None, raw_logits: bool = False,
 ) -> Views:
     """Validate the inputs (errors name the key) and assemble the views; see DGLosses.__call__."""
     B, N, h, w = depth.shape
@@ -103,7 +105,7 @@ def build_views(
     probs = None
     if need_probs:
         _expect("depth_logits", depth_logits, (B, N, None, h, w))
-        probs, valid, bad = _probs(depth_logits, valid)
+        probs, valid, bad = _probs(depth_logits, valid, raw_logits)
         nonfinite = nonfinite + bad
     if image_valid is not None:
         _expect("image_valid", image_valid, (B, N, *input_hw))
@@ -113,10 +115,10 @@ def build_views(
         moving = moving.to(device=depth.device, dtype=torch.bool)
     views = Views(K, A, ok, d, valid, probs, images.float() if images is not None else None, N, tuple(input_hw), stride, nonfinite,
                   image_valid, moving)
-    return _add_prev(views, prev, bev_aug, need_probs) if prev is not None else views
+    return _add_prev(views, prev, bev_aug, need_probs, raw_logits) if prev is not None else views
 
 
-def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool) -> Views:
+def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool, raw_logits: bool = False) -> Views:
     """Append the previous key frame's N cameras as views N..2N-1.
 
     Their depth (views with depth: 2N) is used when ``prev['depth']`` is given; the forms that read
@@ -154,7 +156,7 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool)
         nonfinite = nonfinite + bad
         if need_probs:
             _expect("prev.depth_logits", prev["depth_logits"], tuple(probs.shape))
-            p_p, val_p, bad = _probs(prev["depth_logits"], val_p)
+            p_p, val_p, bad = _probs(prev["depth_logits"], val_p, raw_logits)
             probs, nonfinite = torch.cat([probs, p_p], 1), nonfinite + bad
         depth, valid = torch.cat([depth, d_p], 1), torch.cat([valid, val_p], 1)
         if moving is not None:

@@ -6,7 +6,8 @@ An adapter checkpoint is a dict (``torch.save``-able, loadable with ``weights_on
      "config": AdapterConfig as a plain dict,
      "tensors": {wrapper-relative name: tensor},   # adapter parameters and buffers only
      "base_sha256": hex or None,                    # SHA-256 of the base checkpoint file
-     "base_fingerprint": hex}                       # SHA-256 of the frozen base tensors
+     "base_fingerprint": hex,                       # SHA-256 of the frozen base tensors
+     "rig_fingerprint": dict}                       # optional: the target rig (udga.adapters.bank)
 
 A base recalibrated on the target (``udga.adapters.recal``) adds ``"bn_statistics"``: its
 BatchNorm statistics, installed on load; the base's own statistics stay the fingerprinted ones.
@@ -29,7 +30,7 @@ from __future__ import annotations
 import hashlib
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping, Optional
 
 import torch
 from torch import nn
@@ -116,10 +117,13 @@ def base_fingerprint(model: nn.Module) -> str:
     return digest.hexdigest()
 
 
-def adapter_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | None = None) -> dict[str, Any]:
+def adapter_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | None = None,
+                       rig_fingerprint: Optional[Mapping[str, Any]] = None) -> dict[str, Any]:
     """The adapter-only checkpoint of an injected ``model`` (see the module docstring).
 
     ``base_checkpoint``: the file the frozen base was loaded from (its SHA-256 is stored).
+    ``rig_fingerprint``: the target rig's calibration (``RigFingerprint.to_dict()`` of
+    :mod:`udga.adapters.bank`), stored for the adapter bank.
     """
     cfg = adapter_config_of(model)
     if cfg is None or next(wrapper_modules(model), None) is None:
@@ -133,6 +137,8 @@ def adapter_state_dict(model: nn.Module, base_checkpoint: str | os.PathLike | No
     }
     if source_statistics(model) is not None:  # recalibrated on the target (udga.adapters.recal): the statistics travel along
         out["bn_statistics"] = bn_statistics(model)
+    if rig_fingerprint is not None:
+        out["rig_fingerprint"] = dict(rig_fingerprint)
     return out
 
 
@@ -201,9 +207,10 @@ def _atomic_save(obj: Any, path: str | os.PathLike) -> Path:
     return path
 
 
-def save_adapter_checkpoint(model: nn.Module, path: str | os.PathLike, base_checkpoint: str | os.PathLike | None = None) -> Path:
+def save_adapter_checkpoint(model: nn.Module, path: str | os.PathLike, base_checkpoint: str | os.PathLike | None = None,
+                            rig_fingerprint: Optional[Mapping[str, Any]] = None) -> Path:
     """Write :func:`adapter_state_dict` to ``path`` atomically (tmp file + rename)."""
-    out = _atomic_save(adapter_state_dict(model, base_checkpoint), path)
+    out = _atomic_save(adapter_state_dict(model, base_checkpoint, rig_fingerprint), path)
     log.info("adapters: saved adapter checkpoint %s (%.2f MB)", out, out.stat().st_size / 1e6)
     return out
 

@@ -14,7 +14,7 @@ from udga.data.formats import read_frames
 from udga.data.records import FrameRecord
 from udga.utils import seed_worker
 
-__all__ = ["build_dataset", "build_dataloader", "domain_config", "read_domain_frames", "reader_options"]
+__all__ = ["build_dataset", "dataset_from_frames", "build_dataloader", "domain_config", "read_domain_frames", "reader_options"]
 
 
 def domain_config(data_cfg: DataConfig, domain: str) -> DatasetConfig:
@@ -54,6 +54,14 @@ def build_dataset(
     ``depth_stride``: the stride of the model's depth map, on whose cells the LiDAR depth maps are
     made (``model.backbone.out_stride``; the engine passes it, data never reads the model's config)."""
     frames = read_domain_frames(data_cfg, domain, split)
+    return dataset_from_frames(data_cfg, frames, train, labelled, depth_stride=depth_stride)
+
+
+def dataset_from_frames(
+    data_cfg: DataConfig, frames: Sequence[FrameRecord], train: bool, labelled: Optional[set[str]] = None, *,
+    depth_stride: int,
+) -> DetectionDataset:
+    """The dataset of given frame records with the ``data`` section's pipeline (as :func:`build_dataset`)."""
     return DetectionDataset(
         frames, classes=data_cfg.classes, class_map=data_cfg.class_map, input_size=tuple(data_cfg.input_size),
         img_mean=data_cfg.img_mean, img_std=data_cfg.img_std, depth_stride=depth_stride,

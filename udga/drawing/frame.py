@@ -22,7 +22,7 @@ from udga.geometry import box_corners, invert_transform, project_points, transfo
 from udga.utils.tensors import denormalize
 
 __all__ = ["GT_COLOR", "PRED_COLOR", "uint8_images", "draw_multiview", "draw_bev", "draw_depth",
-           "export_glb", "tile", "render_sample"]
+           "export_glb", "tile", "sample_pictures", "side_by_side", "render_sample"]
 
 GT_COLOR = (0, 200, 0)  # green (RGB)
 PRED_COLOR = (230, 0, 0)  # red (RGB)
@@ -188,30 +188,45 @@ def export_glb(path: str | os.PathLike, points: Optional[np.ndarray], gt_boxes: 
     return path
 
 
-def render_sample(model, batch: dict, classes: Sequence[str], img_mean: Sequence[float], img_std: Sequence[float],
-                  bev_range: float, b: int = 0) -> dict[str, np.ndarray]:
-    """The pictures of sample ``b`` of a batch (already on the model's device): ``multiview``
-    (top row GT green, bottom row predictions red), ``bev`` and ``depth`` (predicted | LiDAR), plus
-    ``_pred`` (the predicted boxes ``[M, 7]``, key-frame ego frame; not an image). Predictions come
-    from ``model.predict`` in the key-frame ego frame; GT is drawn through ``bev_aug``."""
-    with torch.no_grad():
-        preds = model(batch)
-        dets = model.predict(batch, preds)
+def sample_pictures(batch: dict, pred_boxes: np.ndarray, img_mean: Sequence[float], img_std: Sequence[float],
+                    bev_range: float, b: int = 0, names: Optional[Sequence[str]] = None) -> dict[str, np.ndarray]:
+    """The pictures of sample ``b`` of a batch with given predictions ``[M, 7]`` (key-frame ego frame):
+    ``multiview`` (top row GT green, bottom row predictions red; ``names`` written in each tile) and
+    ``bev`` (GT and predictions). GT is drawn through the batch's ``bev_aug``."""
     cpu = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
     images = uint8_images(batch["imgs"][b], img_mean, img_std)
     K, c2e, aug, bev = cpu(batch["intrinsics"][b]), cpu(batch["cam2ego"][b]), cpu(batch["img_aug"][b]), cpu(batch["bev_aug"][b])
     gt = cpu(batch["gt_boxes"][b]).reshape(-1, 7)
-    pred = cpu(dets[b]["boxes"]).reshape(-1, 7)
+    pred = np.asarray(pred_boxes, dtype=np.float64).reshape(-1, 7)
     ego_from_aug = invert_transform(bev.astype(np.float64))
     gt_ego = gt.copy()  # GT boxes to the key-frame ego frame for the BEV plot (centres only; yaw kept)
     if len(gt):
         gt_ego[:, :3] = transform_points(ego_from_aug, gt[:, :3].astype(np.float64))
-    out = {
-        "multiview": np.concatenate([draw_multiview(images, K, c2e, aug, bev, gt, None),
+    return {
+        "multiview": np.concatenate([draw_multiview(images, K, c2e, aug, bev, gt, None, names),
                                      draw_multiview(images, K, c2e, aug, np.eye(4), np.zeros((0, 7)), pred)], 0),
         "bev": draw_bev(gt_ego, pred, bev_range),
-        "_pred": pred,
     }
+
+
+def side_by_side(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """``right`` scaled to the height of ``left`` and placed beside it (uint8 RGB; one video frame)."""
+    h = left.shape[0]
+    w = max(1, round(right.shape[1] * h / right.shape[0]))
+    return np.concatenate([left, cv2.resize(right, (w, h), interpolation=cv2.INTER_AREA)], 1)
+
+
+def render_sample(model, batch: dict, classes: Sequence[str], img_mean: Sequence[float], img_std: Sequence[float],
+                  bev_range: float, b: int = 0) -> dict[str, np.ndarray]:
+    """Run ``model`` on a batch (already on its device) and draw sample ``b``: the pictures of
+    :func:`sample_pictures`, ``depth`` (predicted | LiDAR) and ``_pred`` (the predicted boxes
+    ``[M, 7]``, key-frame ego frame, from ``model.predict``; not an image)."""
+    with torch.no_grad():
+        preds = model(batch)
+        dets = model.predict(batch, preds)
+    pred = dets[b]["boxes"].detach().float().cpu().numpy().reshape(-1, 7)
+    out = {**sample_pictures(batch, pred, img_mean, img_std, bev_range, b), "_pred": pred}
     if "depth" in preds and "lidar_depth" in batch:
-        out["depth"] = draw_depth(cpu(preds["depth"][b]), cpu(batch["lidar_depth"][b]))
+        out["depth"] = draw_depth(preds["depth"][b].detach().float().cpu().numpy(),
+                                  batch["lidar_depth"][b].detach().float().cpu().numpy())
     return out

@@ -21,6 +21,7 @@ from udga.adapters.checkpoint import adapter_state_dict, load_adapter_state_dict
 from udga.adapters.freeze import lr_scale, setup_adaptation
 from udga.config import config_to_dict
 from udga.config.overrides import quote
+from udga.data.build import read_domain_frames
 from udga.data.dataset import collate
 from udga.drawing.frame import render_sample
 from udga.engine.build import build_model, check_base, check_consistency, check_data_roots, split_file, train_dataset
@@ -29,6 +30,7 @@ from udga.engine.distributed import DistContext, barrier, cleanup_distributed, i
 from udga.engine.evaluate import build_eval_sets, make_evaluate_fn
 from udga.engine.losses import make_detector_loss_fn
 from udga.engine.recalibrate import recalibrate_on_target
+from udga.engine.rig_bank import rig_fingerprint
 from udga.engine.schema import RETIRED_KEYS, load_config
 from udga.engine.trainer import Trainer, move_to_device
 from udga.engine.workdir import (
@@ -223,7 +225,8 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
 
     Adapters / SSF (``adapters.method``) train on a frozen base whose file is never written;
     every checkpoint holds the adapters only (plus optimizer state) and the final
-    ``adapter.pt`` is an adapters-package checkpoint carrying the base file's SHA-256.
+    ``adapter.pt`` is an adapters-package checkpoint carrying the base file's SHA-256 and the
+    target rig's calibration fingerprint (:mod:`udga.adapters.bank`, for ``--bank``).
     ``full_ft`` trains and saves the whole model. The work dir gets a ``_<split>`` suffix.
     ``ignore_base_mismatch``: on resume, load adapters saved against another base (a warning).
     """
@@ -257,10 +260,13 @@ def adapt(config: str, split: str, base: Optional[str] = None, overrides: Sequen
         metrics = trainer.fit()
         log_summary(metrics, work_dir)
         if ctx.is_main and with_adapters:
-            out = save_adapter_checkpoint(unwrap_model(trainer.model), work_dir / "adapter.pt", base_path)
+            rig = rig_fingerprint(read_domain_frames(cfg.data, cfg.data.train_domain, "train"), cfg.data.input_size)
+            out = save_adapter_checkpoint(unwrap_model(trainer.model), work_dir / "adapter.pt", base_path,
+                                          rig_fingerprint=rig.to_dict())
             if sha256_file(base_path) != base_sha:
                 raise RuntimeError(f"the base checkpoint {base_path} changed during adaptation")
-            logger.info("adapter-only checkpoint %s (base %s, SHA-256 %s...)", out, base_path, base_sha[:16])
+            logger.info("adapter-only checkpoint %s (base %s, SHA-256 %s...; rig of %d cameras %s)", out, base_path,
+                        base_sha[:16], len(rig), ", ".join(rig.names))
         return metrics
     finally:
         cleanup_distributed()

@@ -457,6 +457,10 @@ class RigLogReader:
             _LOG.warning("split '%s': %d of %d logs are not in %s", split, len(names) - len(present), len(names), self.root)
         return present
 
+    def posed_logs(self) -> list[str]:
+        """Log ids whose frames have ego poses (a log has them for all its frames or none)."""
+        return [log for log, rows in self._logs.items() if rows[0].ego2global is not None]
+
     # ------------------------------------------------------------------ frames
     def frames(self, split: Optional[str] = None) -> list[FrameRecord]:
         """One FrameRecord per frame of the split's logs, in log then time order."""

@@ -93,6 +93,9 @@ class ModelSet:
         self.cfg, self.device, self.ignore = cfg, device, ignore_base_mismatch
         self.bank: Optional[AdapterBank] = None
         self._models: dict[str, nn.Module] = {}
+        for path in (checkpoint, base):
+            if path and not Path(path).is_file():
+                raise CheckpointError(f"checkpoint not found: {path}")
         if bank is None:
             if not checkpoint:
                 raise CheckpointError("a checkpoint is needed (--checkpoint, or --bank with --base)")

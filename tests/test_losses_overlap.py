@@ -196,3 +196,22 @@ def test_logits_form_moves_each_bin_to_the_neighbours_voxel(shift):
         out, m = logits_residuals(pb, ls[None, None], ld[None, None], bins)
         out[m].sum().backward()
         assert ls.grad.abs().sum() > 0 and ld.grad.abs().sum() > 0  # both sides train, as in the released code
+
+
+def test_logits_form_under_focal_normalisation_moves_bins_in_metres():
+    """Bins holding n = d k (k = 2 in both views): a 0.25 m shift along the axis is one bin of j (half a bin in metres)."""
+    from udga.losses.overlap import logits_residuals
+
+    bins = (2.0, 10.0, 1.0)
+    T = torch.eye(4)
+    T[2, 3] = 0.25
+    pb = _logits_pair(T)
+    torch.manual_seed(1)
+    ls = torch.randn(8, 3, 5)
+    ld = torch.randn(8, 3, 5)
+    ld[1:, 1, 2] = ls[:-1, 1, 2]
+    two = torch.full((1, 1), 2.0)
+    res, mask = logits_residuals(pb, ls[None, None], ld[None, None], bins, 1.0, two, two)
+    assert bool(mask[0, 0].reshape(3, 5)[1, 2]) and float(res[0, 0].reshape(3, 5)[1, 2]) == pytest.approx(0.0, abs=1e-6)
+    metric, _ = logits_residuals(pb, ls[None, None], ld[None, None], bins)  # the same logits read as metres: not aligned
+    assert float(metric[0, 0].reshape(3, 5)[1, 2]) > 0.05

@@ -55,7 +55,8 @@ def make_detector_loss_fn(dg_losses: Optional[Any], weights: Mapping[str, float]
             with torch.profiler.record_function("udga.dg_losses"):
                 dg = dg_losses.forward_batch(batch, preds["depth"], images=denormalize(batch["imgs"], img_mean, img_std),
                                              depth_logits=preds.get("depth_logits"), prev_images=prev_images,
-                                             prev_depth=preds.get("prev_depth"), prev_depth_logits=preds.get("prev_depth_logits"))
+                                             prev_depth=preds.get("prev_depth"), prev_depth_logits=preds.get("prev_depth_logits"),
+                                             depth_scale=preds.get("depth_scale"), prev_depth_scale=preds.get("prev_depth_scale"))
         terms = compose_terms(det, dg, weights)
         if "depth_probs" in preds:
             terms["depth_entropy_frac"] = depth_entropy_frac(preds["depth_probs"].detach())

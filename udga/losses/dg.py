@@ -88,7 +88,7 @@ class DGLosses:
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor,
         images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None, prev: Optional[dict[str, Any]] = None,
         labelled: Optional[Tensor] = None, input_hw: Optional[tuple[int, int]] = None, image_valid: Optional[Tensor] = None,
-        moving: Optional[Tensor] = None,
+        moving: Optional[Tensor] = None, depth_scale: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
         """The unweighted terms ``loss_ov`` / ``loss_p`` (λ is applied by ``udga.losses.objective``) and
         diagnostics for one batch.
@@ -107,6 +107,8 @@ class DGLosses:
                 ``prev["image_valid"]`` for the previous frame); needed with ``photometric_mask_padding``.
             moving: [B, N, h, w] bool, cells on an object that moved since the previous key frame
                 (``batch["moving"]``; ``prev["moving"]`` for the previous frame); needed with ``loss.overlap.static_temporal``.
+            depth_scale: [B, N] k of ``model.depth_normalization: focal`` (a bin holding n is n / k metres;
+                ``prev["depth_scale"]`` for the previous frame); the forms that read bins need it. None: bins in metres.
         """
         if not self.active:
             return {}
@@ -117,11 +119,12 @@ class DGLosses:
             raise ValueError("loss.overlap.static_temporal is on but no 'moving' mask (batch['moving'], made with data.load_prev) was given")
         with torch.autocast(device_type=depth.device.type, enabled=False):  # geometry and SSIM need fp32
             return self._compute(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, prev, labelled, input_hw,
-                                 image_valid if self.ph.mask_padding else None, moving if static else None)
+                                 image_valid if self.ph.mask_padding else None, moving if static else None, depth_scale)
 
     def forward_batch(
         self, batch: dict[str, Any], depth: Tensor, images: Optional[Tensor] = None, depth_logits: Optional[Tensor] = None,
         prev_images: Optional[Tensor] = None, prev_depth: Optional[Tensor] = None, prev_depth_logits: Optional[Tensor] = None,
+        depth_scale: Optional[Tensor] = None, prev_depth_scale: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
         """``__call__`` with the geometry, ``labelled`` and ``prev`` taken from a batch dict (docs/ARCHITECTURE.md).
 
@@ -132,17 +135,18 @@ class DGLosses:
         prev = None
         if batch.get("prev") is not None:
             prev = {k: batch["prev"].get(k) for k in ("intrinsics", "cam2ego", "img_aug", "cur_from_prev", "valid", "moving")}
-            prev.update(images=prev_images, depth=prev_depth, depth_logits=prev_depth_logits, image_valid=batch["prev"].get("img_valid"))
+            prev.update(images=prev_images, depth=prev_depth, depth_logits=prev_depth_logits, image_valid=batch["prev"].get("img_valid"),
+                        depth_scale=prev_depth_scale)
         H, W = batch["imgs"].shape[-2:] if "imgs" in batch else (None, None)
         return self(depth, batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"], images=images,
                     depth_logits=depth_logits, prev=prev, labelled=batch.get("labelled"),
                     input_hw=(int(H), int(W)) if H is not None else None, image_valid=batch.get("img_valid"),
-                    moving=batch.get("moving"))
+                    moving=batch.get("moving"), depth_scale=depth_scale)
 
     def _compute(
         self, depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
         depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor], input_hw: Optional[tuple[int, int]],
-        image_valid: Optional[Tensor], moving: Optional[Tensor],
+        image_valid: Optional[Tensor], moving: Optional[Tensor], depth_scale: Optional[Tensor] = None,
     ) -> dict[str, Tensor]:
         """The body of ``__call__`` (fp32)."""
         out: dict[str, Tensor] = {}
@@ -152,7 +156,7 @@ class DGLosses:
                              "('prev.depth': model.prev_depth=true); set loss.pairs.temporal=false for spatial pairs only")
         v = build_views(depth, intrinsics, cam2ego, img_aug, bev_aug, images, depth_logits, use_prev, labelled,
                         input_hw, self.self_supervised_on_unlabelled, need_probs=self.overlap and self.ov.form in ("distribution", "logits"),
-                        image_valid=image_valid, moving=moving, raw_logits=self.ov.form == "logits")
+                        image_valid=image_valid, moving=moving, raw_logits=self.ov.form == "logits", depth_scale=depth_scale)
         out["nonfinite_depth"] = v.nonfinite.float()
         spatial = self._spatial_pairs(v) if self.pairs.spatial else []
         out["ov_pairs"] = torch.tensor(float(len(spatial)), device=depth.device)
@@ -246,9 +250,13 @@ class DGLosses:
             res, mask = expected_residuals(pb, ov.residual, ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance,
                                            ov.far_tolerance, ov.robust, ov.robust_scale)
         elif ov.form == "logits":
-            res, mask = logits_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins, ov.logits_beta)
+            scales = (v.depth_scale[:, src], v.depth_scale[:, dst]) if v.depth_scale is not None else (None, None)
+            res, mask = logits_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins, ov.logits_beta, *scales)
         elif ov.form != "distribution":
             raise ValueError(f"loss.overlap.form must be 'expected', 'distribution' or 'logits', got {ov.form!r}")
+        elif v.depth_scale is not None:
+            raise ValueError("loss.overlap.form distribution reprojects metric bins; it does not support "
+                             "model.depth_normalization=focal (use the expected or logits form)")
         else:
             res, mask = distribution_residuals(pb, v.probs[:, src], v.probs[:, dst], self.depth_bins,
                                                ov.occlusion_tolerance, ov.max_rel_diff, ov.edge_tolerance, ov.bce_eps, ov.far_tolerance)

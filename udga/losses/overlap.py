@@ -37,6 +37,7 @@ outliers of either sign; the expected form's ``robust`` function bounds their in
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import torch
 from torch import Tensor
@@ -196,7 +197,8 @@ def distribution_residuals(
 
 
 def logits_residuals(pb: PairBatch, logits_src: Tensor, logits_dst: Tensor, bins: tuple[float, float, float],
-                     beta: float = 1.0, eps: float = 1e-3) -> tuple[Tensor, Tensor]:
+                     beta: float = 1.0, scale_src: Optional[Tensor] = None, scale_dst: Optional[Tensor] = None,
+                     eps: float = 1e-3) -> tuple[Tensor, Tensor]:
     """The released code's L_ov (``get_stereo_depth_loss``): per-bin logits of i moved into j's frustum,
     SmoothL1 against j's logits there. Residuals [B, P, M] and mask [B, P, M] over the cells of **j**.
 
@@ -211,6 +213,7 @@ def logits_residuals(pb: PairBatch, logits_src: Tensor, logits_dst: Tensor, bins
         pb: pairs (only the calibration, validity and stride are used, not the depths).
         logits_src, logits_dst: [B, P, D, h, w] depth-bin logits of i and j.
         bins: (dmin, dmax, step); bin k holds [dmin + k step, dmin + (k + 1) step).
+        scale_src, scale_dst: [B, P] k of focal depth normalisation (a bin holding n is n / k metres); None: metres.
     """
     B, P, D, h, w = logits_src.shape
     M = h * w
@@ -219,11 +222,13 @@ def logits_residuals(pb: PairBatch, logits_src: Tensor, logits_dst: Tensor, bins
     centres = dmin + (torch.arange(D, device=logits_src.device, dtype=torch.float32) + 0.5) * step  # [D]
     uv = cell_centres(h, w, s, logits_src.device).repeat(D, 1)  # [D*M, 2] (bin-major)
     depth = centres.repeat_interleave(M).expand(B, P, D * M)  # [B, P, D*M]
+    if scale_src is not None:
+        depth = depth / scale_src.float()[..., None]  # metres
     with torch.no_grad():
         uv_j, z, _ = reproject(uv, depth, pb.K_src, pb.K_dst, pb.T, eps)
         col = torch.round((uv_j[..., 0] - (s - 1) / 2) / s)
         row = torch.round((uv_j[..., 1] - (s - 1) / 2) / s)
-        k = torch.floor((z - dmin) / step)
+        k = torch.floor(((z if scale_dst is None else z * scale_dst.float()[..., None]) - dmin) / step)
         src_ok = pb.valid_src.reshape(B, P, 1, M).expand(B, P, D, M).reshape(B, P, D * M)
         ok = (src_ok & pb.pair_valid[..., None] & (z > eps) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
               & (k >= 0) & (k < D))

@@ -23,7 +23,8 @@ class Views:
     previous depth); probs [B, Vd, D, h, w] or None: the depth bins' probabilities (the distribution form), or
     their raw logits (the logits form, ``raw_logits``); images [B, V, 3, H, W] in [0, 1] or None;
     image_valid [B, V, H, W] bool (input pixels that show the image, not crop / rotation padding) or None;
-    moving [B, Vd, h, w] bool (cells on an object that moved between the key frames, batch["moving"]) or None.
+    moving [B, Vd, h, w] bool (cells on an object that moved between the key frames, batch["moving"]) or None;
+    depth_scale [B, Vd] k of focal depth normalisation (a bin holding n is n / k metres) or None (bins in metres).
     """
 
     K: Tensor
@@ -39,6 +40,7 @@ class Views:
     nonfinite: Tensor
     image_valid: Optional[Tensor] = None
     moving: Optional[Tensor] = None
+    depth_scale: Optional[Tensor] = None
 
     @property
     def num_views(self) -> int:
@@ -84,7 +86,7 @@ def build_views(
     depth: Tensor, intrinsics: Tensor, cam2ego: Tensor, img_aug: Tensor, bev_aug: Tensor, images: Optional[Tensor],
     depth_logits: Optional[Tensor], prev: Optional[dict[str, Any]], labelled: Optional[Tensor],
     input_hw: Optional[tuple[int, int]], ss_on_unlabelled: bool, need_probs: bool, image_valid: Optional[Tensor] = None,
-    moving: Optional[Tensor] = None, raw_logits: bool = False,
+    moving: Optional[Tensor] = None, raw_logits: bool = False, depth_scale: Optional[Tensor] = None,
 ) -> Views:
     """Validate the inputs (errors name the key) and assemble the views; see DGLosses.__call__."""
     B, N, h, w = depth.shape
@@ -113,8 +115,11 @@ def build_views(
     if moving is not None:
         _expect("moving", moving, (B, N, h, w))
         moving = moving.to(device=depth.device, dtype=torch.bool)
+    if depth_scale is not None:
+        _expect("depth_scale", depth_scale, (B, N))
+        depth_scale = depth_scale.float()
     views = Views(K, A, ok, d, valid, probs, images.float() if images is not None else None, N, tuple(input_hw), stride, nonfinite,
-                  image_valid, moving)
+                  image_valid, moving, depth_scale)
     return _add_prev(views, prev, bev_aug, need_probs, raw_logits) if prev is not None else views
 
 
@@ -145,7 +150,7 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool,
             raise ValueError("'image_valid' is given for the current frame but 'prev' has none (batch['prev']['img_valid'])")
         _expect("prev.image_valid", prev["image_valid"], tuple(image_valid.shape))
         image_valid = torch.cat([image_valid, prev["image_valid"].to(torch.bool)], 1)
-    depth, valid, probs, nonfinite, moving = v.depth, v.valid, v.probs, v.nonfinite, v.moving
+    depth, valid, probs, nonfinite, moving, scale = v.depth, v.valid, v.probs, v.nonfinite, v.moving, v.depth_scale
     if prev.get("depth") is not None and need_probs and prev.get("depth_logits") is None:
         raise ValueError("the L_ov form needs the previous frame's depth logits ('prev.depth_logits', the model's "
                          "preds['prev_depth_logits']) for its temporal pairs, but only 'prev.depth' was given")
@@ -164,5 +169,10 @@ def _add_prev(v: Views, prev: dict[str, Any], bev_aug: Tensor, need_probs: bool,
                 raise ValueError("'moving' is given for the current frame but 'prev' has none (batch['prev']['moving'])")
             _expect("prev.moving", prev["moving"], (B, N, h, w))
             moving = torch.cat([moving, prev["moving"].to(device=moving.device, dtype=torch.bool)], 1)
+        if scale is not None:
+            if prev.get("depth_scale") is None:
+                raise ValueError("'depth_scale' is given for the current frame but 'prev' has none (preds['prev_depth_scale'])")
+            _expect("prev.depth_scale", prev["depth_scale"], (B, N))
+            scale = torch.cat([scale, prev["depth_scale"].float()], 1)
     return Views(torch.cat([v.K, K_p], 1), torch.cat([v.A, A_p], 1), torch.cat([v.view_ok, ok_p], 1), depth, valid,
-                 probs, images, N, v.input_hw, v.stride, nonfinite, image_valid, moving)
+                 probs, images, N, v.input_hw, v.stride, nonfinite, image_valid, moving, scale)

@@ -146,3 +146,5 @@ class ModelConfig:
     head: HeadConfig = field(default_factory=HeadConfig)  # CenterPoint head
     bevformer: BEVFormerConfig = field(default_factory=BEVFormerConfig)  # detector: bevformer only
     prev_depth: bool = False  # in training, also predict depth (no grad) on batch['prev'] -> preds['prev_depth'] for the temporal L_ov
+    depth_normalization: Literal["none", "focal"] = "none"  # none: the depth bins are metres; focal: they hold n = d * k, k = depth_focal_constant * sqrt(fx'^-2 + fy'^-2) per camera (fx', fy': focal lengths of the network input, after augmentation), lifted to d = n / k (the released code's pixel_const, without its double division); preds['depth'] stays metres
+    depth_focal_constant: float = 400.0  # c of depth_normalization focal, pixels: the released code's 400 at real scale; choose it so that k ~ 1 on the source rig (the bins then cover the same metres there)

@@ -18,7 +18,7 @@ from udga.models.backbone import ImageEncoder
 from udga.models.bev_encoder import BEVEncoder
 from udga.models.depthnet import DepthNet, camera_vector
 from udga.models.head import CenterPointHead
-from udga.models.view_transform import LiftSplat
+from udga.models.view_transform import LiftSplat, focal_depth_scale
 
 __all__ = ["BEVDepthDetector", "lidar_depth_loss", "undo_bev_aug"]
 
@@ -74,13 +74,19 @@ class BEVDepthDetector(nn.Module):
 
     def __init__(self, image_encoder: ImageEncoder, depthnet: DepthNet, lift_splat: LiftSplat, bev_encoder: BEVEncoder,
                  head: CenterPointHead, num_cameras: int, input_size: tuple[int, int],
-                 depth_bins: tuple[float, float, float], prev_depth: bool = False) -> None:
+                 depth_bins: tuple[float, float, float], prev_depth: bool = False, depth_normalization: str = "none",
+                 depth_focal_constant: float = 400.0) -> None:
         super().__init__()
         self.image_encoder, self.depthnet, self.lift_splat = image_encoder, depthnet, lift_splat
         self.bev_encoder, self.head = bev_encoder, head
         self.num_cameras, self.input_size = num_cameras, tuple(input_size)
         self.depth_bins = tuple(depth_bins)
         self.prev_depth = bool(prev_depth)
+        if depth_normalization not in ("none", "focal"):
+            raise ValueError(f"model.depth_normalization must be 'none' or 'focal', got {depth_normalization!r}")
+        if depth_normalization == "focal" and depth_focal_constant <= 0:
+            raise ValueError(f"model.depth_focal_constant must be > 0, got {depth_focal_constant}")
+        self.depth_normalization, self.depth_focal_constant = depth_normalization, float(depth_focal_constant)
 
     # ------------------------------------------------------------------ checks
     def check_batch(self, batch: dict[str, Any]) -> None:
@@ -101,9 +107,16 @@ class BEVDepthDetector(nn.Module):
                 raise ValueError(f"batch['{key}'] is {tuple(batch[key].shape)}, expected {shape}")
 
     # ------------------------------------------------------------------ stages
+    def depth_scale(self, batch: dict[str, Any]) -> Optional[torch.Tensor]:
+        """k [B, N] of ``model.depth_normalization: focal`` (a bin holding n is n / k metres); None for ``none``."""
+        if self.depth_normalization == "none":
+            return None
+        return focal_depth_scale(batch["intrinsics"], batch["img_aug"], self.depth_focal_constant)
+
     def get_geometry(self, batch: dict[str, Any]) -> torch.Tensor:
         """Frustum points [B, N, D, h, w, 3], augmented ego frame."""
-        return self.lift_splat.get_geometry(batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"])
+        return self.lift_splat.get_geometry(batch["intrinsics"], batch["cam2ego"], batch["img_aug"], batch["bev_aug"],
+                                            self.depth_scale(batch))
 
     def get_cam_feats(self, batch: dict[str, Any], bev_aug: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
         """Images -> (depth logits [B, N, D, h, w], context [B, N, C, h, w]).
@@ -119,10 +132,12 @@ class BEVDepthDetector(nn.Module):
         depth, context = self.depthnet(feats, cam)
         return depth.unflatten(0, (B, N)), context.unflatten(0, (B, N))
 
-    def expected_depth(self, depth_logits: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """[B, N, D, h, w] logits -> (probabilities fp32 [B, N, D, h, w], sum(softmax * centres) [B, N, h, w] metres)."""
+    def expected_depth(self, depth_logits: torch.Tensor, depth_scale: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """[B, N, D, h, w] logits -> (probabilities fp32 [B, N, D, h, w], sum(softmax * centres) [B, N, h, w] metres;
+        divided by ``depth_scale`` [B, N] under focal normalisation)."""
         probs = depth_logits.float().softmax(2)
-        return probs, (probs * self.lift_splat.bin_centres.view(1, 1, -1, 1, 1)).sum(2)
+        expected = (probs * self.lift_splat.bin_centres.view(1, 1, -1, 1, 1)).sum(2)
+        return probs, expected if depth_scale is None else expected / depth_scale.float()[..., None, None]
 
     @torch.no_grad()
     def predict_prev_depth(self, batch: dict[str, Any]) -> dict[str, torch.Tensor]:
@@ -131,7 +146,11 @@ class BEVDepthDetector(nn.Module):
         Returns ``prev_depth`` [B, N, h, w] metres and ``prev_depth_logits`` [B, N, D, h, w].
         """
         logits, _ = self.get_cam_feats(batch["prev"], bev_aug=batch["bev_aug"])
-        return {"prev_depth_logits": logits, "prev_depth": self.expected_depth(logits)[1]}
+        scale = self.depth_scale(batch["prev"])
+        out = {"prev_depth_logits": logits, "prev_depth": self.expected_depth(logits, scale)[1]}
+        if scale is not None:
+            out["prev_depth_scale"] = scale
+        return out
 
     def voxel_pooling(self, depth_probs: torch.Tensor, context: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         """Lift-splat: [B, N, D, h, w] x [B, N, C, h, w] at points [B, N, D, h, w, 3] -> BEV [B, C, Y, X]."""
@@ -146,10 +165,14 @@ class BEVDepthDetector(nn.Module):
         self.check_batch(batch)
         points = self.get_geometry(batch)
         depth_logits, context = self.get_cam_feats(batch)
-        probs, expected = self.expected_depth(depth_logits)  # [B, N, D, h, w], [B, N, h, w] metres
+        scale = self.depth_scale(batch)  # [B, N] or None (bins in metres)
+        probs, expected = self.expected_depth(depth_logits, scale)  # [B, N, D, h, w], [B, N, h, w] metres
         bev = self.voxel_pooling(probs, context, points)
-        return {"depth_logits": depth_logits, "depth_probs": probs, "depth": expected, "context": context,
-                "bev": bev, "bev_feats": self.bev_encode(bev)}
+        out = {"depth_logits": depth_logits, "depth_probs": probs, "depth": expected, "context": context,
+               "bev": bev, "bev_feats": self.bev_encode(bev)}
+        if scale is not None:
+            out["depth_scale"] = scale
+        return out
 
     def forward(self, batch: dict[str, Any]) -> dict[str, Any]:
         """Predictions: the :meth:`extract` maps plus ``task_outputs`` (per task dict of [B, c, Y, X]).
@@ -175,7 +198,9 @@ class BEVDepthDetector(nn.Module):
             lidar = batch["lidar_depth"]
             if lidar.shape != preds["depth"].shape:
                 raise ValueError(f"batch['lidar_depth'] is {tuple(lidar.shape)}, the depth map is {tuple(preds['depth'].shape)}")
-            losses["loss_depth"] = lidar_depth_loss(preds["depth_logits"], lidar, self.depth_bins)
+            scale = preds.get("depth_scale")  # focal normalisation: the bins hold d * k
+            target = lidar if scale is None else lidar * scale.to(lidar.dtype)[..., None, None]
+            losses["loss_depth"] = lidar_depth_loss(preds["depth_logits"], target, self.depth_bins)
         return losses
 
     @torch.no_grad()

@@ -11,13 +11,15 @@ image augmentation (input pixel -> stored pixel), ``K^-1`` (camera frame), ``cam
 
 from __future__ import annotations
 
+from typing import Optional
+
 import torch
 from torch import nn
 
 from udga.geometry import transform_points, unproject_points
 from udga.ops import voxel_pool
 
-__all__ = ["LiftSplat", "depth_bin_centres", "num_depth_bins"]
+__all__ = ["LiftSplat", "depth_bin_centres", "num_depth_bins", "focal_depth_scale"]
 
 
 def num_depth_bins(depth_bins: tuple[float, float, float]) -> int:
@@ -33,6 +35,21 @@ def depth_bin_centres(depth_bins: tuple[float, float, float]) -> torch.Tensor:
     """[D] bin centres dmin + (k + 0.5) * step, metres."""
     dmin, _, step = depth_bins
     return dmin + (torch.arange(num_depth_bins(depth_bins), dtype=torch.float64) + 0.5) * step
+
+
+def focal_depth_scale(intrinsics: torch.Tensor, img_aug: torch.Tensor, constant: float) -> torch.Tensor:
+    """k [B, N] of focal depth normalisation: ``constant * sqrt(fx'^-2 + fy'^-2)``, where fx', fy' are the
+    network input's focal lengths (the column norms of the 2 x 2 block of ``img_aug @ K``, so an in-plane
+    rotation leaves them unchanged). A bin holding n lifts to d = n / k metres: n = d k is proportional to d / f,
+    which an object's apparent size fixes whatever the camera.
+
+    Args:
+        intrinsics [B, N, 3, 3] of the stored images, img_aug [B, N, 3, 3] stored -> input pixels.
+    """
+    with torch.autocast(device_type=intrinsics.device.type, enabled=False):
+        L = (img_aug.float() @ intrinsics.float())[..., :2, :2]  # [B, N, 2, 2]
+        f = L.norm(dim=-2)  # [B, N, 2] (fx', fy')
+        return float(constant) * torch.sqrt((1.0 / f ** 2).sum(-1))
 
 
 class LiftSplat(nn.Module):
@@ -66,11 +83,13 @@ class LiftSplat(nn.Module):
         self.register_buffer("frustum", frustum, persistent=False)
         self.register_buffer("bin_centres", centres, persistent=False)
 
-    def get_geometry(self, intrinsics: torch.Tensor, cam2ego: torch.Tensor, img_aug: torch.Tensor, bev_aug: torch.Tensor) -> torch.Tensor:
+    def get_geometry(self, intrinsics: torch.Tensor, cam2ego: torch.Tensor, img_aug: torch.Tensor, bev_aug: torch.Tensor,
+                     depth_scale: Optional[torch.Tensor] = None) -> torch.Tensor:
         """Frustum points in the augmented ego frame.
 
         Args:
             intrinsics [B, N, 3, 3], cam2ego [B, N, 4, 4], img_aug [B, N, 3, 3], bev_aug [B, 4, 4].
+            depth_scale: [B, N] k of focal depth normalisation (bin centre n -> n / k metres); None: metres.
         Returns:
             [B, N, D, h, w, 3] points, metres, augmented ego frame (fp32).
         """
@@ -81,7 +100,8 @@ class LiftSplat(nn.Module):
             uv1 = torch.cat([pts[..., :2], torch.ones_like(pts[..., :1])], -1)  # input pixels, homogeneous
             stored = uv1 @ torch.linalg.inv(img_aug.float()).transpose(-1, -2)  # [B, N, P, 3] stored pixels
             stored = stored[..., :2] / stored[..., 2:3]
-            cam = unproject_points(intrinsics.float(), stored, pts[..., 2])  # [B, N, P, 3] camera frame
+            depth = pts[..., 2] if depth_scale is None else pts[..., 2] / depth_scale.float()[..., None]  # [B, N, P] metres
+            cam = unproject_points(intrinsics.float(), stored, depth)  # [B, N, P, 3] camera frame
             ego = transform_points(cam2ego.float(), cam)  # key-frame ego frame
             aug = transform_points(bev_aug.float()[:, None], ego)  # augmented ego frame
         return aug.view(B, N, D, h, w, 3)

@@ -39,6 +39,10 @@ class AugmentConfig:
     bev_scale: tuple[float, float] = (0.95, 1.05)  # BEV isotropic scale (range)
     bev_flip_x: float = 0.5  # probability of mirroring x (x -> -x)
     bev_flip_y: float = 0.5  # probability of mirroring y (y -> -y)
+    # the released code's "ext aug" (LyftYawAug, naug): each training frame appears this many more times per epoch, each
+    # copy with its ego frame yawed by -90, 90 or 180 degrees (drawn per sample) under the BEV augmentation above; boxes,
+    # extrinsics, LiDAR points and the previous frame turn with it (all through bev_aug), the images do not; 0: off
+    yaw_copies: int = 0
 
 
 @dataclass

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from udga.data.augment import (ImageAugParams, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
+from udga.data.augment import (ImageAugParams, bev_aug_matrix, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
                                valid_region, warp_image)
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
@@ -54,6 +54,7 @@ __all__ = ["DetectionDataset", "collate"]
 
 _LOG = get_logger(__name__)
 _MAX_SKIP_TRIES = 16
+YAW_COPY_ANGLES = (-90.0, 90.0, 180.0)  # degrees: the yaws of augment.yaw_copies (the released LyftYawAug's)
 _LOGGED_EXAMPLES = 3  # skipped frames named in a log summary
 
 
@@ -206,15 +207,23 @@ class DetectionDataset(Dataset):
                          _skip_examples(self.skipped))
         return kept
 
+    @property
+    def copies(self) -> int:
+        """How many times each frame appears per epoch: 1 + ``augment.yaw_copies`` when training, else 1."""
+        return 1 + (int(self.augment.yaw_copies) if self.train and self.augment is not None else 0)
+
     def __len__(self) -> int:
-        return len(self.frames)
+        return len(self.frames) * self.copies
 
     def __getitem__(self, idx: int) -> dict[str, Any]:
         substitute = self.skip_missing and self.train  # evaluation never replaces a frame by another
+        if not 0 <= idx < len(self):
+            raise IndexError(f"sample {idx} of a dataset of {len(self)}")
+        copy, idx = divmod(idx, len(self.frames))  # copy > 0: a yawed copy (augment.yaw_copies)
         for attempt in range(_MAX_SKIP_TRIES if substitute else 1):
             j = (idx + attempt) % len(self.frames)
             try:
-                return self._sample(j)
+                return self._sample(j, copy)
             except OSError as err:
                 fr = self.frames[j]
                 if not substitute:
@@ -228,7 +237,7 @@ class DetectionDataset(Dataset):
         raise RuntimeError(f"{_MAX_SKIP_TRIES} consecutive frames from index {idx} failed to load; last: {self.skipped[-1]}")
 
     # ------------------------------------------------------------------ one sample
-    def _sample(self, idx: int) -> dict[str, Any]:
+    def _sample(self, idx: int, copy: int = 0) -> dict[str, Any]:
         fr = self.frames[idx]
         rng = np.random.default_rng(int(torch.randint(0, 2**62, (1,)).item()))
         aug_cfg = self.augment if self.train else None
@@ -239,6 +248,8 @@ class DetectionDataset(Dataset):
         bev_aug = sample_bev_aug(rng, aug_cfg)
         if aug_cfg is not None and aug_cfg.flip and aug_cfg.flip_mode == "mirror_consistent":
             params = [(hw, dataclasses.replace(p, flip=mirror_parity(bev_aug))) for hw, p in params]
+        if copy > 0:  # the copy's ego frame is yawed first, then augmented like any frame
+            bev_aug = bev_aug @ bev_aug_matrix(float(rng.choice(YAW_COPY_ANGLES)), 1.0, False, False)
         views = self._views(fr, params)
         labelled = self.labelled is None or fr.frame_id in self.labelled
         boxes, labels = self._targets(fr, bev_aug, labelled)

@@ -28,6 +28,7 @@ class DepthNetConfig:
     aspp_dilations: tuple[int, int, int] = (6, 12, 18)  # dilations of the three 3x3 ASPP branches
     aspp_dropout: float = 0.5  # dropout after the ASPP projection
     camera_norm: Literal["batchnorm", "scaled"] = "batchnorm"  # camera vector: batchnorm (BEVDepth; its statistics pin the source rig) or scaled (unit-free input intrinsics, no statistics; docs/results.md)
+    camera_frame: Literal["sensor", "augmented"] = "sensor"  # extrinsics in the camera vector: sensor (BEVDepth: cam2ego, the BEV augmentation as its own 5 values) or augmented (bev_aug @ cam2ego: the released code, whose yaw copies rotate the extrinsics the DepthNet sees)
 
 
 @dataclass

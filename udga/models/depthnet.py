@@ -101,15 +101,19 @@ class DepthNet(nn.Module):
         num_res_blocks, aspp_channels, aspp_dilations, aspp_dropout: the depth branch.
         camera_norm: ``batchnorm`` (BEVDepth: BatchNorm1d over the pixel/metre camera vector) or
             ``scaled`` (the vector of :func:`camera_vector` with ``input_size``, unnormalised).
+        camera_frame: ``sensor`` (the vector's extrinsics are cam2ego) or ``augmented`` (bev_aug @ cam2ego);
+            read by the detector, which builds the vector.
     """
 
     def __init__(self, in_channels: int, mid_channels: int, context_channels: int, depth_channels: int,
                  num_res_blocks: int = 3, aspp_channels: int = 256, aspp_dilations: Sequence[int] = (6, 12, 18),
-                 aspp_dropout: float = 0.5, camera_norm: str = "batchnorm") -> None:
+                 aspp_dropout: float = 0.5, camera_norm: str = "batchnorm", camera_frame: str = "sensor") -> None:
         super().__init__()
         if camera_norm not in CAMERA_NORMS:
             raise ValueError(f"model.depthnet.camera_norm must be one of {CAMERA_NORMS}, got {camera_norm!r}")
-        self.camera_norm = camera_norm
+        if camera_frame not in ("sensor", "augmented"):
+            raise ValueError(f"model.depthnet.camera_frame must be 'sensor' or 'augmented', got {camera_frame!r}")
+        self.camera_norm, self.camera_frame = camera_norm, camera_frame
         self.reduce = conv_bn_relu(in_channels, mid_channels)
         # batchnorm (BEVDepth): running statistics of the source rig(s); a camera parameter that is
         # constant there (every cx of one rig) gets a near-zero variance, so another rig's value is

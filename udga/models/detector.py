@@ -128,7 +128,8 @@ class BEVDepthDetector(nn.Module):
         bev_aug = batch["bev_aug"] if bev_aug is None else bev_aug
         feats = self.image_encoder(batch["imgs"].flatten(0, 1))  # [BN, Cf, h, w]
         size = self.input_size if self.depthnet.camera_norm == "scaled" else None
-        cam = camera_vector(batch["intrinsics"], batch["img_aug"], bev_aug, batch["cam2ego"], size).flatten(0, 1)  # [BN, 27]
+        cam2ego = batch["cam2ego"] if self.depthnet.camera_frame == "sensor" else bev_aug[:, None] @ batch["cam2ego"]
+        cam = camera_vector(batch["intrinsics"], batch["img_aug"], bev_aug, cam2ego, size).flatten(0, 1)  # [BN, 27]
         depth, context = self.depthnet(feats, cam)
         return depth.unflatten(0, (B, N)), context.unflatten(0, (B, N))
 

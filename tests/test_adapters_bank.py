@@ -105,7 +105,7 @@ def test_mixed_logs_are_routed_to_their_own_adapters(world, bank, caplog):
     for rig, model in (("nusc", "nusc"), ("lyft", "lyft"), ("moved", "base")):
         assert {r["model"] for r in _lines(world / "o_bank", rig)} == {model}
     (warning,) = [r.getMessage() for r in caplog.records if r.name == "udga.engine.rig_bank" and r.levelno == logging.WARNING]
-    assert "moved" in warning and "nearest rig nusc" in warning and f"translation {SHIFT:.3g} m" in warning
+    assert "moved: 2 frame(s)" in warning and "nearest rig nusc" in warning and f"translation {SHIFT:.3g} m" in warning
     assert "running the base model" in warning
     for rig in ("nusc", "lyft"):  # the same as loading that adapter by hand
         infer(CONFIG, [str(world / rig)], world / f"o_{rig}", str(bank / rig / "adapter.pt"), FAST, base=BASE,

@@ -111,6 +111,8 @@ class RigDistance:
     def __str__(self) -> str:
         if math.isinf(self.value):
             return self.detail
+        if not self.camera:
+            return "the same calibration"
         return f"{self.value:.2f} x tolerance (worst: camera {self.camera}, {self.detail})"
 
 

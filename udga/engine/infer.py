@@ -72,10 +72,18 @@ class InferSummary:
     models: dict[str, int] = field(default_factory=dict)  # model name -> frames
 
     def line(self) -> str:
-        """The one summary line of ``tools/infer.py``."""
+        """The one summary line of ``tools/infer.py``: counts, models, and per kind of output where it went."""
         used = ", ".join(f"{k} {v}" for k, v in sorted(self.models.items()))
-        return (f"{self.frames} frames, {self.boxes} boxes in {self.seconds:.1f} s ({used}); outputs in {self.out_dir} "
-                f"({len(self.files)} files, listed in {self.out_dir / SUMMARY_FILE})")
+        kinds: dict[str, int] = {}
+        for f in self.files:  # <out>/<root>/<file> or <out>/<root>/<folder>/<file>
+            rel = Path(f).relative_to(self.out_dir).parts
+            key = rel[1] if len(rel) == 2 else f"{rel[1]}/"
+            kinds[key] = kinds.get(key, 0) + 1
+        roots = sorted({Path(f).relative_to(self.out_dir).parts[0] for f in self.files})
+        where = ", ".join(f"{k} ({v})" if k.endswith("/") else k for k, v in kinds.items())
+        return (f"{self.frames} frames, {self.boxes} boxes in {self.seconds:.1f} s ({used}); wrote {where} "
+                f"under {self.out_dir}/{'{' + ','.join(roots) + '}' if len(roots) > 1 else roots[0]} "
+                f"(listed in {self.out_dir / SUMMARY_FILE})")
 
 
 class ModelSet:

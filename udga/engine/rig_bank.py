@@ -96,9 +96,9 @@ def route_frames(frames: Sequence[FrameRecord], bank: AdapterBank, input_size: S
     for fp, idx in _distinct(frames, input_size).values():
         match: BankMatch = bank.match(fp)
         first = frames[idx[0]]
-        label = f"{where} frame {first.frame_id} (and {len(idx) - 1} more of its rig)" if where else f"frame {first.frame_id}"
+        label = f"{where + ': ' if where else ''}{len(idx)} frame(s) of one rig (first {first.frame_id})"
         if match.entry is None:
-            message = f"{label}: the rig is not in the adapter bank {bank.root}: {match.describe()}"
+            message = f"{label}: the rig is not in the adapter bank {bank.root}; {match.describe()}"
             if strict:
                 raise UnknownRigError(message + " (--strict)")
             logger.warning("%s; running the base model", message)

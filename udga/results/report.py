@@ -422,9 +422,9 @@ def releases_markdown(manifest: Mapping[str, Any], folder: str) -> str:
 
 
 def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_links: Sequence[str] = (),
-                    releases: str = "") -> str:
+                    releases: str = "", extra: str = "") -> str:
     """``docs/results.md`` from the results files: each table with its provenance and pending rows,
-    then ``releases`` (:func:`releases_markdown`) and the images."""
+    then ``extra`` (the truth test's section), ``releases`` (:func:`releases_markdown`) and the images."""
     parts = [header.rstrip() + "\n"] if header else []
     for t in tables:
         parts.append(f"## {t.get('title', t['table'])}\n")
@@ -432,6 +432,8 @@ def render_markdown(tables: Sequence[Mapping[str, Any]], header: str = "", img_l
         if t.get("note"):
             parts.append(t["note"].rstrip() + "\n")
         parts.append(results_markdown(t) + "\n")
+    if extra:
+        parts.append(extra)
     if releases:
         parts.append(releases)
     for link in img_links:

@@ -87,3 +87,17 @@ def test_encoded_logits_give_the_depth_back():
     for encoding in ("interp", "gaussian"):
         expected = (encode_logits(d, bins, encoding).softmax(2) * centres.view(1, 1, -1, 1, 1)).sum(2)
         torch.testing.assert_close(expected, torch.tensor([[[[3.2, 17.77], [57.5, 57.5]]]]), atol=0.02 if encoding == "gaussian" else 1e-3, rtol=0)
+
+
+def test_truth_tables_render_margins_and_the_closest_hypothesis(tmp_path):
+    import json
+
+    from udga.results.truth import truth_markdown
+
+    assert truth_markdown(tmp_path) == ""
+    rows = [{"domain": "source", "augment": True, "encoding": "interp", "term": t, "true": 0.1, "margin": m, "worst": w,
+             "ratios": {}} for t, m, w in (("ov", -0.128, "flat30m"), ("p", 0.329, "x1.1"))]
+    (tmp_path / "a.json").write_text(json.dumps(rows))
+    md = truth_markdown(tmp_path)
+    assert "| domain | augmentation | encoding | L_ov | L_p |" in md
+    assert "| source | on | interp | -0.128 (flat30m) | +0.329 (x1.1) |" in md

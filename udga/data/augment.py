@@ -22,7 +22,7 @@ from udga.data.config import AugmentConfig
 from udga.geometry import wrap_angle
 
 __all__ = [
-    "ImageAugParams", "sample_image_aug", "image_aug_matrix", "warp_image", "valid_region",
+    "ImageAugParams", "sample_image_aug", "virtual_camera_aug", "image_aug_matrix", "warp_image", "valid_region",
     "sample_bev_aug", "bev_aug_matrix", "transform_boxes", "mirror_parity",
 ]
 
@@ -64,6 +64,22 @@ def sample_image_aug(
     if new_w < ow:
         x0 = -((ow - new_w) // 2)
     return ImageAugParams(scale=scale, crop=(x0, y0), flip=flip, rotation=rot)
+
+
+def virtual_camera_aug(img_hw: tuple[int, int], out_hw: tuple[int, int], K: np.ndarray, focal: float) -> ImageAugParams:
+    """The evaluation transform of a stored image with intrinsics ``K`` [3, 3] resampled so that its network-input
+    focal length is ``focal`` pixels (fx; the same factor on fy), its principal point where the plain evaluation
+    transform puts it. The crop may reach outside the resized image (zero padding, see :func:`valid_region`); the
+    rounding of the resized size leaves the focal length within half a pixel of the image width's share."""
+    if focal <= 0:
+        raise ValueError(f"virtual camera focal length must be > 0 pixels, got {focal}")
+    plain = sample_image_aug(np.random.default_rng(0), img_hw, out_hw, None)
+    c_in = image_aug_matrix(img_hw, out_hw, plain) @ np.array([K[0, 2], K[1, 2], 1.0])  # input principal point
+    scale = float(focal) / float(K[0, 0])
+    nh, nw = _resized_hw(img_hw, scale)
+    sx, sy = nw / img_hw[1], nh / img_hw[0]
+    cx, cy = sx * K[0, 2] + 0.5 * sx - 0.5, sy * K[1, 2] + 0.5 * sy - 0.5  # the principal point in the resized image
+    return ImageAugParams(scale=scale, crop=(int(round(cx - c_in[0])), int(round(cy - c_in[1]))), flip=False, rotation=0.0)
 
 
 def _resized_hw(img_hw: tuple[int, int], scale: float) -> tuple[int, int]:

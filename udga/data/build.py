@@ -54,20 +54,22 @@ def build_dataset(
     ``depth_stride``: the stride of the model's depth map, on whose cells the LiDAR depth maps are
     made (``model.backbone.out_stride``; the engine passes it, data never reads the model's config)."""
     frames = read_domain_frames(data_cfg, domain, split)
-    return dataset_from_frames(data_cfg, frames, train, labelled, depth_stride=depth_stride)
+    return dataset_from_frames(data_cfg, frames, train, labelled, depth_stride=depth_stride,
+                               virtual_focal=domain_config(data_cfg, domain).virtual_focal)
 
 
 def dataset_from_frames(
     data_cfg: DataConfig, frames: Sequence[FrameRecord], train: bool, labelled: Optional[set[str]] = None, *,
-    depth_stride: int,
+    depth_stride: int, virtual_focal: Optional[dict[str, float]] = None,
 ) -> DetectionDataset:
-    """The dataset of given frame records with the ``data`` section's pipeline (as :func:`build_dataset`)."""
+    """The dataset of given frame records with the ``data`` section's pipeline (as :func:`build_dataset`);
+    ``virtual_focal``: the domain's ``data.<domain>.virtual_focal``."""
     return DetectionDataset(
         frames, classes=data_cfg.classes, class_map=data_cfg.class_map, input_size=tuple(data_cfg.input_size),
         img_mean=data_cfg.img_mean, img_std=data_cfg.img_std, depth_stride=depth_stride,
         augment=data_cfg.augment if train else None, train=train, load_prev=data_cfg.load_prev,
         labelled=labelled, skip_missing=data_cfg.skip_missing, box_range=data_cfg.box_range,
-        min_lidar_pts=data_cfg.min_lidar_pts,
+        min_lidar_pts=data_cfg.min_lidar_pts, virtual_focal=virtual_focal,
     )
 
 

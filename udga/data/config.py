@@ -21,6 +21,10 @@ class DatasetConfig:
     waymo_box_component: Literal["lidar_box", "lidar_camera_synced_box"] = "lidar_box"  # Waymo box labels to read
     waymo_cache_dir: str = ""  # where Waymo JPEG bytes are extracted; empty = {root}/{version}/udga_images
     waymo_frame_step: int = 1  # keep every n-th Waymo frame (5: 10 Hz -> 2 Hz like nuScenes key frames)
+    # a virtual camera at evaluation (ours, zero labels): channel -> focal length in network-input pixels; each such
+    # camera's image is resampled about its principal point so that its input focal length is this one (the intrinsics
+    # stay exact in img_aug; zooming out pads, img_valid says where). "*" applies to every other channel. Empty: off
+    virtual_focal: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass

@@ -40,7 +40,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from udga.data.augment import (ImageAugParams, bev_aug_matrix, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
+from udga.data.augment import (ImageAugParams, bev_aug_matrix, virtual_camera_aug, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
                                valid_region, warp_image)
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
@@ -159,6 +159,7 @@ class DetectionDataset(Dataset):
         skip_missing: bool = False,
         box_range: Sequence[float] = (-51.2, -51.2, -5.0, 51.2, 51.2, 3.0),
         min_lidar_pts: int = 0,
+        virtual_focal: Optional[Mapping[str, float]] = None,
     ) -> None:
         self.classes = list(classes)
         self.class_map = dict(class_map)
@@ -178,8 +179,15 @@ class DetectionDataset(Dataset):
         self.skip_missing = skip_missing
         self.box_range = np.asarray(box_range, dtype=np.float64)
         self.min_lidar_pts = int(min_lidar_pts)
+        self.virtual_focal = dict(virtual_focal or {})
+        if self.virtual_focal and augment is not None:
+            raise ValueError("data.<domain>.virtual_focal resamples the evaluation transform; it cannot be combined with "
+                             "training augmentation (set it on the evaluated domain only)")
         self.skipped: list[tuple[str, str, str]] = []  # (frame_id, path, reason) dropped or skipped in this process
         self.frames = self._check_files(list(frames))
+        unknown = sorted(set(self.virtual_focal) - {"*"} - {c.name for fr in self.frames for c in fr.cameras})
+        if unknown:
+            raise ValueError(f"data.<domain>.virtual_focal names cameras {unknown} that no frame has")
         if not self.frames:
             raise ValueError("DetectionDataset: no frames" + (" left after skipping missing files" if self.skipped else ""))
         self._index = {fr.frame_id: i for i, fr in enumerate(self.frames)}
@@ -244,7 +252,9 @@ class DetectionDataset(Dataset):
         params = []
         for cam in fr.cameras:
             hw = (cam.height, cam.width) if cam.height and cam.width else load_image(cam.image_path).shape[:2]
-            params.append((hw, sample_image_aug(rng, hw, self.input_size, aug_cfg)))
+            focal = self.virtual_focal.get(cam.name, self.virtual_focal.get("*"))
+            params.append((hw, sample_image_aug(rng, hw, self.input_size, aug_cfg) if focal is None
+                           else virtual_camera_aug(hw, self.input_size, cam.K, focal)))
         bev_aug = sample_bev_aug(rng, aug_cfg)
         if aug_cfg is not None and aug_cfg.flip and aug_cfg.flip_mode == "mirror_consistent":
             params = [(hw, dataclasses.replace(p, flip=mirror_parity(bev_aug))) for hw, p in params]

@@ -71,7 +71,8 @@ def build_bevdepth(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetec
         yaw_frame=hd.yaw_frame,
     )
     model = BEVDepthDetector(encoder, depthnet, lift, bev_encoder, head, cfg.num_cameras, (H, W),
-                             cfg.depth_bins, cfg.prev_depth, cfg.depth_normalization, cfg.depth_focal_constant)
+                             cfg.depth_bins, cfg.prev_depth, cfg.depth_normalization, cfg.depth_focal_constant,
+                             cfg.mask_padding_context)
     counts = parameter_counts(model)
     logger.info("built BEVDepth detector: ResNet-%d (%d stages), %d depth bins, BEV %dx%d, %.2fM parameters (%.2fM trainable)",
                 bb.depth, bb.num_stages, D, lift.grid[0], lift.grid[1], counts["total"] / 1e6, counts["trainable"] / 1e6)

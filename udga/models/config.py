@@ -149,3 +149,4 @@ class ModelConfig:
     prev_depth: bool = False  # in training, also predict depth (no grad) on batch['prev'] -> preds['prev_depth'] for the temporal L_ov
     depth_normalization: Literal["none", "focal"] = "none"  # none: the depth bins are metres; focal: they hold n = d * k, k = depth_focal_constant * sqrt(fx'^-2 + fy'^-2) per camera (fx', fy': focal lengths of the network input, after augmentation), lifted to d = n / k (the released code's pixel_const, without its double division); preds['depth'] stays metres
     depth_focal_constant: float = 400.0  # c of depth_normalization focal, pixels: the released code's 400 at real scale; choose it so that k ~ 1 on the source rig (the bins then cover the same metres there)
+    mask_padding_context: bool = False  # zero the lifted context of depth cells that show mostly padding (batch['img_valid'] averaged over the cell below 0.5): crop, rotation or a virtual camera's zoom-out put nothing there

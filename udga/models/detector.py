@@ -75,7 +75,7 @@ class BEVDepthDetector(nn.Module):
     def __init__(self, image_encoder: ImageEncoder, depthnet: DepthNet, lift_splat: LiftSplat, bev_encoder: BEVEncoder,
                  head: CenterPointHead, num_cameras: int, input_size: tuple[int, int],
                  depth_bins: tuple[float, float, float], prev_depth: bool = False, depth_normalization: str = "none",
-                 depth_focal_constant: float = 400.0) -> None:
+                 depth_focal_constant: float = 400.0, mask_padding_context: bool = False) -> None:
         super().__init__()
         self.image_encoder, self.depthnet, self.lift_splat = image_encoder, depthnet, lift_splat
         self.bev_encoder, self.head = bev_encoder, head
@@ -87,6 +87,7 @@ class BEVDepthDetector(nn.Module):
         if depth_normalization == "focal" and depth_focal_constant <= 0:
             raise ValueError(f"model.depth_focal_constant must be > 0, got {depth_focal_constant}")
         self.depth_normalization, self.depth_focal_constant = depth_normalization, float(depth_focal_constant)
+        self.mask_padding_context = bool(mask_padding_context)
 
     # ------------------------------------------------------------------ checks
     def check_batch(self, batch: dict[str, Any]) -> None:
@@ -112,6 +113,20 @@ class BEVDepthDetector(nn.Module):
         if self.depth_normalization == "none":
             return None
         return focal_depth_scale(batch["intrinsics"], batch["img_aug"], self.depth_focal_constant)
+
+    @staticmethod
+    def image_cells(batch: dict[str, Any], cells_hw: tuple[int, int]) -> torch.Tensor:
+        """[B, N, h, w] bool: depth cells whose input pixels mostly show the image (``batch['img_valid']``
+        averaged over each cell >= 0.5), not the padding of crop, rotation or a virtual camera."""
+        if "img_valid" not in batch:
+            raise KeyError("model.mask_padding_context needs batch['img_valid'] (which input pixels show the image)")
+        valid = batch["img_valid"]
+        B, N, H, W = valid.shape
+        h, w = cells_hw
+        if H % h or W % w:
+            raise ValueError(f"batch['img_valid'] is {H}x{W}, not a whole number of {h}x{w} depth cells")
+        share = F.avg_pool2d(valid.flatten(0, 1)[:, None].float(), (H // h, W // w))  # [BN, 1, h, w]
+        return (share >= 0.5).view(B, N, h, w)
 
     def get_geometry(self, batch: dict[str, Any]) -> torch.Tensor:
         """Frustum points [B, N, D, h, w, 3], augmented ego frame."""
@@ -166,6 +181,8 @@ class BEVDepthDetector(nn.Module):
         self.check_batch(batch)
         points = self.get_geometry(batch)
         depth_logits, context = self.get_cam_feats(batch)
+        if self.mask_padding_context:
+            context = context * self.image_cells(batch, context.shape[-2:])[:, :, None].to(context.dtype)
         scale = self.depth_scale(batch)  # [B, N] or None (bins in metres)
         probs, expected = self.expected_depth(depth_logits, scale)  # [B, N, D, h, w], [B, N, h, w] metres
         bev = self.voxel_pooling(probs, context, points)

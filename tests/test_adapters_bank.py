@@ -129,3 +129,17 @@ def test_strict_refuses_an_unknown_rig(world, bank):
     assert route_frames(read_frames("rig_log", str(world / "lyft"), "unused", None), b, (64, 160)) == {"lyft": [0, 1, 2, 3]}
     with pytest.raises(FileNotFoundError, match="no adapter.pt with a rig fingerprint"):
         AdapterBank(bank, "0" * 64)  # every entry was trained on another base: left out
+
+
+def test_eval_with_a_bank_scores_what_the_hand_loaded_adapter_gives(world, bank):
+    """tools/eval.py --bank: the nusc rig's val frames run with its adapter; the results file is the hand-loaded one's."""
+    from udga.engine.evaluate import evaluate_checkpoint
+
+    keys = [*FAST, "data.target.format=rig_log", f"data.target.root={world / 'nusc'}", "eval.bootstrap_draws=0",
+            "eval.depth_metrics=false"]
+    got = evaluate_checkpoint(CONFIG, BASE, keys, domains=["target"], out_dir=str(world / "e_bank"), bank=str(bank))
+    want = evaluate_checkpoint(CONFIG, str(bank / "nusc" / "adapter.pt"), keys, domains=["target"],
+                               out_dir=str(world / "e_hand"), base=BASE)
+    assert got["target"]["models_target"] == {"nusc": 2} and got["target"]["nds_star"] == want["target"]["nds_star"]
+    read = lambda d: json.loads((world / d / "results_target.json").read_text())["results"]  # noqa: E731
+    assert read("e_bank") == read("e_hand")

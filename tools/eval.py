@@ -10,8 +10,7 @@ Model mode: predict with a checkpoint on each configured domain's split, then sc
 
     python tools/eval.py C.yaml --checkpoint P.pt [key=value ...] [--split val]         (or --config C.yaml)
         [--domains target] [--out-dir D] [--dt M.json --oracle M.json] [--base B.pt] [--no-adapters]
-        [--ignore-base-mismatch]
-
+        [--ignore-base-mismatch] [--bank DIR [--strict]]     (--bank: --checkpoint is the base, each rig its adapter)
 Model mode writes results_<domain>.json, metrics_<domain>.json and metrics.json to --out-dir, by
 default <work dir>/eval_<split>[_no_adapters] with the config's train.work_dir (or its default
 work_dirs/<config stem>), never beside the checkpoint. Exit code 2 on bad input (one line naming the
@@ -64,8 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", help="model mode: full checkpoint, or adapter-only checkpoint (see --base)")
     p.add_argument("--base", help="model mode: base checkpoint of an adapter-only checkpoint")
     p.add_argument("--no-adapters", action="store_true", help="model mode: evaluate the base model without its adapters")
-    p.add_argument("--ignore-base-mismatch", action="store_true",
-                   help="model mode: load adapters trained on a different base checkpoint anyway (a warning)")
+    p.add_argument("--bank", help="model mode: folder of adapter.pt files keyed by rig (--checkpoint: the base)")
+    p.add_argument("--strict", action="store_true", help="model mode, --bank: a rig not in the bank is an error")
+    p.add_argument("--ignore-base-mismatch", action="store_true", help="model mode: load adapters trained on another base (a warning)")
     p.add_argument("--domains", nargs="+", choices=["source", "target"], help="model mode: domains to score (default: all configured)")
     p.add_argument("--probe", choices=["zero_images", "roll_cameras"],
                    help="model mode: score altered inputs, black images (the box prior alone) or each image with the next "
@@ -100,7 +100,8 @@ def model_mode(args: argparse.Namespace, parser: argparse.ArgumentParser, config
                                   out_dir=args.out_dir, dt=args.dt, oracle=args.oracle,
                                   no_adapters=args.no_adapters, base=args.base,
                                   ignore_base_mismatch=args.ignore_base_mismatch,
-                                  allow_protocol_mismatch=args.allow_protocol_mismatch, probe=args.probe)
+                                  allow_protocol_mismatch=args.allow_protocol_mismatch, probe=args.probe,
+                                  bank=args.bank, strict=args.strict)
     for name, metrics in results.items():
         print(f"== {name}\n{format_table(metrics)}")
     return 0

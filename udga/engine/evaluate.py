@@ -15,14 +15,16 @@ from typing import Any, Callable, Mapping, Optional, Sequence
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import Dataset
+from torch.utils.data import Dataset, Subset
 
+from udga.adapters.bank import AdapterBank
 from udga.adapters.checkpoint import load_adapter_state_dict, load_bnstats_state_dict
 from udga.data.build import build_dataloader, build_dataset
 from udga.data.dataset import collate
 from udga.engine.build import build_model, check_consistency
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 from udga.engine.distributed import DistContext, all_gather_objects, cleanup_distributed, init_distributed
+from udga.engine.rig_bank import route_frames
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.engine.workdir import resolve_work_dir
@@ -32,11 +34,12 @@ from udga.evaluation.metrics import build_protocol
 from udga.evaluation.results_io import export_results
 from udga.evaluation.runner import BootstrapSettings, score
 from udga.utils import get_logger
-from udga.utils.files import write_json
+from udga.utils.files import sha256_file, write_json
 
 logger = get_logger(__name__)
 
-__all__ = ["predictions_to_frames", "predict_dataset", "evaluate_predictions", "EvalSet", "Predictions", "summary_line"]
+__all__ = ["predictions_to_frames", "predict_dataset", "evaluate_predictions", "EvalSet", "Predictions", "summary_line",
+           "ModelSet"]
 
 
 def _to_numpy(x: Any) -> np.ndarray:
@@ -283,11 +286,97 @@ def load_for_eval(model: nn.Module, ckpt: Mapping[str, Any], path: str, base: Op
     return {"checkpoint": str(path), "base": str(base), "adapters": not no_adapters}
 
 
+CHECKPOINT_ROUTE, BASE_ROUTE = "checkpoint", "base"  # the model names of frames not run by a bank adapter
+
+
+class ModelSet:
+    """The models of one run, each built and loaded once: the checkpoint's, or the base and a bank's adapters.
+
+    Args:
+        cfg: the run config (the model is built for it).
+        checkpoint: a whole model, or an adapter checkpoint with ``base``; with ``bank``, the base itself.
+        base: the base of an adapter checkpoint, or (with ``bank``) the base when ``checkpoint`` is not given.
+        bank: a folder of ``adapter.pt`` files with rig fingerprints (:class:`udga.adapters.bank.AdapterBank`).
+        no_adapters: the checkpoint's base without its adapters (not with ``bank``).
+    """
+
+    def __init__(self, cfg: Any, device: torch.device, checkpoint: Optional[str], base: Optional[str] = None,
+                 bank: Optional[str] = None, ignore_base_mismatch: bool = False, no_adapters: bool = False) -> None:
+        self.cfg, self.device, self.ignore, self.no_adapters = cfg, device, ignore_base_mismatch, no_adapters
+        self.bank: Optional[AdapterBank] = None
+        self._models: dict[str, nn.Module] = {}
+        self.info: dict[str, dict[str, Any]] = {}  # model name -> what load_for_eval loaded
+        if bank is not None and no_adapters:
+            raise ValueError("--bank chooses adapters per rig; --no-adapters is the base alone (--checkpoint BASE)")
+        for path in (checkpoint, base):
+            if path and not Path(path).is_file():
+                raise CheckpointError(f"checkpoint not found: {path}")
+        if bank is None:
+            if not checkpoint:
+                raise CheckpointError("a checkpoint is needed (--checkpoint, or --bank with --base)")
+            self._sources = {CHECKPOINT_ROUTE: (checkpoint, base)}
+            return
+        base_path = base or checkpoint
+        if base and checkpoint:
+            raise ValueError("with --bank, give the base model once: --checkpoint BASE.pt or --base BASE.pt")
+        if not base_path:
+            raise CheckpointError("--bank needs the base model: --checkpoint BASE.pt (or --base BASE.pt)")
+        if is_adapter_state(load_checkpoint(base_path)):
+            raise CheckpointError(f"{base_path} holds adapters only; with --bank, --checkpoint is the base model")
+        self.bank = AdapterBank(bank, sha256_file(base_path))
+        self._sources = {BASE_ROUTE: (base_path, None), **{e.name: (str(e.path), base_path) for e in self.bank.entries}}
+
+    def get(self, name: str) -> nn.Module:
+        """The model ``name`` (``checkpoint``, ``base`` or a bank entry), in eval mode on the device."""
+        if name not in self._models:
+            path, base = self._sources[name]
+            model = build_model(self.cfg, torch.device("cpu"), init=False)
+            self.info[name] = load_for_eval(model, load_checkpoint(path), path, base, self.no_adapters,
+                                            self.cfg.train.init_checkpoint, self.ignore)
+            logger.info("model %s: %s", name, self.info[name])
+            self._models[name] = model.to(self.device).eval()
+        return self._models[name]
+
+    def describe(self) -> dict[str, Any]:
+        """What the run loads, for the metrics files: the checkpoint's load record, or the base and the bank."""
+        if self.bank is None:
+            self.get(CHECKPOINT_ROUTE)
+            return dict(self.info[CHECKPOINT_ROUTE])
+        return {"checkpoint": self._sources[BASE_ROUTE][0], "bank": str(self.bank.root), "rigs": list(self.bank.names())}
+
+    def routes(self, frames: Sequence[Any], where: str, strict: bool) -> list[str]:
+        """The model name of each frame: the bank's rig match, or the one checkpoint."""
+        if self.bank is None:
+            return [CHECKPOINT_ROUTE] * len(frames)
+        names = [BASE_ROUTE] * len(frames)
+        for name, idx in route_frames(frames, self.bank, self.cfg.data.input_size, strict, where).items():
+            for i in idx:
+                names[i] = name or BASE_ROUTE
+        return names
+
+
+def predict_routed(models: ModelSet, es: EvalSet, ctx: DistContext, strict: bool = False,
+                   **options: Any) -> tuple[Predictions, dict[str, int]]:
+    """:func:`predict_dataset` of each model of ``models`` on its frames of ``es`` (one model without a
+    bank); ``options`` go to it. Returns the merged predictions and the frame count per model."""
+    groups: dict[str, list[int]] = {}
+    for i, name in enumerate(models.routes(es.dataset.frames, es.name, strict)):
+        groups.setdefault(name, []).append(i)
+    cfg, merged = models.cfg, Predictions({}, {})
+    for name, idx in groups.items():
+        part = predict_dataset(models.get(name), Subset(es.dataset, idx), collate, ctx, cfg.data.classes,
+                               cfg.data.batch_size, cfg.data.num_workers, **options)
+        merged.boxes.update(part.boxes)
+        merged.depth.update(part.depth)
+    return merged, {k: len(v) for k, v in groups.items()}
+
+
 def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] = (), split: str = "val",
                         domains: Optional[Sequence[str]] = None, out_dir: Optional[str] = None,
                         dt: Optional[str] = None, oracle: Optional[str] = None, no_adapters: bool = False,
                         base: Optional[str] = None, ignore_base_mismatch: bool = False,
-                        allow_protocol_mismatch: bool = False, probe: Optional[str] = None) -> dict[str, Any]:
+                        allow_protocol_mismatch: bool = False, probe: Optional[str] = None,
+                        bank: Optional[str] = None, strict: bool = False) -> dict[str, Any]:
     """Model mode of ``tools/eval.py``: predict with ``checkpoint`` on each domain's ``split``,
     write ``results_<domain>.json`` + ``metrics_<domain>.json`` + ``metrics.json`` into ``out_dir``
     (default: ``<work dir>/eval_<split>[_no_adapters]``, the config's ``train.work_dir`` or its default
@@ -296,6 +385,8 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
 
     Closed Gap (``dt`` and ``oracle`` metrics files, target-domain) is added to the target.
     ``probe`` (a name of ``PROBES``): score the model on altered inputs (default out dir ``eval_<split>_<probe>``).
+    ``bank``: a folder of adapter checkpoints keyed by rig (``checkpoint`` is then the base): each frame runs
+    with the adapter of its rig, an unknown rig with the base and a warning (``strict``: an error).
     """
     if probe is not None and probe not in PROBES:
         raise ValueError(f"unknown probe {probe!r}; known: {sorted(PROBES)}")
@@ -304,11 +395,8 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
     check_consistency(cfg, training=False)
     ctx = init_distributed(cfg.train.device, cfg.train.dist_backend)
     try:
-        ckpt = load_checkpoint(checkpoint)
-        model = build_model(cfg, ctx.device, init=False)
-        info = load_for_eval(model, ckpt, checkpoint, base, no_adapters, cfg.train.init_checkpoint,
-                             ignore_base_mismatch)
-        model.to(ctx.device)
+        models = ModelSet(cfg, ctx.device, checkpoint, base, bank, ignore_base_mismatch, no_adapters)
+        info = models.describe()
         domains = list(domains or [d for d in ("source", "target") if getattr(cfg.data, d) is not None])
         suffix = ("_no_adapters" if no_adapters else "") + (f"_{probe}" if probe else "")
         out = Path(out_dir) if out_dir else resolve_work_dir(cfg, config) / f"eval_{split}{suffix}"
@@ -316,9 +404,10 @@ def evaluate_checkpoint(config: str, checkpoint: str, overrides: Sequence[str] =
             info = {**info, "probe": probe}
         protocol, results, opts = build_protocol(cfg.eval), {}, _eval_options(cfg)
         for es in build_eval_sets(cfg, domains, split):
-            preds = predict_dataset(model, es.dataset, collate, ctx, cfg.data.classes, cfg.data.batch_size,
-                                    cfg.data.num_workers, depth_range=opts["depth_range"],
-                                    probe=PROBES[probe] if probe else None)
+            preds, counts = predict_routed(models, es, ctx, strict, depth_range=opts["depth_range"],
+                                           probe=PROBES[probe] if probe else None)
+            if bank is not None:
+                info = {**info, f"models_{es.name}": counts}
             if ctx.is_main:
                 refs = (dt, oracle) if es.name == "target" else (None, None)
                 results[es.name] = evaluate_predictions(preds, es, protocol, out, es.name, *refs, extra=info,

@@ -3,8 +3,9 @@ or base + an adapter bank) over one or more ``rig_log`` roots; no labels, LiDAR 
 
 Per root, in ``<out_dir>/<root name>/``:
 
-- ``detections.jsonl``: one line per frame, the boxes with a score >= ``score_threshold`` (log, then time order), ``{"frame", "log", "timestamp",
-  "model", "boxes": [[x, y, z, l, w, h, yaw], ...], "scores", "labels", "classes"}``; boxes in the ego
+- ``detections.jsonl``: one line per frame (log, then time order) with its boxes of score >= ``score_threshold``,
+  ``{"frame", "log", "timestamp", "model", "boxes": [[x, y, z, l, w, h, yaw], ...], "scores", "labels",
+  "classes"}``; boxes in the ego
   frame of ``rig.yaml`` (as ``labels.jsonl``: before ``ego_z_offset``), metres and radians;
   ``model`` is ``checkpoint``, ``base`` or the bank entry used;
 - ``results_nusc.json`` when logs have ego poses: the nuScenes detection results (global frame) of
@@ -31,33 +32,28 @@ from typing import Any, Optional, Sequence
 import cv2
 import numpy as np
 import torch
-from torch import nn
 from torch.utils.data import Subset
 
-from udga.adapters.bank import AdapterBank
 from udga.data.build import build_dataloader, dataset_from_frames, reader_options
 from udga.data.config import DatasetConfig
 from udga.data.dataset import DetectionDataset, collate
 from udga.data.formats.rig_log import RigLogReader
 from udga.drawing.frame import sample_pictures, side_by_side
-from udga.engine.build import build_model, check_consistency
-from udga.engine.checkpoint import CheckpointError, load_checkpoint
+from udga.engine.build import check_consistency
 from udga.engine.distributed import resolve_device
-from udga.engine.evaluate import is_adapter_state, load_for_eval, predictions_to_frames
-from udga.engine.rig_bank import route_frames
+from udga.engine.evaluate import ModelSet, predictions_to_frames
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.results_io import export_results
 from udga.utils import get_logger
-from udga.utils.files import sha256_file, write_json
+from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 
-__all__ = ["infer", "InferSummary", "ModelSet", "DETECTIONS_FILE", "RESULTS_FILE", "SUMMARY_FILE"]
+__all__ = ["infer", "InferSummary", "DETECTIONS_FILE", "RESULTS_FILE", "SUMMARY_FILE"]
 
 DETECTIONS_FILE, RESULTS_FILE, SUMMARY_FILE = "detections.jsonl", "results_nusc.json", "infer.json"
-CHECKPOINT_ROUTE, BASE_ROUTE = "checkpoint", "base"  # the model names of frames not run by a bank adapter
 
 
 @dataclass
@@ -84,61 +80,6 @@ class InferSummary:
         return (f"{self.frames} frames, {self.boxes} boxes in {self.seconds:.1f} s ({used}); wrote {where} "
                 f"under {self.out_dir}/{'{' + ','.join(roots) + '}' if len(roots) > 1 else roots[0]} "
                 f"(listed in {self.out_dir / SUMMARY_FILE})")
-
-
-class ModelSet:
-    """The models of one run, each built and loaded once: the checkpoint's, or the base and a bank's adapters.
-
-    Args:
-        cfg: the run config (the model is built for it).
-        checkpoint: a whole model, or an adapter checkpoint with ``base``; with ``bank``, the base itself.
-        base: the base of an adapter checkpoint, or (with ``bank``) the base when ``checkpoint`` is not given.
-        bank: a folder of ``adapter.pt`` files with rig fingerprints (:class:`udga.adapters.bank.AdapterBank`).
-    """
-
-    def __init__(self, cfg: Any, device: torch.device, checkpoint: Optional[str], base: Optional[str] = None,
-                 bank: Optional[str] = None, ignore_base_mismatch: bool = False) -> None:
-        self.cfg, self.device, self.ignore = cfg, device, ignore_base_mismatch
-        self.bank: Optional[AdapterBank] = None
-        self._models: dict[str, nn.Module] = {}
-        for path in (checkpoint, base):
-            if path and not Path(path).is_file():
-                raise CheckpointError(f"checkpoint not found: {path}")
-        if bank is None:
-            if not checkpoint:
-                raise CheckpointError("a checkpoint is needed (--checkpoint, or --bank with --base)")
-            self._sources = {CHECKPOINT_ROUTE: (checkpoint, base)}
-            return
-        base_path = base or checkpoint
-        if base and checkpoint:
-            raise ValueError("with --bank, give the base model once: --checkpoint BASE.pt or --base BASE.pt")
-        if not base_path:
-            raise CheckpointError("--bank needs the base model: --checkpoint BASE.pt (or --base BASE.pt)")
-        if is_adapter_state(load_checkpoint(base_path)):
-            raise CheckpointError(f"{base_path} holds adapters only; with --bank, --checkpoint is the base model")
-        self.bank = AdapterBank(bank, sha256_file(base_path))
-        self._sources = {BASE_ROUTE: (base_path, None), **{e.name: (str(e.path), base_path) for e in self.bank.entries}}
-
-    def get(self, name: str) -> nn.Module:
-        """The model ``name`` (``checkpoint``, ``base`` or a bank entry), in eval mode on the device."""
-        if name not in self._models:
-            path, base = self._sources[name]
-            model = build_model(self.cfg, torch.device("cpu"), init=False)
-            info = load_for_eval(model, load_checkpoint(path), path, base, False, self.cfg.train.init_checkpoint,
-                                 self.ignore)
-            logger.info("model %s: %s", name, info)
-            self._models[name] = model.to(self.device).eval()
-        return self._models[name]
-
-    def routes(self, frames: Sequence[Any], where: str, strict: bool) -> list[str]:
-        """The model name of each frame: the bank's rig match, or the one checkpoint."""
-        if self.bank is None:
-            return [CHECKPOINT_ROUTE] * len(frames)
-        names = [BASE_ROUTE] * len(frames)
-        for name, idx in route_frames(frames, self.bank, self.cfg.data.input_size, strict, where).items():
-            for i in idx:
-                names[i] = name or BASE_ROUTE
-        return names
 
 
 def _runs(names: Sequence[str]) -> list[tuple[str, list[int]]]:
@@ -310,16 +251,16 @@ def infer(config: str, roots: Sequence[str], out_dir: str | os.PathLike, checkpo
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
     models = ModelSet(cfg, resolve_device(cfg.train.device), checkpoint, base, bank, ignore_base_mismatch)
-    sets = [(root, *_root_dataset(cfg, root, split)) for root in roots]  # every root checked before any work
+    sets = [(root, *_root_dataset(cfg, root, split)) for root in roots]  # every root checked before any work ...
+    routes = [models.routes(ds.frames, str(root), strict) for root, _, ds in sets]  # ... and routed (strict)
     out, summary = Path(out_dir), InferSummary(out_dir=Path(out_dir))
     record: dict[str, Any] = {"config": str(config), "checkpoint": checkpoint, "base": base, "bank": bank, "roots": {}}
     bar = tqdm(total=sum(len(ds) for _, _, ds in sets), desc="infer", unit="frame", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
-    for (root, reader, dataset), name in zip(sets, _out_names(roots)):
+    for (root, reader, dataset), names, name in zip(sets, routes, _out_names(roots)):
         writer = _RootWriter(out / name, reader, cfg.data.classes, pictures, video, fps, score_threshold)
         try:
-            counts = _predict_root(models, dataset, models.routes(dataset.frames, str(root), strict), writer, bar,
-                                   pictures or video)
+            counts = _predict_root(models, dataset, names, writer, bar, pictures or video)
         finally:
             writer.close()
         boxes = counts.pop("boxes")

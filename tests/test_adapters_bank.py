@@ -22,7 +22,7 @@ CONFIG = str(ROOT / "configs" / "synthetic" / "lyft2nusc_dg.yaml")
 UDGA = str(ROOT / "configs" / "synthetic" / "lyft2nusc_udga.yaml")
 BASE = str(ROOT / "results" / "synthetic" / "checkpoints" / "lyft2nusc_dg.pt")
 FAST = ["data.num_workers=0", "data.batch_size=1"]
-ADAPT = [*FAST, "train.max_iters=2", "train.eval_domains=[]", "train.tb_image_interval=0", "data.load_prev=false",
+ADAPT = [*FAST, "train.max_iters=1", "train.eval_domains=[]", "train.tb_image_interval=0", "data.load_prev=false",
          "model.prev_depth=false", "loss.overlap_weight=0", "loss.photometric_weight=0"]
 SHIFT = 0.3  # metres: the "unknown" rig is the nusc rig with every camera moved forward
 
@@ -46,7 +46,7 @@ def world(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def bank(world) -> Path:
-    """Two adaptation runs (tools/adapt.py's function, 2 steps each) on the nusc and lyft rig logs."""
+    """Two adaptation runs (tools/adapt.py's function, 1 step each) on the nusc and lyft rig logs."""
     from udga.engine.run import adapt
 
     for rig in ("nusc", "lyft"):

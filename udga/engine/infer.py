@@ -181,14 +181,16 @@ class _RootWriter:
 
 def _root_dataset(cfg: Any, root: str, split: Optional[str]) -> tuple[RigLogReader, DetectionDataset]:
     """The reader of a rig_log root and its frames (``split``: a key of ``splits.yaml``; None: every log)
-    through the evaluation pipeline of ``cfg.data``."""
+    through the evaluation pipeline of ``cfg.data`` (with the target domain's ``virtual_focal``, if any)."""
     if not Path(root).is_dir():
         raise NotADirectoryError(f"rig log root not found: {root}")
-    ds_cfg = DatasetConfig(format="rig_log", root=str(root))  # every camera of rig.yaml, in its order
+    focal = dict(cfg.data.target.virtual_focal) if cfg.data.target is not None else {}
+    ds_cfg = DatasetConfig(format="rig_log", root=str(root), virtual_focal=focal)  # every camera of rig.yaml, in order
     reader = RigLogReader(str(root), **reader_options(ds_cfg))
     frames = reader.frames(split)
     data_cfg = dataclasses.replace(cfg.data, target=ds_cfg)
-    return reader, dataset_from_frames(data_cfg, frames, train=False, depth_stride=cfg.model.backbone.out_stride)
+    return reader, dataset_from_frames(data_cfg, frames, train=False, depth_stride=cfg.model.backbone.out_stride,
+                                       virtual_focal=focal)
 
 
 def _out_names(roots: Sequence[str]) -> list[str]:

@@ -3,7 +3,9 @@
 
 The fingerprint of a frame is, per camera in the frame's order, the intrinsics at the network
 input (``img_aug @ K`` with the evaluation-time transform of :func:`udga.data.augment.sample_image_aug`)
-and ``cam2ego`` of the record (key-frame ego frame, z = 0 on the road).
+and ``cam2ego`` of the record (key-frame ego frame, z = 0 on the road). It is the plain transform, also
+where ``data.<domain>.virtual_focal`` resamples the evaluated images: the rig an adapter was trained on
+(with training augmentation about that transform) stays the rig it is matched with.
 """
 
 from __future__ import annotations

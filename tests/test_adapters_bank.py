@@ -143,3 +143,16 @@ def test_eval_with_a_bank_scores_what_the_hand_loaded_adapter_gives(world, bank)
     assert got["target"]["models_target"] == {"nusc": 2} and got["target"]["nds_star"] == want["target"]["nds_star"]
     read = lambda d: json.loads((world / d / "results_target.json").read_text())["results"]  # noqa: E731
     assert read("e_bank") == read("e_hand")
+
+
+def test_a_rig_held_twice_is_named(world, bank, tmp_path, caplog):
+    from udga.data.formats import read_frames
+    from udga.engine.rig_bank import route_frames
+
+    for name in ("a_first", "b_second"):
+        (tmp_path / name).mkdir()
+        shutil.copy(bank / "nusc" / "adapter.pt", tmp_path / name / "adapter.pt")
+    frames = read_frames("rig_log", str(world / "nusc"), "unused", "val")
+    with caplog.at_level(logging.WARNING, logger="udga.engine.rig_bank"):
+        assert route_frames(frames, AdapterBank(tmp_path), (64, 160)) == {"a_first": [0, 1]}
+    assert "also within tolerance, not used: b_second" in caplog.text

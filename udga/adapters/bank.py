@@ -175,11 +175,13 @@ class BankMatch:
     entry: Optional[BankEntry]
     nearest: Optional[BankEntry]
     distance: RigDistance
+    also: tuple[str, ...] = ()  # other entries within tolerance (the bank holds the rig twice)
 
     def describe(self) -> str:
         """One line for a log: the adapter used, or the nearest rig and how far it is."""
         if self.entry is not None:
-            return f"adapter {self.entry.name} ({self.entry.path}; {self.distance})"
+            others = f"; also within tolerance, not used: {', '.join(self.also)}" if self.also else ""
+            return f"adapter {self.entry.name} ({self.entry.path}; {self.distance}){others}"
         if self.nearest is None:
             return "no rig in the bank"
         return f"nearest rig {self.nearest.name} ({self.nearest.path}) is {self.distance}"
@@ -226,12 +228,14 @@ class AdapterBank:
         return BankEntry(name, path, fp, sha)
 
     def match(self, query: RigFingerprint) -> BankMatch:
-        """The entry whose rig is within tolerance and nearest to ``query`` (or none, with the nearest)."""
+        """The entry whose rig is within tolerance and nearest to ``query`` (or none, with the nearest); a tie
+        goes to the first entry in path order, and the other entries within tolerance are named."""
         scored = sorted(((rig_distance(query, e.fingerprint), i) for i, e in enumerate(self.entries)),
                         key=lambda d: (d[0].value, d[1]))
         dist, i = scored[0]
         nearest = self.entries[i] if not math.isinf(dist.value) else None
-        return BankMatch(self.entries[i] if dist.value <= 1.0 else None, nearest, dist)
+        also = tuple(self.entries[j].name for d, j in scored[1:] if d.value <= 1.0)
+        return BankMatch(self.entries[i] if dist.value <= 1.0 else None, nearest, dist, also)
 
     def __len__(self) -> int:
         return len(self.entries)

@@ -104,6 +104,8 @@ def route_frames(frames: Sequence[FrameRecord], bank: AdapterBank, input_size: S
             if strict:
                 raise UnknownRigError(message + " (--strict)")
             logger.warning("%s; running the base model", message)
+        elif match.also:
+            logger.warning("%s: %s", label, match.describe())
         else:
             logger.info("%s: %s", label, match.describe())
         routes.setdefault(match.entry.name if match.entry else None, []).extend(idx)

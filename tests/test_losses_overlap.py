@@ -215,3 +215,15 @@ def test_logits_form_under_focal_normalisation_moves_bins_in_metres():
     assert bool(mask[0, 0].reshape(3, 5)[1, 2]) and float(res[0, 0].reshape(3, 5)[1, 2]) == pytest.approx(0.0, abs=1e-6)
     metric, _ = logits_residuals(pb, ls[None, None], ld[None, None], bins)  # the same logits read as metres: not aligned
     assert float(metric[0, 0].reshape(3, 5)[1, 2]) > 0.05
+
+
+def test_robust_residuals_by_hand():
+    from udga.losses.overlap import robust_residual
+
+    r = torch.tensor([0.0, 0.05, 0.1, 0.4])
+    torch.testing.assert_close(robust_residual(r, "none", 0.1), r)
+    torch.testing.assert_close(robust_residual(r, "huber", 0.1), torch.tensor([0.0, 0.0125, 0.05, 0.35]))
+    torch.testing.assert_close(robust_residual(r, "log", 0.1), 0.1 * torch.log1p(r / 0.1))
+    torch.testing.assert_close(robust_residual(r, "truncated", 0.1), torch.tensor([0.0, 0.05, 0.1, 0.1]))
+    with pytest.raises(ValueError, match="robust_scale"):
+        robust_residual(r, "log", 0.0)

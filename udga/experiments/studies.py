@@ -62,21 +62,24 @@ def resolution_stage(plan: Plan) -> None:
                 meta = {}
 
 
-OVFIX = (  # run folder, row, config suffix; the first three are the main table's runs and folders
-    ("dg_ovfix", "DG, truth-minimal L_ov", "dg_ovfix"), ("dg", "DG", "dg"), ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"))
+OVFIX = (  # run folder, row, config suffix; dg, dt and oracle are the main table's runs and folders
+    ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust"), ("dg", "DG", "dg"),
+    ("dg_ovfix", "DG, truth-minimal L_ov", "dg_ovfix"), ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"))
 
 
 def ovfix_stage(plan: Plan) -> None:
-    """DG (paper text) with the truth-minimal L_ov (``configs/synthetic/methods/ovfix.yaml``) beside today's DG, DT
-    and the Oracle, every seed of every task; the DT / Oracle / DG runs are the main table's (trained here when missing)."""
+    """DG (paper text) with the truth-minimal L_ov, robust (``configs/synthetic/methods/ovrobust.yaml``) and masked
+    (``methods/ovfix.yaml``), beside today's DG, DT and the Oracle, every seed of every task; the DT / Oracle / DG runs
+    are the main table's (trained here when missing)."""
     s = plan.steps
     for task in plan.tasks:
         file = plan.out / f"ovfix_{task}.json"
         meta = dict(kind="main", task=task, title=f"DG with the truth-minimal L_ov: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
-                    note="'DG, truth-minimal L_ov' is DG (paper text: L_ov + L_p + ext aug, no LiDAR depth) with the static-scene "
-                         "and far-side masks of configs/synthetic/methods/ovfix.yaml, chosen by the truth test (tools/depth_truth.py); "
-                         "every other setting is DG's. All rows of a seed trained on one machine (paired intervals).")
-        for group in (OVFIX[:2], OVFIX[2:3], OVFIX[3:]):  # the two DG rows of every seed first, then DT, then the Oracle
+                    note="DG is the paper text (L_ov + L_p + ext aug, no LiDAR depth). 'DG, L_ov static + robust' adds "
+                         "configs/synthetic/methods/ovrobust.yaml (moving objects out of the temporal pairs, log residual at 0.02); "
+                         "'DG, truth-minimal L_ov' adds methods/ovfix.yaml (the same static mask and the far-side mask); both "
+                         "pass the truth test (tools/depth_truth.py). All rows of a seed trained on one machine (paired intervals).")
+        for group in (OVFIX[:2], OVFIX[2:3], OVFIX[3:4], OVFIX[4:]):  # the robust and today's DG of every seed first, then the masked one, DT, the Oracle
             for seed in plan.seeds:
                 for folder, row, suffix in group:
                     run = plan.work_of(task, seed) / folder

@@ -28,7 +28,7 @@ class OverlapConfig:
     max_rel_diff: float = 0.0  # also drop pixels with |D_j - D*| / D* above this, either sign (gross outliers); 0 disables
     far_tolerance: float = 0.0  # also drop a pixel when view j sees a surface farther than (1 + tol) * D*_{i->j} (j sees behind the point: a depth edge, a moving object); <= 0 disables
     static_temporal: bool = False  # temporal pairs: leave out cells whose ray hits an annotated object that moved between the key frames, in either view (batch["moving"], data.load_prev; labelled frames only)
-    robust: Literal["none", "huber", "log"] = "none"  # expected form: the residual r through a robust function of scale robust_scale c; huber: r^2 / 2c below c, r - c / 2 above; log: c log(1 + r / c), ~r below c
+    robust: Literal["none", "huber", "log", "truncated"] = "none"  # expected form: the residual r through a robust function of scale robust_scale c; huber: r^2 / 2c below c, r - c / 2 above; log: c log(1 + r / c), ~r below c; truncated: min(r, c) (outliers pay c instead of leaving the mean)
     robust_scale: float = 0.1  # c of robust (the residual's units: relative for residual rel, metres for abs)
     min_over_sources: bool = False  # per pixel of i keep only the smallest residual over its source views
     logits_beta: float = 1.0  # logits form: SmoothL1's beta (torch's; the released code's default 1)

@@ -128,7 +128,8 @@ def correspond(pb: PairBatch, occlusion_tolerance: float, max_rel_diff: float, e
 def robust_residual(r: Tensor, kind: str, scale: float) -> Tensor:
     """A non-negative residual ``r`` through the robust function ``kind`` of scale ``c = scale``:
     ``none`` r; ``huber`` r^2 / 2c below c, r - c / 2 above; ``log`` c log(1 + r / c) (about r below c,
-    the influence of a large residual falls as 1 / (1 + r / c))."""
+    the influence of a large residual falls as 1 / (1 + r / c)); ``truncated`` min(r, c) (a gross outlier costs
+    c and stays in the mean: unlike a mask, moving a pixel into it lowers nothing)."""
     if kind == "none":
         return r
     if scale <= 0:
@@ -137,7 +138,9 @@ def robust_residual(r: Tensor, kind: str, scale: float) -> Tensor:
         return torch.where(r <= scale, 0.5 * r * r / scale, r - 0.5 * scale)
     if kind == "log":
         return scale * torch.log1p(r / scale)
-    raise ValueError(f"loss.overlap.robust must be 'none', 'huber' or 'log', got {kind!r}")
+    if kind == "truncated":
+        return r.clamp(max=scale)
+    raise ValueError(f"loss.overlap.robust must be 'none', 'huber', 'log' or 'truncated', got {kind!r}")
 
 
 def expected_residuals(pb: PairBatch, residual: str, occlusion_tolerance: float, max_rel_diff: float, edge_tolerance: float,

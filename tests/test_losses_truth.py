@@ -1,6 +1,6 @@
 """The truth test: on real batches of the synthetic DG config, the trainer's own loss function scores the
 rendered true depth below every wrong hypothesis (scaled x0.6-x1.6, flat 10/20/30 m, a random scale per
-camera), for L_ov (the expected form of the synthetic configs, with the masks of configs/synthetic/methods/ovfix.yaml)
+camera), for L_ov (the expected form of the synthetic configs, with configs/synthetic/methods/ovrobust.yaml)
 and L_p, spatial and temporal pairs separately, with augmentation on and off. The distribution form is not
 truth-minimal (docs/results.md, "L_ov's truth test"): its target, j's distributions mixed at p*, is blurred
 wherever depth varies, so flat maps score lower.
@@ -25,7 +25,7 @@ from udga.engine.depth_truth import encode_logits, truth_batches, truth_table
 from udga.engine.schema import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
-CONFIG = ROOT / "configs/synthetic/lyft2nusc_dg_ovfix.yaml"  # the paper-text DG recipe with the truth-minimal L_ov
+CONFIG = ROOT / "configs/synthetic/lyft2nusc_dg_ovrobust.yaml"  # the paper-text DG recipe with the truth-minimal L_ov
 BEFORE = ROOT / "configs/synthetic/lyft2nusc_dg.yaml"  # today's L_ov: the temporal pairs prefer a far flat map
 
 

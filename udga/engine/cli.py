@@ -118,7 +118,8 @@ def run_cli(main: Callable[[Sequence[str]], Optional[int]], argv: Optional[Seque
 
     Exit codes: 2 bad input (config, data file (missing, corrupt, wrong size: the message names
     the frame and the file), missing/incompatible checkpoint, refused work dir, bad device),
-    3 non-finite loss (the NaN guard), 130 interrupted (a checkpoint was saved).
+    3 non-finite loss (the NaN guard), 128 + the signal when interrupted (a checkpoint was saved: 130 Ctrl-C,
+    143 SIGTERM, 138 SIGUSR1).
     ``--debug`` anywhere in the arguments (taken out before ``main`` sees them) re-raises
     instead, with the traceback.
     """
@@ -134,7 +135,7 @@ def run_cli(main: Callable[[Sequence[str]], Optional[int]], argv: Optional[Seque
         if debug:
             raise
         if isinstance(err, TrainingInterrupted):
-            fail(f"{err}: {err.checkpoint}" if err.checkpoint else str(err), 130)
+            fail(f"{err}: {err.checkpoint}" if err.checkpoint else str(err), 128 + err.signum)
         if isinstance(err, KeyboardInterrupt):
             fail("interrupted", 130)
         fail(one_line(err), 3 if isinstance(err, NonFiniteLossError) else 2)

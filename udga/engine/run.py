@@ -34,7 +34,7 @@ from udga.engine.rig_bank import rig_fingerprint
 from udga.engine.schema import RETIRED_KEYS, load_config
 from udga.engine.trainer import Trainer, move_to_device
 from udga.engine.workdir import (
-    default_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
+    default_work_dir, lock_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights
@@ -48,11 +48,12 @@ __all__ = ["train", "adapt", "setup", "build_trainer", "resume_trainer", "adapt_
 
 
 def setup(config: str, overrides: Sequence[str], resume: bool | str,
-          check_roots: bool = False) -> tuple[Any, DistContext, Path, bool]:
-    """Load the config, join the process group, check and prepare the work dir (rank 0), seed.
+          check_roots: bool = False, lock: bool = True) -> tuple[Any, DistContext, Path, bool]:
+    """Load the config, join the process group, check, lock and prepare the work dir (rank 0), seed.
 
     ``resume="auto"`` resumes when the work dir holds a ``latest.pt`` and starts fresh otherwise.
-    ``check_roots``: also :func:`check_data_roots` (before the work dir is made).
+    ``check_roots``: also :func:`check_data_roots` (before the work dir is made). ``lock``: hold the work dir's
+    lock for the rest of the process (:func:`udga.engine.workdir.lock_work_dir`; a dry run takes none).
     Returns ``(cfg, ctx, work_dir, resume)`` with ``resume`` resolved to a bool.
     """
     cfg = load_config(config, overrides)
@@ -65,6 +66,8 @@ def setup(config: str, overrides: Sequence[str], resume: bool | str,
         resume = (work_dir / "latest.pt").is_file()
         logger.info("auto-resume: %s", f"continuing {work_dir / 'latest.pt'}" if resume else "starting a new run")
     if ctx.is_main:
+        if lock:
+            lock_work_dir(work_dir)  # one run per work dir: a second process refuses, naming the holder's PID
         prepare_work_dir(work_dir, bool(resume), cfg.train.overwrite)
     barrier()
     seed_everything(cfg.train.seed, cfg.train.deterministic)
@@ -115,7 +118,7 @@ def train(config: str, overrides: Sequence[str] = (), resume: bool | str = False
     ``dry_run``: resolve and check the config and the dataset roots, prepare the work dir, write
     ``config.yaml``, stop.
     """
-    cfg, ctx, work_dir, resume = setup(config, overrides, resume, check_roots=dry_run)
+    cfg, ctx, work_dir, resume = setup(config, overrides, resume, check_roots=dry_run, lock=not dry_run)
     try:
         if ctx.is_main:
             write_resolved_config(cfg, work_dir)
@@ -164,10 +167,27 @@ def _diff_keys(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix.rstrip(".")]
 
 
+def newest_loadable_checkpoint(work_dir: Path) -> tuple[Path, dict[str, Any]]:
+    """``latest.pt``, or when it does not load (truncated by a full disk or a killed copy) the newest ``iter_*.pt``
+    that does, with a warning naming each file skipped. Raises the latest's error when none loads."""
+    candidates = [work_dir / "latest.pt", *sorted(work_dir.glob("iter_*.pt"), reverse=True)]
+    first: Optional[CheckpointError] = None
+    for path in candidates:
+        try:
+            ckpt = load_checkpoint(path)
+        except CheckpointError as err:
+            first = first or err
+            if path.exists():
+                logger.warning("skipping %s: it does not load (%s)", path, err)
+            continue
+        return path, ckpt
+    raise first if first is not None else CheckpointError(f"nothing to resume in {work_dir}")
+
+
 def resume_trainer(trainer: Trainer, cfg: Any, work_dir: Path) -> None:
-    """Load ``<work_dir>/latest.pt`` into ``trainer``; warn about config keys that changed since."""
-    path = work_dir / "latest.pt"
-    ckpt = load_checkpoint(path)
+    """Load the newest loadable checkpoint of ``work_dir`` into ``trainer`` (:func:`newest_loadable_checkpoint`);
+    warn about config keys that changed since."""
+    path, ckpt = newest_loadable_checkpoint(work_dir)
     changed = [k for k in _diff_keys(ckpt.get("config") or {}, config_to_dict(cfg))
                if not k.startswith("train.") and k not in RETIRED_KEYS]  # an older run recorded the retired keys
     if changed:

@@ -49,12 +49,16 @@ class NonFiniteLossError(RuntimeError):
     """A loss term (or the gradient norm) became NaN/inf; the message names it and the step."""
 
 
-class TrainingInterrupted(RuntimeError):
-    """Ctrl-C / SIGTERM: a checkpoint was saved; ``checkpoint`` is its path."""
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGUSR1") if hasattr(signal, name))
 
-    def __init__(self, message: str, checkpoint: Optional[Path]) -> None:
+
+class TrainingInterrupted(RuntimeError):
+    """Ctrl-C, SIGTERM or SIGUSR1 (a cluster's preemption notice, SLURM ``--signal``): a checkpoint was saved;
+    ``checkpoint`` is its path, ``signum`` the signal (the tools exit with 128 + signum: 130, 143, 138 on Linux)."""
+
+    def __init__(self, message: str, checkpoint: Optional[Path], signum: int = int(signal.SIGINT)) -> None:
         super().__init__(message)
-        self.checkpoint = checkpoint
+        self.checkpoint, self.signum = checkpoint, int(signum)
 
 
 @dataclass
@@ -240,9 +244,9 @@ class Trainer:
     def fit(self) -> dict[str, Any]:
         """Train to ``total_iters``; returns the last evaluation's metrics (``{}`` without evaluation).
 
-        Ctrl-C / SIGTERM ask the loop to stop at the end of the current step: it saves
+        Ctrl-C / SIGTERM / SIGUSR1 ask the loop to stop at the end of the current step: it saves
         ``latest.pt`` (a consistent state) and raises :class:`TrainingInterrupted`. A second
-        Ctrl-C stops at once without saving.
+        signal stops at once without saving.
         """
         if self._rng_to_restore is not None:
             restore_rng_state(self._rng_to_restore)
@@ -263,23 +267,24 @@ class Trainer:
         return metrics
 
     def _install_stop_handlers(self) -> dict:
-        """SIGINT / SIGTERM set a stop flag (main thread only); the second signal raises KeyboardInterrupt."""
-        self._stop_requested = False
+        """SIGINT / SIGTERM / SIGUSR1 set a stop flag (main thread only); the second signal raises KeyboardInterrupt."""
+        self._stop_requested, self._stop_signal = False, int(signal.SIGINT)
         if threading.current_thread() is not threading.main_thread():
             return {}
 
         def handler(signum, frame):  # noqa: ARG001 - signal handler signature
             if self._stop_requested:
                 raise KeyboardInterrupt
-            self._stop_requested = True
+            self._stop_requested, self._stop_signal = True, int(signum)
             logger.warning("signal %d: stopping after this step and saving a checkpoint (again to stop at once)", signum)
-        return {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+        return {sig: signal.signal(sig, handler) for sig in STOP_SIGNALS}
 
     def _check_stop(self) -> None:
         """At a step boundary: when a stop was asked (on any rank), save and raise TrainingInterrupted."""
         if all_reduce_flag(self._stop_requested, self.ctx.device) if self.ctx.distributed else self._stop_requested:
             path = self.save(keep=False)
-            raise TrainingInterrupted(f"interrupted at step {self.state.step}; checkpoint saved", path)
+            raise TrainingInterrupted(f"interrupted at step {self.state.step} (signal {self._stop_signal}); checkpoint saved",
+                                      path, self._stop_signal)
 
     def _evaluated_at(self, step: int) -> bool:
         return self.cfg.eval_interval > 0 and step % self.cfg.eval_interval == 0

@@ -94,6 +94,45 @@ def prepare_work_dir(work_dir: str | os.PathLike, resume: bool, overwrite: bool)
     return work_dir
 
 
+LOCK_FILE = ".lock"
+_HELD: dict[Path, Any] = {}  # work dir -> the open lock file this process holds (released when it exits or dies)
+
+
+def lock_work_dir(work_dir: str | os.PathLike) -> Path:
+    """Hold an OS lock on ``<work_dir>/.lock`` for the rest of this process: one run per work dir.
+
+    ``fcntl.flock`` locks are released by the kernel when their holder exits, also on kill -9, so no stale lock
+    outlives a run. The file holds the holder's PID. Taking the lock again in the same process is a no-op.
+
+    Raises:
+        FileExistsError: another process holds it (the message names its PID).
+    """
+    work_dir = Path(work_dir).resolve()
+    if work_dir in _HELD:
+        return work_dir / LOCK_FILE
+    try:
+        import fcntl
+    except ImportError:  # not a POSIX system: no lock (logged once per run)
+        logger.warning("no fcntl on this platform: %s is not locked against a second run", work_dir)
+        return work_dir / LOCK_FILE
+    work_dir.mkdir(parents=True, exist_ok=True)
+    path = work_dir / LOCK_FILE
+    handle = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - kept open for the process's lifetime
+    try:
+        fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.seek(0)
+        holder = handle.read().strip() or "unknown"
+        handle.close()
+        raise FileExistsError(f"work dir {work_dir} is in use by another run (PID {holder}); wait for it, or set train.work_dir") from None
+    handle.seek(0)
+    handle.truncate()
+    handle.write(f"{os.getpid()}\n")
+    handle.flush()
+    _HELD[work_dir] = handle
+    return path
+
+
 def _git(*args: str) -> str | None:
     try:
         out = subprocess.run(["git", *args], cwd=Path(__file__).resolve().parents[2], capture_output=True,

@@ -12,7 +12,7 @@ import sys
 import pytest
 import torch
 
-from test_engine_trainer import make_trainer, mse_terms
+from test_engine_trainer import assert_resume_equals_the_uninterrupted_run, make_trainer, mse_terms
 from udga.engine.checkpoint import load_checkpoint
 from udga.engine.run import newest_loadable_checkpoint
 from udga.engine.trainer import TrainingInterrupted
@@ -37,13 +37,7 @@ def test_preemption_signal_saves_and_the_resumed_run_equals_the_uninterrupted_on
     assert err.value.signum == signum and signal.getsignal(signum) is before
     ckpt = load_checkpoint(err.value.checkpoint)
     assert ckpt["step"] == 3 and not ckpt["finished"]
-    resumed = make_trainer(tmp_path / "b", max_iters=6)
-    resumed.resume_from(ckpt)
-    resumed.fit()
-    full = make_trainer(tmp_path / "c", max_iters=6)
-    full.fit()
-    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert_resume_equals_the_uninterrupted_run(tmp_path, ckpt, max_iters=6)
 
 
 def test_one_run_per_work_dir_and_no_stale_lock_after_kill_9(tmp_path):

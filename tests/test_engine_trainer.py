@@ -58,6 +58,17 @@ def make_trainer(work_dir, loss_fn=mse_terms, batch_size=2, dropout=0.2, **train
     return Trainer(Net(dropout), loss_fn, Regression(), None, work_dir, tcfg, ocfg, DistContext(), batch_size=batch_size)
 
 
+def assert_resume_equals_the_uninterrupted_run(tmp_path, ckpt: dict, max_iters: int) -> None:
+    """Resuming ``ckpt`` to ``max_iters`` gives the weights of a run never stopped, to every bit."""
+    resumed = make_trainer(tmp_path / "b", max_iters=max_iters)
+    resumed.resume_from(ckpt)
+    resumed.fit()
+    full = make_trainer(tmp_path / "c", max_iters=max_iters)
+    full.fit()
+    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+
+
 def read_log(work_dir) -> list[dict]:
     return [json.loads(line) for line in (work_dir / "log.jsonl").read_text().splitlines()]
 
@@ -256,13 +267,7 @@ def test_sigint_stops_at_the_step_boundary_with_a_consistent_checkpoint(tmp_path
     ckpt = load_checkpoint(err.value.checkpoint)
     assert ckpt["step"] == 3 and ckpt["batches_in_epoch"] == 3 and not ckpt["finished"]
     assert signal.getsignal(signal.SIGINT) is before  # handlers restored
-    resumed = make_trainer(tmp_path / "b", max_iters=6)
-    resumed.resume_from(ckpt)
-    resumed.fit()
-    full = make_trainer(tmp_path / "c", max_iters=6)
-    full.fit()
-    for a, b in zip(full.model.state_dict().values(), resumed.model.state_dict().values()):
-        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert_resume_equals_the_uninterrupted_run(tmp_path, ckpt, max_iters=6)
 
 
 class NoisyRegression(Regression):

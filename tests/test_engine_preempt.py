@@ -10,7 +10,6 @@ import subprocess
 import sys
 
 import pytest
-import torch
 
 from test_engine_trainer import assert_resume_equals_the_uninterrupted_run, make_trainer, mse_terms
 from udga.engine.checkpoint import load_checkpoint

@@ -134,6 +134,15 @@ def test_hand_written_root_poses_links_splits(tmp_path):
     assert [f.prev_id for f in RigLogReader(str(no_pose)).frames()] == [None, None]  # no poses: no temporal pairs
 
 
+def test_a_rotation_typed_with_three_decimals_is_made_exactly_rigid(tmp_path):
+    """A team's calibration sheet rounds: a 55-degree yaw typed to 3 decimals is accepted as its nearest rotation."""
+    typed = [[0.819, 0.0, 0.574], [-0.574, 0.0, 0.819], [0.0, -1.0, 0.0]]
+    root = _write(tmp_path / "r", rig={"cameras": [_camera(rotation=typed)]})
+    R = RigLogReader(str(root)).frames()[0].cameras[0].cam2ego[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R, typed, atol=1e-3)
+
+
 def _frame(**kw: Any) -> dict:
     row = {"frame": "f0", "log": "log0", "timestamp": 0, "images": {"CAM_A": "img/0.png"}}
     row.update(kw)

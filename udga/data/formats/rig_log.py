@@ -44,7 +44,7 @@ _LOG = get_logger(__name__)
 
 RIG_FILE, FRAMES_FILE, LABELS_FILE, SPLITS_FILE = "rig.yaml", "frames.jsonl", "labels.jsonl", "splits.yaml"
 DEFAULT_LABEL_RANGE = (-250.0, -250.0, -20.0, 250.0, 250.0, 20.0)  # metres, ego frame: a label beyond is a frame mix-up
-_ORTHO_TOL = 1e-5  # max |R^T R - I| of a rotation matrix
+_ORTHO_TOL = 2e-3  # max |R^T R - I| of a rotation matrix (3 typed decimals give up to ~1e-3); the nearest rotation is used
 _QUAT_TOL = 1e-3  # max | |q| - 1 | of a quaternion (then normalised), as the nuScenes reader
 
 _RIG_KEYS = ({"cameras"}, {"ego_z_offset", "label_range"})  # (required, optional)
@@ -106,14 +106,18 @@ def _integer(value: Any, where: str, field: str, minimum: Optional[int] = None) 
 
 
 def _rotation_matrix(value: Any, where: str, field: str) -> np.ndarray:
-    """A proper rotation [3, 3]: orthonormal to 1e-5 and det +1."""
+    """A proper rotation [3, 3] (det +1), orthonormal to ``_ORTHO_TOL``: a matrix typed with 3 or 4 decimals is within
+    it and is replaced by its nearest rotation (SVD), so the geometry downstream is exactly rigid."""
     R = _array(value, (3, 3), where, field)
     err = float(np.abs(R.T @ R - np.eye(3)).max())
     if err > _ORTHO_TOL:
         raise _fail(where, field, f"not orthonormal (max |R^T R - I| = {err:.3g} > {_ORTHO_TOL})")
     if np.linalg.det(R) < 0:
         raise _fail(where, field, "a reflection (det = -1), not a rotation")
-    return R
+    if err <= 1e-9:
+        return R
+    U, _, Vt = np.linalg.svd(R)
+    return U @ Vt
 
 
 def _quaternion(value: Any, where: str, field: str) -> np.ndarray:

@@ -11,7 +11,7 @@ import numpy as np
 
 from udga.geometry import invert_transform, project_points, transform_points
 
-__all__ = ["lidar_depth_maps", "true_depth_cells"]
+__all__ = ["lidar_depth_maps", "cell_centre_pixels", "true_depth_cells"]
 
 
 def lidar_depth_maps(
@@ -55,6 +55,15 @@ def lidar_depth_maps(
     return out.reshape(N, hs, ws).astype(np.float32)
 
 
+def cell_centre_pixels(input_hw: tuple[int, int], stride: int) -> np.ndarray:
+    """[3, h*w] homogeneous network-input pixels of the depth-cell centres, row-major: ``(s - 1) / 2 + s * index``
+    (docs/ARCHITECTURE.md; ``udga.losses.warp.cell_centres`` is the same grid in torch)."""
+    h, w = input_hw[0] // stride, input_hw[1] // stride
+    off = (stride - 1) / 2.0
+    vv, uu = np.meshgrid(np.arange(h) * stride + off, np.arange(w) * stride + off, indexing="ij")
+    return np.stack([uu.ravel(), vv.ravel(), np.ones(h * w)])
+
+
 def true_depth_cells(depth: np.ndarray, img_aug: np.ndarray, input_hw: tuple[int, int], stride: int,
                      planar_tolerance: float = 0.02) -> np.ndarray:
     """A dense true depth map of a stored image (``make_synthetic.py --save-depth``) at the depth cells.
@@ -74,11 +83,8 @@ def true_depth_cells(depth: np.ndarray, img_aug: np.ndarray, input_hw: tuple[int
     Returns:
         float32 [H / s, W / s] metres, 0 on the sky and outside the stored image.
     """
-    H, W = input_hw
-    h, w = H // stride, W // stride
-    off = (stride - 1) / 2.0
-    vv, uu = np.meshgrid(np.arange(h) * stride + off, np.arange(w) * stride + off, indexing="ij")
-    src = np.linalg.inv(np.asarray(img_aug, dtype=np.float64)) @ np.stack([uu.ravel(), vv.ravel(), np.ones(h * w)])
+    h, w = input_hw[0] // stride, input_hw[1] // stride
+    src = np.linalg.inv(np.asarray(img_aug, dtype=np.float64)) @ cell_centre_pixels(input_hw, stride)
     x, y = src[0] / src[2], src[1] / src[2]  # [M] stored-image pixels
     d = np.asarray(depth, dtype=np.float64)
     H0, W0 = d.shape

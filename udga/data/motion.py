@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from udga.data.depth import cell_centre_pixels
 from udga.data.records import FrameRecord
 
 __all__ = ["moving_objects", "cell_rays", "moving_cells", "ray_box_hits"]
@@ -60,11 +61,7 @@ def cell_rays(K: np.ndarray, cam2ego: np.ndarray, img_aug: np.ndarray, input_hw:
         K: [N, 3, 3] stored-image intrinsics; cam2ego: [N, 4, 4]; img_aug: [N, 3, 3] stored -> input pixel.
         input_hw: network input (H, W); stride: depth-cell stride s (cells ``H / s x W / s``, row-major).
     """
-    H, W = input_hw
-    h, w = H // stride, W // stride
-    off = (stride - 1) / 2.0
-    vv, uu = np.meshgrid(np.arange(h) * stride + off, np.arange(w) * stride + off, indexing="ij")
-    pix = np.stack([uu.ravel(), vv.ravel(), np.ones(h * w)], 0)  # [3, M] input pixels
+    pix = cell_centre_pixels(input_hw, stride)  # [3, M] input pixels
     dirs = []
     for n in range(K.shape[0]):
         cam = np.linalg.inv(img_aug[n].astype(np.float64) @ K[n].astype(np.float64)) @ pix  # [3, M] camera rays (z = 1)

@@ -34,6 +34,7 @@ from udga.engine.losses import make_detector_loss_fn
 from udga.engine.schema import load_config
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights
+from udga.models.view_transform import depth_bin_centres
 
 __all__ = ["TERMS", "hypotheses", "encode_logits", "true_depth_of", "DepthOracle", "truth_table", "TruthRow"]
 
@@ -84,8 +85,8 @@ def encode_logits(depth: torch.Tensor, bins: tuple[float, float, float], encodin
     its mean pulled inwards). In both the expected depth equals the depth, clamped to the centres' range.
     """
     dmin, dmax, step = bins
-    D = round((dmax - dmin) / step)
-    centres = dmin + (torch.arange(D, dtype=torch.float32) + 0.5) * step  # [D]
+    centres = depth_bin_centres(bins).float()  # [D]
+    D = centres.numel()
     d = torch.where(depth > 0, depth, torch.full_like(depth, dmax)).clamp(float(centres[0]), float(centres[-1]))
     if encoding == "gaussian":
         c = centres.view(1, 1, -1, 1, 1)
@@ -113,8 +114,7 @@ class DepthOracle(nn.Module):
 
     def __init__(self, depth: torch.Tensor, prev_depth: torch.Tensor, bins: tuple[float, float, float], encoding: str) -> None:
         super().__init__()
-        dmin, dmax, step = bins
-        centres = dmin + (torch.arange(round((dmax - dmin) / step), dtype=torch.float32) + 0.5) * step
+        centres = depth_bin_centres(bins).float()  # [D]
         self._preds = {}
         for key, d in (("", depth), ("prev_", prev_depth)):
             logits = encode_logits(d, bins, encoding)

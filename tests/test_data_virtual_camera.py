@@ -85,3 +85,21 @@ def test_padding_cells_lift_no_context():
     del batch["img_valid"]
     with pytest.raises(KeyError, match="img_valid"):
         masked(batch)
+
+
+def test_the_zero_label_config_puts_each_nusc_camera_at_the_lyft_cameras_input_focal():
+    """configs/synthetic/lyft2nusc_dt_vcam.yaml: per channel, the focal length the evaluation transform gives the lyft
+    camera of that name at the network input (the source rig the DT base was trained on), and the lift's padding mask."""
+    from udga.data.synthetic.rigs import load_rig
+
+    cfg = load_config("configs/synthetic/lyft2nusc_dt_vcam.yaml", [])
+    out = tuple(cfg.data.input_size)
+    source = {}
+    for cam in load_rig("lyft").cameras:
+        Kc = np.array([[cam.fx, 0, cam.cx], [0, cam.fy, cam.cy], [0, 0, 1]])
+        hw = (cam.height, cam.width)
+        source[cam.name] = (image_aug_matrix(hw, out, sample_image_aug(np.random.default_rng(0), hw, out, None)) @ Kc)[0, 0]
+    assert set(cfg.data.target.virtual_focal) == set(source)
+    for name, focal in cfg.data.target.virtual_focal.items():
+        assert focal == pytest.approx(source[name], rel=1e-6), name
+    assert cfg.model.mask_padding_context and not cfg.data.source.virtual_focal

@@ -7,7 +7,8 @@
 For each domain's train split (augmentation on and off) and each logit encoding, every term (L_ov, L_p; all
 pairs, spatial only, temporal only) is evaluated by the trainer's own loss function on the true depth and on
 wrong hypotheses (scaled x0.6-x1.6, flat 10/20/30 m, a random scale per camera). It prints the margin (the
-smallest hypothesis / truth ratio minus 1; > 0: the truth is the strict minimum) and the worst hypothesis
+smallest hypothesis / truth ratio minus 1; > 0: the truth is the strict minimum), the fraction of pixels its
+masks keep at the truth and the worst hypothesis
 (udga.engine.depth_truth). Exit codes: 0 done, 2 bad input.
 """
 
@@ -37,9 +38,9 @@ def main(argv=None) -> int:
     from udga.engine.depth_truth import truth_runs
 
     rows = truth_runs(config, overrides, args.domains.split(","), args.frames, terms=args.terms.split(",") if args.terms else None)
-    print(f"{'domain':8s} {'aug':5s} {'encoding':9s} {'term':12s} {'at truth':>10s} {'margin':>8s}  worst")
+    print(f"{'domain':8s} {'aug':5s} {'encoding':9s} {'term':12s} {'at truth':>10s} {'margin':>8s} {'kept':>6s}  worst")
     for r in rows:
-        print(f"{r['domain']:8s} {str(r['augment']):5s} {r['encoding']:9s} {r['term']:12s} {r['true']:10.4g} {r['margin']:+8.3f}  {r['worst']}")
+        print(f"{r['domain']:8s} {str(r['augment']):5s} {r['encoding']:9s} {r['term']:12s} {r['true']:10.4g} {r['margin']:+8.3f} {r['kept']:6.3f}  {r['worst']}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
     return 0

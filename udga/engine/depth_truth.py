@@ -152,6 +152,7 @@ class TruthRow:
     term: str
     true_value: float
     ratios: dict[str, float]
+    kept: float = math.nan  # at the truth: the term's fraction of pixels kept by its masks (ov_valid_frac / p_valid_frac)
 
     @property
     def margin(self) -> float:
@@ -195,15 +196,19 @@ def truth_table(cfg: Any, batches: Sequence[tuple[dict, torch.Tensor, torch.Tens
     for term in terms or list(TERMS):
         tcfg = term_config(loss_cfg, term)
         fn = make_detector_loss_fn(build_dg_losses(tcfg, bins), loss_weights(tcfg), cfg.data.img_mean, cfg.data.img_std)
-        key = "ov_raw" if TERMS[term][0] else "p_raw"
+        key = "ov" if TERMS[term][0] else "p"
         totals: dict[str, float] = {}
+        kept = 0.0
         for batch, cur, prev in batches:
             for name, h in hypotheses(cur, seed).items():
                 with torch.no_grad():
                     out = fn(DepthOracle(h(cur), h(prev), bins, encoding), batch)
-                totals[name] = totals.get(name, 0.0) + float(out[key])
+                totals[name] = totals.get(name, 0.0) + float(out[f"{key}_raw"])
+                if name == "true":
+                    kept += float(out[f"{key}_valid_frac"])
         true = totals.pop("true")
-        rows.append(TruthRow(term, true / len(batches), {k: (v / true if true > 0 else math.inf) for k, v in totals.items()}))
+        rows.append(TruthRow(term, true / len(batches), {k: (v / true if true > 0 else math.inf) for k, v in totals.items()},
+                             kept / len(batches)))
     return rows
 
 
@@ -225,5 +230,6 @@ def truth_runs(config: str, overrides: Sequence[str], domains: Sequence[str] = (
             for enc in encodings:
                 for row in truth_table(cfg, batches, enc, terms):
                     out.append({"domain": domain, "augment": augment, "encoding": enc, "term": row.term, "true": row.true_value,
-                                "margin": row.margin, "worst": row.worst, "ratios": row.ratios})
+                                "margin": row.margin, "worst": row.worst, "ratios": row.ratios,
+                                "kept": row.kept})
     return out

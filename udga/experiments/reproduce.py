@@ -67,12 +67,7 @@ def recal_rows(plan: Plan, task: str, work: Path, file: Path, seed: int) -> None
     """"DT + recal" (zero labels: the DT base's BatchNorm statistics on unlabelled target frames) and
     "UDGA 5% + recal" (beyond the paper, AdaBN)."""
     s, cfg, run = plan.steps, f"configs/synthetic/{task}_dt.yaml", work / "dt_recal"
-    if not (run / "metrics_target.json").is_file():
-        s.say(f"{task}: DT + recal (python tools/recalibrate.py --config {cfg} --base {work / 'dt/latest.pt'} --frames {plan.recal_frames})")
-        s.tool("recalibrate", "--config", cfg, "--base", str(work / "dt" / "latest.pt"), "--frames", str(plan.recal_frames),
-               "--out", str(run / "bnstats.pt"), *s.roots(task), *s.extra, quiet=True)
-        s.tool("eval", "--config", cfg, "--checkpoint", str(run / "bnstats.pt"), "--base", str(work / "dt" / "latest.pt"),
-               "--out-dir", str(run), *s.roots(task), *s.extra, quiet=True)
+    s.recalibrated_eval(run, cfg, work / "dt" / "latest.pt", plan.recal_frames, *s.roots(task), *s.extra, say=f"{task}: DT + recal")
     add_run(file, "DT + recal", work / "dt", metrics=run, wall=wall(work / "dt"))
     adapt_row(plan, task, work, "udga", "5pct", "UDGA 5% + recal", f"adapters.recalibrate_frames={plan.recal_frames}",
               f"train.seed={seed}", tag="_recal", file=file)
@@ -206,7 +201,7 @@ STAGES: dict[str, Callable[[Plan], None]] = {
     "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
     "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
 }
-ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
+ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "zerolabel", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
               "render")
 
 

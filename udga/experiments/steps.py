@@ -112,6 +112,18 @@ class Steps:
         self.tool("eval", "--config", config, "--checkpoint", str(adapter), "--base", str(base), "--no-adapters",
                   "--domains", "source", "--out-dir", str(out), *overrides, quiet=quiet)
 
+    def recalibrated_eval(self, out: Path, config: str, base: Path, frames: int, *overrides: str, say: str) -> None:
+        """BatchNorm statistics of the checkpoint ``base`` recalibrated on ``frames`` unlabelled target train frames
+        (``out/bnstats.pt``), then evaluated into ``out``, unless ``out`` holds its target metrics; ``overrides``
+        (data roots, :attr:`extra`, ...) in the caller's order go to both tools."""
+        if (out / "metrics_target.json").is_file():
+            return
+        self.say(f"{say} (python tools/recalibrate.py --config {config} --base {base} --frames {frames} {' '.join(overrides)})")
+        self.tool("recalibrate", "--config", config, "--base", str(base), "--frames", str(frames),
+                  "--out", str(out / "bnstats.pt"), *overrides, quiet=True)
+        self.tool("eval", "--config", config, "--checkpoint", str(out / "bnstats.pt"), "--base", str(base),
+                  "--out-dir", str(out), *overrides, quiet=True)
+
     def with_extra(self, *first: str, name: str | None = None) -> "Steps":
         """The same steps with ``first`` put before :attr:`extra` (e.g. a seed), under another ``name``."""
         return Steps(self.root, self.data, self.preset, [*first, *self.extra], self.python, name or self.name, self.t0)

@@ -10,7 +10,7 @@ from udga.experiments.plan import Plan
 from udga.experiments.steps import finished, wall
 from udga.results.files import add_run
 
-__all__ = ["STUDIES", "ovfix_stage", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
+__all__ = ["STUDIES", "ovfix_stage", "zerolabel_stage", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
 
 ORIENTATION = (  # name, row, overrides
     ("independent", "BEVDepth flips (independent)", ()),
@@ -28,6 +28,10 @@ DGSELECT = (  # name, row, overrides
     ("p10", "temporal pairs, L_p at full resolution with masks, λ_p 10", ("loss.photometric_weight=10.0",)),
     ("p30", "temporal pairs, L_p at full resolution with masks, λ_p 30", ("loss.photometric_weight=30.0",)),
     ("p10_dist", "the same, λ_p 10, distribution L_ov (λ_ov 30)",
+     ("loss.photometric_weight=10.0", "loss.overlap.form=distribution", "loss.overlap_weight=30.0")),
+    # the same command after the fix of the distribution form's temporal pairs (the engine passes prev_depth_logits):
+    # p10_dist above trained without them (6 depth views, no temporal L_ov pair, 6 temporal L_p pairs of 12)
+    ("p10_dist_tp", "the same, λ_p 10, distribution L_ov (λ_ov 30), with its temporal pairs",
      ("loss.photometric_weight=10.0", "loss.overlap.form=distribution", "loss.overlap_weight=30.0")),
 )
 
@@ -68,9 +72,9 @@ OVFIX = (  # run folder, row, config suffix; dg, dt and oracle are the main tabl
 
 
 def ovfix_stage(plan: Plan) -> None:
-    """DG (paper text) with the truth-minimal L_ov, robust (``configs/synthetic/methods/ovrobust.yaml``) and masked
-    (``methods/ovfix.yaml``), beside today's DG, DT and the Oracle, every seed of every task; the DT / Oracle / DG runs
-    are the main table's (trained here when missing)."""
+    """DG (paper text) with the truth-minimal L_ov, robust (``configs/synthetic/methods/ovrobust.yaml``, every seed) and
+    masked (``methods/ovfix.yaml``, the first seed), beside today's DG, DT and the Oracle, every task; the DT / Oracle /
+    DG runs are the main table's (trained here when missing)."""
     s = plan.steps
     for task in plan.tasks:
         file = plan.out / f"ovfix_{task}.json"
@@ -79,14 +83,48 @@ def ovfix_stage(plan: Plan) -> None:
                          "configs/synthetic/methods/ovrobust.yaml (moving objects out of the temporal pairs, log residual at 0.02); "
                          "'DG, truth-minimal L_ov' adds methods/ovfix.yaml (the same static mask and the far-side mask); both "
                          "pass the truth test (tools/depth_truth.py). All rows of a seed trained on one machine (paired intervals).")
-        for group in (OVFIX[:2], OVFIX[2:3], OVFIX[3:4], OVFIX[4:]):  # the robust and today's DG of every seed first, then the masked one, DT, the Oracle
-            for seed in plan.seeds:
+        # Per seed the robust DG, today's DG, DT and the Oracle (a seed's Closed Gap complete); the masked recipe, which
+        # escaped its own mask in training (docs/results.md, source AbsRel 3.65), for the first seed only.
+        for group, seeds in ((OVFIX[:2] + OVFIX[3:], plan.seeds), (OVFIX[2:3], plan.seeds[:1])):
+            for seed in seeds:
                 for folder, row, suffix in group:
                     run = plan.work_of(task, seed) / folder
                     s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
                                             say=f"ovfix {task} seed {seed}: {row}")
                     add_run(file, row, run, wall=wall(run), **meta)
                     meta = {}
+
+
+def zerolabel_stage(plan: Plan) -> None:
+    """Zero target labels on lyft2nusc, every seed: the DT base with BatchNorm recalibration, with a virtual camera at
+    the source rig's input focal lengths (``configs/synthetic/lyft2nusc_dt_vcam.yaml``), and with both; DT and the
+    Oracle are the main table's runs (trained here when missing)."""
+    s, task = plan.steps, "lyft2nusc"
+    dt_cfg, vcam = f"configs/synthetic/{task}_dt.yaml", f"configs/synthetic/{task}_dt_vcam.yaml"
+    file = plan.out / f"zerolabel_{task}.json"
+    meta = dict(kind="main", task=task, title="Zero target labels: Direct Transfer with a virtual camera and BatchNorm recalibration (synthetic lyft -> nusc, cpu_tiny, CPU)",
+                note=f"Every row but the Oracle is the Direct Transfer checkpoint of its seed, evaluated as it is, with its "
+                     f"BatchNorm statistics recalibrated on {plan.recal_frames} unlabelled nusc train frames (tools/recalibrate.py), "
+                     f"with a virtual camera ({vcam}: each nusc camera resampled to the input focal length of the lyft "
+                     "camera in its position, padding cells lifting no context), or with both (the statistics recalibrated "
+                     "through the virtual camera).")
+    for seed in plan.seeds:
+        work = plan.work_of(task, seed)
+        for name, row in (("dt", "Direct Transfer"), ("oracle", "Oracle")):
+            s.train_unless_finished(work / name, f"configs/synthetic/{task}_{name}.yaml", *s.roots(task), f"train.seed={seed}",
+                                    say=f"zerolabel seed {seed}: {row}")
+            add_run(file, row, work / name, wall=wall(work / name), **meta)
+            meta = {}
+        base, roots = work / "dt" / "latest.pt", [*s.roots(task), *s.extra]
+        s.recalibrated_eval(work / "dt_recal", dt_cfg, base, plan.recal_frames, *roots, say=f"zerolabel seed {seed}: DT + recal")
+        add_run(file, "DT + recal", work / "dt", metrics=work / "dt_recal", wall=wall(work / "dt"))
+        if not (work / "dt_vcam" / "metrics_target.json").is_file():
+            s.say(f"zerolabel seed {seed}: DT + virtual camera (python tools/eval.py --config {vcam} --checkpoint {base})")
+            s.tool("eval", "--config", vcam, "--checkpoint", str(base), "--out-dir", str(work / "dt_vcam"), *roots, quiet=True)
+        add_run(file, "DT + virtual camera", work / "dt", metrics=work / "dt_vcam", wall=wall(work / "dt"))
+        s.recalibrated_eval(work / "dt_vcam_recal", vcam, base, plan.recal_frames, *roots,
+                            say=f"zerolabel seed {seed}: DT + virtual camera + recal")
+        add_run(file, "DT + virtual camera + recal", work / "dt", metrics=work / "dt_vcam_recal", wall=wall(work / "dt"))
 
 
 def orientation_stage(plan: Plan) -> None:
@@ -184,6 +222,6 @@ def bevformer_stage(plan: Plan) -> None:
 
 
 STUDIES: dict[str, Callable[[Plan], None]] = {
-    "ovfix": ovfix_stage, "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
+    "ovfix": ovfix_stage, "zerolabel": zerolabel_stage, "resolution": resolution_stage, "orientation": orientation_stage, "dgselect": dgselect_stage,
     "bfselect": bfselect_stage, "bevformer": bevformer_stage,
 }

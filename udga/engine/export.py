@@ -1,0 +1,156 @@
+"""ONNX export of a BEVDepth checkpoint for one rig (``tools/export.py``): the lift-splat geometry of the rig
+becomes graph constants (:mod:`udga.models.static_lift`), so the graph holds the convolutions, the depth
+softmax and one scatter-add, and exports with PyTorch's TorchScript-based ONNX exporter (``dynamo=False``: the
+torch.export one needs ``onnxscript``). Adapters (base + ``adapter.pt``) export with the base.
+
+The graph: input ``imgs`` float32 ``[1, N, 3, H, W]`` (normalised network-input images of the rig, as the
+evaluation's batch ``imgs``), outputs the head's maps ``task<t>.<map>`` ``[1, c, Y, X]`` (BEV grid, ego frame).
+Post-processing (top-k, circle NMS, the score threshold) stays outside: :class:`udga.engine.onnx_runtime.OnnxDetector`.
+
+The file's metadata (``metadata_props``) holds what the runtime needs and checks:
+
+| key | value |
+| --- | --- |
+| ``udga.format`` | ``udga-onnx-v1`` |
+| ``udga.rig_fingerprint`` | JSON, :meth:`udga.adapters.bank.RigFingerprint.to_dict` of the rig it was built for (intrinsics at the network input, cam2ego, tolerance) |
+| ``udga.config`` | JSON, the resolved config tree (the head's decoding, classes, input size) |
+| ``udga.outputs`` | JSON list of the output names |
+| ``udga.source`` | JSON: checkpoint, base, their SHA-256, the rig root and frame |
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import warnings
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import torch
+from torch import nn
+
+from udga.config import config_to_dict
+from udga.data.dataset import collate
+from udga.engine.build import check_consistency
+from udga.engine.evaluate import CHECKPOINT_ROUTE, ModelSet
+from udga.engine.infer import _root_dataset
+from udga.engine.onnx_runtime import (
+    FORMAT, META_CONFIG, META_FORMAT, META_OUTPUTS, META_RIG, META_SOURCE, OnnxDetector, calibration_fingerprint,
+)
+from udga.engine.schema import load_config
+from udga.models.detector import BEVDepthDetector
+from udga.models.static_lift import StaticBEVDepth
+from udga.utils import get_logger
+from udga.utils.files import sha256_file
+
+logger = get_logger(__name__)
+
+__all__ = ["ExportSummary", "rig_batch", "write_onnx", "export_onnx", "max_difference"]
+
+INPUT_NAME = "imgs"
+OPSET = 17  # ScatterND's reduction needs 16
+
+
+@dataclass
+class ExportSummary:
+    """What :func:`export_onnx` wrote: the file, its rig, the graph's size and its agreement with PyTorch."""
+
+    path: Path
+    cameras: tuple[str, ...]
+    input_shape: tuple[int, ...]
+    outputs: list[str]
+    points: int  # frustum points inside the grid (the scatter-add's length)
+    max_abs_diff: Optional[float] = None  # ONNX Runtime against PyTorch on the rig's frame (None: not checked)
+    seconds: float = 0.0
+    ops: dict[str, int] = field(default_factory=dict)  # ONNX op type -> count
+
+    def line(self) -> str:
+        """The one summary line of ``tools/export.py``."""
+        check = "" if self.max_abs_diff is None else f"; ONNX Runtime vs PyTorch max |diff| {self.max_abs_diff:.2e}"
+        ops = ", ".join(f"{k} {v}" for k, v in sorted(self.ops.items(), key=lambda kv: -kv[1])[:6])
+        return (f"wrote {self.path} ({self.path.stat().st_size / 1e6:.1f} MB) for rig {', '.join(self.cameras)}: input "
+                f"{'x'.join(map(str, self.input_shape))}, {len(self.outputs)} outputs, {self.points} lifted points "
+                f"(ops: {ops}, ...){check} in {self.seconds:.1f} s")
+
+
+def rig_batch(cfg: Any, root: str, split: Optional[str] = None) -> tuple[dict[str, Any], list[str], str]:
+    """One frame of the rig_log ``root`` through the evaluation pipeline (no augmentation): its batch of 1,
+    the camera names and the frame id. The frames of a root share one rig (``rig.yaml``)."""
+    _, dataset = _root_dataset(cfg, root, split)
+    if len(dataset) == 0:
+        raise ValueError(f"rig log {root}: no frames{f' in split {split!r}' if split else ''} to take the calibration from")
+    batch = collate([dataset[0]])
+    return batch, [c.name for c in dataset.frames[0].cameras], dataset.frames[0].frame_id
+
+
+def write_onnx(graph: nn.Module, path: str | os.PathLike, example: torch.Tensor, outputs: Sequence[str],
+               metadata: dict[str, str], opset: int = OPSET) -> dict[str, int]:
+    """Export ``graph`` (one input, ``example``) to ``path`` with ``metadata`` in its ``metadata_props``;
+    returns the count of each ONNX op type."""
+    try:
+        import onnx
+    except ImportError:
+        raise ImportError("the ONNX export needs onnx: pip install -e \".[deploy]\" (onnx, onnxruntime)") from None
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore", DeprecationWarning)  # the TorchScript exporter says it is the legacy one
+        warnings.simplefilter("ignore", torch.jit.TracerWarning)  # shape checks traced as constants: the shapes are fixed
+        torch.onnx.export(graph.eval(), (example,), str(tmp), dynamo=False, opset_version=opset,
+                          input_names=[INPUT_NAME], output_names=list(outputs), do_constant_folding=True)
+    model = onnx.load(str(tmp))
+    for key, value in metadata.items():
+        entry = model.metadata_props.add()
+        entry.key, entry.value = key, value
+    onnx.save(model, str(tmp))
+    os.replace(tmp, path)
+    ops: dict[str, int] = {}
+    for node in model.graph.node:
+        ops[node.op_type] = ops.get(node.op_type, 0) + 1
+    return ops
+
+
+def _sources(checkpoint: str, base: Optional[str], root: str, frame: str) -> dict[str, Any]:
+    return {"checkpoint": str(checkpoint), "checkpoint_sha256": sha256_file(checkpoint), "base": base,
+            "base_sha256": sha256_file(base) if base else None, "rig_root": str(root), "frame": frame}
+
+
+def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str, base: Optional[str] = None,
+                overrides: Sequence[str] = (), split: Optional[str] = None, ignore_base_mismatch: bool = False,
+                check: bool = True, opset: int = OPSET) -> ExportSummary:
+    """``tools/export.py``: the checkpoint (whole model, or ``adapter.pt`` with its ``base``) for the rig of the
+    rig_log ``root`` as an ONNX file ``out`` (module docstring). ``check``: run the file in ONNX Runtime on the
+    rig's first frame and log the largest difference to the PyTorch model."""
+    start = time.perf_counter()
+    cfg = load_config(config, overrides)
+    check_consistency(cfg, training=False)
+    batch, names, frame = rig_batch(cfg, root, split)  # a bad root fails before the model is loaded
+    model = ModelSet(cfg, torch.device("cpu"), checkpoint, base, ignore_base_mismatch=ignore_base_mismatch).get(CHECKPOINT_ROUTE)
+    if not isinstance(model, BEVDepthDetector):
+        raise ValueError(f"ONNX export is for the BEVDepth family (model.detector: bevdepth); {config} builds "
+                         f"{type(model).__name__}")
+    graph = StaticBEVDepth(model, batch).eval()
+    fingerprint = calibration_fingerprint(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], names, cfg.data.input_size)
+    metadata = {META_FORMAT: FORMAT, META_RIG: json.dumps(fingerprint.to_dict()),
+                META_CONFIG: json.dumps(config_to_dict(cfg)), META_OUTPUTS: json.dumps(graph.names),
+                META_SOURCE: json.dumps(_sources(checkpoint, base, root, frame))}
+    ops = write_onnx(graph, out, batch["imgs"], graph.names, metadata, opset)
+    summary = ExportSummary(Path(out), tuple(names), tuple(batch["imgs"].shape), graph.names, graph.lift.num_points, ops=ops)
+    if check:
+        summary.max_abs_diff = max_difference(out, model, batch)
+    summary.seconds = time.perf_counter() - start
+    logger.info("export: %s", summary.line())
+    return summary
+
+
+@torch.no_grad()
+def max_difference(path: str | os.PathLike, model: BEVDepthDetector, batch: dict[str, Any]) -> float:
+    """The largest |ONNX Runtime - PyTorch| over the head maps of ``model`` on ``batch`` (eval mode)."""
+    runtime = OnnxDetector(path)
+    got = runtime.network(runtime.check_batch(batch))
+    want = model.eval()(batch)["task_outputs"]
+    return max(float((g[k] - w[k].float()).abs().max()) for g, w in zip(got, want) for k in w)
+

@@ -1,0 +1,148 @@
+"""The runtime of an exported ONNX detector (:mod:`udga.engine.export`): ONNX Runtime for the network, the
+PyTorch head's decoding for the boxes, and the rig check.
+
+An exported graph is only right for the calibration it was built for (its lift-splat geometry is constant),
+so :meth:`OnnxDetector.check_calibration` compares every batch's calibration (intrinsics at the network input
+``img_aug @ K``, ``cam2ego``) with the rig fingerprint in the file's metadata, with the fingerprint's tolerance
+(:func:`udga.adapters.bank.rig_distance`), and refuses another rig with a :class:`RigMismatchError` naming the
+camera and the difference. ``bev_aug`` must be the identity (no augmentation).
+
+``onnxruntime`` is the ``deploy`` extra (``pip install -e ".[deploy]"``); it is imported when a file is opened.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Optional, Sequence
+
+import numpy as np
+import torch
+
+from udga.adapters.bank import RigFingerprint, Tolerance, rig_distance
+from udga.engine.schema import config_from_dict
+from udga.models.build import build_detector
+from udga.models.detector import undo_bev_aug
+from udga.utils import get_logger
+
+logger = get_logger(__name__)
+
+__all__ = ["FORMAT", "META_FORMAT", "META_RIG", "META_CONFIG", "META_OUTPUTS", "META_SOURCE", "RigMismatchError",
+           "OnnxDetector", "calibration_fingerprint", "import_onnxruntime"]
+
+FORMAT = "udga-onnx-v1"
+META_FORMAT, META_RIG, META_CONFIG = "udga.format", "udga.rig_fingerprint", "udga.config"
+META_OUTPUTS, META_SOURCE = "udga.outputs", "udga.source"
+
+
+def calibration_fingerprint(intrinsics: torch.Tensor, img_aug: torch.Tensor, cam2ego: torch.Tensor, names: Sequence[str],
+                            input_size: Sequence[int], tolerance: Optional[Tolerance] = None) -> RigFingerprint:
+    """The calibration of the first sample of a batch as the network sees it: ``img_aug @ K`` [N, 3, 3] and
+    ``cam2ego`` [N, 4, 4] (key-frame ego frame), float64, from ``intrinsics`` / ``img_aug`` [B, N, 3, 3] and
+    ``cam2ego`` [B, N, 4, 4]; ``names``: the N cameras in order, ``input_size``: (H, W)."""
+    K = (img_aug[0].double() @ intrinsics[0].double()).cpu().numpy()
+    T = cam2ego[0].double().cpu().numpy()
+    if len(names) != K.shape[0]:
+        raise ValueError(f"{len(names)} camera names for a batch of {K.shape[0]} cameras")
+    return RigFingerprint(tuple(names), K, T, (int(input_size[0]), int(input_size[1])), tolerance or Tolerance())
+
+
+class RigMismatchError(ValueError):
+    """A calibration other than the one an exported graph was built for."""
+
+
+def import_onnxruntime() -> Any:
+    """The ``onnxruntime`` module, or an ImportError that names the extra to install."""
+    try:
+        import onnxruntime
+    except ImportError:
+        raise ImportError("ONNX Runtime is not installed: pip install -e \".[deploy]\" (onnx, onnxruntime)") from None
+    return onnxruntime
+
+
+class OnnxDetector:
+    """An exported detector file in ONNX Runtime (CPU by default).
+
+    Args:
+        path: the ``.onnx`` file of ``tools/export.py``.
+        threads: ONNX Runtime's intra-op threads (None: its default, one per core).
+        providers: execution providers (default ``["CPUExecutionProvider"]``).
+    """
+
+    def __init__(self, path: str | os.PathLike, threads: Optional[int] = None,
+                 providers: Optional[list[str]] = None) -> None:
+        ort = import_onnxruntime()
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise FileNotFoundError(f"ONNX file not found: {self.path}")
+        options = ort.SessionOptions()
+        if threads is not None:
+            options.intra_op_num_threads, options.inter_op_num_threads = int(threads), 1
+        self.session = ort.InferenceSession(str(self.path), options, providers=providers or ["CPUExecutionProvider"])
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if meta.get(META_FORMAT) != FORMAT:
+            raise ValueError(f"{self.path} is not a udga export (metadata {META_FORMAT} = {meta.get(META_FORMAT)!r}, "
+                             f"expected {FORMAT!r}): make it with tools/export.py")
+        self.fingerprint = RigFingerprint.from_dict(json.loads(meta[META_RIG]))
+        self.cfg = config_from_dict(json.loads(meta[META_CONFIG]), origin=f"{self.path} metadata")
+        self.outputs: list[str] = json.loads(meta[META_OUTPUTS])
+        self.source: dict[str, Any] = json.loads(meta.get(META_SOURCE, "{}"))
+        self.input_name = self.session.get_inputs()[0].name
+        self.head = build_detector(self.cfg.model, self.cfg.data.input_size).head.eval()  # decoding only
+        self.threads = threads
+
+    # ------------------------------------------------------------------ the rig check
+    def check_calibration(self, intrinsics: torch.Tensor, img_aug: torch.Tensor, cam2ego: torch.Tensor,
+                          bev_aug: Optional[torch.Tensor] = None, where: str = "the batch") -> None:
+        """Refuse a calibration other than the file's rig (:class:`RigMismatchError`).
+
+        Args:
+            intrinsics [1, N, 3, 3] of the stored images, img_aug [1, N, 3, 3] stored -> input pixels,
+            cam2ego [1, N, 4, 4] camera -> key-frame ego frame, bev_aug [1, 4, 4] (must be the identity).
+        """
+        fp = self.fingerprint
+        if intrinsics.shape[1] != len(fp):
+            raise RigMismatchError(f"{self.path} was built for a rig of {len(fp)} cameras ({', '.join(fp.names)}); "
+                                   f"{where} has {intrinsics.shape[1]}")
+        query = calibration_fingerprint(intrinsics, img_aug, cam2ego, fp.names, fp.input_size, fp.tolerance)
+        dist = rig_distance(query, fp)
+        if dist.value > 1.0:
+            raise RigMismatchError(f"{self.path} was built for another calibration than {where}'s: {dist} "
+                                   f"(tolerance {fp.tolerance.pixels:g} px, {fp.tolerance.metres:g} m, "
+                                   f"{fp.tolerance.degrees:g} deg); export it for this rig: tools/export.py --root <its rig log>")
+        if bev_aug is not None and not torch.allclose(bev_aug.double().cpu(), torch.eye(4, dtype=torch.float64), atol=1e-6):
+            raise RigMismatchError(f"{self.path}: {where} has a BEV augmentation (bev_aug is not the identity); the "
+                                   f"exported graph's geometry is for unaugmented frames")
+
+    def check_batch(self, batch: dict[str, Any]) -> np.ndarray:
+        """The batch's images as the graph's input [1, N, 3, H, W] float32, after checking their shape and
+        :meth:`check_calibration`."""
+        imgs = batch["imgs"]
+        want = (1, len(self.fingerprint), 3, *self.fingerprint.input_size)
+        if tuple(imgs.shape) != want:
+            raise ValueError(f"batch['imgs'] is {tuple(imgs.shape)}; {self.path} takes {want} (batch 1, its rig's "
+                             f"{len(self.fingerprint)} cameras at the network input)")
+        self.check_calibration(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], batch.get("bev_aug"))
+        return np.ascontiguousarray(imgs.detach().float().cpu().numpy())
+
+    # ------------------------------------------------------------------ network and post-processing
+    def network(self, imgs: np.ndarray) -> list[dict[str, torch.Tensor]]:
+        """The graph on images [1, N, 3, H, W] (no check): per task ``{heatmap, reg, ...}`` [1, c, Y, X] tensors."""
+        values = self.session.run(self.outputs, {self.input_name: imgs})
+        tasks: dict[int, dict[str, torch.Tensor]] = {}
+        for name, value in zip(self.outputs, values):
+            task, key = name.split(".", 1)
+            tasks.setdefault(int(task[len("task"):]), {})[key] = torch.from_numpy(value)
+        return [tasks[t] for t in sorted(tasks)]
+
+    def decode(self, outputs: list[dict[str, torch.Tensor]]) -> list[dict[str, torch.Tensor]]:
+        """The head's decoding (top-k, score threshold, circle NMS), as ``BEVDepthDetector.predict``: per sample
+        ``{boxes [M, 7], scores [M], labels [M]}`` in the key-frame ego frame (bev_aug is the identity)."""
+        eye = torch.eye(4)
+        return [{"boxes": undo_bev_aug(d["boxes"], eye), "scores": d["scores"], "labels": d["labels"]}
+                for d in self.head.decode(outputs)]
+
+    def predict(self, batch: dict[str, Any]) -> list[dict[str, torch.Tensor]]:
+        """:meth:`check_batch`, :meth:`network` and :meth:`decode` of one frame's batch."""
+        return self.decode(self.network(self.check_batch(batch)))

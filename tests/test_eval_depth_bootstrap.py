@@ -64,6 +64,21 @@ def test_depth_metrics_pool_cells_over_frames_and_handle_empty_frames():
     assert draws[0] == pytest.approx(0.5) and math.isnan(draws[1])
 
 
+def test_median_depth_ratio_per_camera_pools_frames():
+    """Camera 0 metric, camera 1 at half the depth, camera 2 without LiDAR: medians 1, 0.5 and None, pooled over two
+    frames whose middle cell decides (camera 0: ratios 0.9, 1.0, 1.0, 1.0, 1.3 over both frames)."""
+    g = np.full((3, 1, 3), 10.0)
+    d1 = np.stack([np.array([[9.0, 10.0, 13.0]]), np.full((1, 3), 5.0), np.full((1, 3), 10.0)])
+    d2 = np.stack([np.array([[10.0, 10.0, 0.0]]), np.full((1, 3), 5.0), np.full((1, 3), 10.0)])
+    l2 = g.copy(); l2[0, 0, 2] = 0.0  # noqa: E702  (one camera-0 cell without LiDAR)
+    probs = np.full((3, 2, 1, 3), 0.5)
+    lidar1 = g.copy(); lidar1[2] = 0.0  # noqa: E702
+    l2[2] = 0.0
+    out = summarize_depth({"a": depth_frame_sums(d1, probs, lidar1, (1, 60)), "b": depth_frame_sums(d2, probs, l2, (1, 60))}, 2)
+    med = out["depth_median_ratio"]
+    assert med[0] == pytest.approx(1.0, rel=2e-3) and med[1] == pytest.approx(0.5, rel=2e-3) and med[2] is None
+
+
 def test_depth_metrics_name_shape_mismatches():
     with pytest.raises(ValueError, match="LiDAR depth"):
         depth_frame_sums(np.zeros((1, 2, 3)), np.zeros((1, 4, 2, 3)), np.zeros((1, 3, 2)), (2.0, 58.0))

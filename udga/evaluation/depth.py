@@ -12,6 +12,9 @@ lies outside the depth bins ``[dmin, dmax)``, are not compared (L_d ignores them
 - ``depth_entropy``: mean over **all** cells (LiDAR or not) of the entropy of the depth
   distribution, nats; ``depth_entropy_uniform`` = log D is its maximum (no depth learned).
 - ``depth_buckets``: the three errors per LiDAR-depth bucket (0-15, 15-30, 30-60 m by default).
+- ``depth_median_ratio``: per camera (in the frames' camera order) the median of d / d* over its compared
+  cells, from a histogram of log(d / d*) in bins of 0.002 (0.2 %) over [-3, 3] (ratios beyond count at the ends);
+  a rig's depth scale per camera: 1 is metric, the target's over the source's shows the shift between rigs.
 
 Frames are reduced to sums (:class:`DepthSums`) so that a scene bootstrap can re-weight them.
 """
@@ -20,14 +23,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
-__all__ = ["DepthSums", "depth_frame_sums", "summarize_depth", "depth_abs_rel_draws", "DEPTH_BUCKETS", "DEPTH_KEYS"]
+__all__ = ["DepthSums", "depth_frame_sums", "summarize_depth", "depth_abs_rel_draws", "median_ratio", "DEPTH_BUCKETS", "DEPTH_KEYS",
+           "LOG_RATIO_EDGES"]
 
 DEPTH_BUCKETS = ((0.0, 15.0), (15.0, 30.0), (30.0, 60.0))  # LiDAR-depth buckets of the full metrics, metres
 DEPTH_KEYS = ("depth_abs_rel", "depth_rmse", "depth_delta1", "depth_entropy")
+LOG_RATIO_EDGES = np.linspace(-3.0, 3.0, 3001)  # bins of log(d / d*) of the per-camera median ratio
 _FIELDS = ("n", "abs_rel", "sq", "delta1")  # per-bucket sums: compared cells, sum |d-d*|/d*, sum (d-d*)^2, cells within 1.25
 
 
@@ -43,6 +48,7 @@ class DepthSums:
     sums: np.ndarray  # [K + 1, 4] float64
     entropy_sum: float  # sum of the per-cell entropies (nats), all cells
     cells: int  # all cells of the frame
+    log_ratio_hist: Optional[np.ndarray] = None  # [N, len(LOG_RATIO_EDGES) - 1] compared cells per camera and log(d / d*) bin
 
 
 def depth_frame_sums(expected: np.ndarray, probs: np.ndarray, lidar: np.ndarray, depth_range: tuple[float, float],
@@ -71,7 +77,27 @@ def depth_frame_sums(expected: np.ndarray, probs: np.ndarray, lidar: np.ndarray,
     rows = [per_cell.sum(0)]
     for lo, hi in buckets:
         rows.append(per_cell[(g >= lo) & (g < hi)].sum(0))
-    return DepthSums(np.stack(rows), float(entropy.sum()), int(entropy.size))
+    cam = np.nonzero(valid)[0]  # [V] camera of each compared cell
+    log_r = np.clip(np.log(np.maximum(d, 1e-9) / g), LOG_RATIO_EDGES[0], LOG_RATIO_EDGES[-1])
+    nb = len(LOG_RATIO_EDGES) - 1
+    b = np.clip(np.searchsorted(LOG_RATIO_EDGES, log_r, side="right") - 1, 0, nb - 1)
+    hist = np.bincount(cam * nb + b, minlength=expected.shape[0] * nb).reshape(expected.shape[0], nb)  # [N, nb]
+    return DepthSums(np.stack(rows), float(entropy.sum()), int(entropy.size), hist)
+
+
+def median_ratio(hist: np.ndarray) -> list[Optional[float]]:
+    """Per camera the median of d / d* from a summed ``log_ratio_hist`` [N, nb] (the centre of the bin holding the
+    middle cell; None for a camera without compared cells)."""
+    out: list[Optional[float]] = []
+    centres = 0.5 * (LOG_RATIO_EDGES[:-1] + LOG_RATIO_EDGES[1:])
+    for row in np.asarray(hist):
+        n = int(row.sum())
+        if n == 0:
+            out.append(None)
+            continue
+        k = int(np.searchsorted(np.cumsum(row), (n + 1) / 2))  # the bin of the middle cell (of the lower middle for even n)
+        out.append(float(np.exp(centres[k])))
+    return out
 
 
 def _errors(row: np.ndarray) -> dict[str, float]:
@@ -85,8 +111,9 @@ def _errors(row: np.ndarray) -> dict[str, float]:
 def summarize_depth(frames: Mapping[str, DepthSums], num_bins: int,
                     buckets: Sequence[tuple[float, float]] = DEPTH_BUCKETS) -> dict[str, Any]:
     """The depth metrics of all ``frames`` (frame id -> sums): ``depth_abs_rel``, ``depth_rmse``,
-    ``depth_delta1``, ``depth_num_cells``, ``depth_entropy``, ``depth_entropy_uniform`` (log D) and
-    ``depth_buckets`` {"lo-hi": the three errors and the cell count}."""
+    ``depth_delta1``, ``depth_num_cells``, ``depth_entropy``, ``depth_entropy_uniform`` (log D),
+    ``depth_buckets`` {"lo-hi": the three errors and the cell count} and ``depth_median_ratio`` (per camera, when
+    every frame has the same number of cameras)."""
     if not frames:
         raise ValueError("depth metrics: no frames")
     total = np.sum([f.sums for f in frames.values()], 0)  # [K + 1, 4]
@@ -95,6 +122,9 @@ def summarize_depth(frames: Mapping[str, DepthSums], num_bins: int,
     out["depth_entropy"] = float(sum(f.entropy_sum for f in frames.values()) / max(cells, 1))
     out["depth_entropy_uniform"] = float(math.log(num_bins))
     out["depth_buckets"] = {f"{lo:g}-{hi:g}": _errors(total[1 + k]) for k, (lo, hi) in enumerate(buckets)}
+    hists = [f.log_ratio_hist for f in frames.values()]
+    if all(h is not None for h in hists) and len({h.shape for h in hists}) == 1:  # one rig: the same cameras in every frame
+        out["depth_median_ratio"] = median_ratio(np.sum(hists, 0))
     return out
 
 

@@ -52,8 +52,8 @@ def _read_json(path: Path, what: str) -> dict:
 def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
     """The summary metrics of ``<folder>/metrics_<domain>.json``: ``METRIC_KEYS`` (non-finite values
     are an error naming the file), the ``OPTIONAL_KEYS`` it has (depth metrics, mAOE mod pi; None
-    where not finite), and with a scene bootstrap its ``ci`` intervals, ``draws`` (4 digits) and
-    ``fingerprint`` (for paired and seed-mean intervals)."""
+    where not finite), the per-camera ``depth_median_ratio`` where it has one, and with a scene bootstrap its
+    ``ci`` intervals, ``draws`` (4 digits) and ``fingerprint`` (for paired and seed-mean intervals)."""
     path = Path(folder) / f"metrics_{domain}.json"
     full = _read_json(path, f"metrics of domain '{domain}'")
     missing = [k for k in METRIC_KEYS if k not in full]
@@ -69,6 +69,8 @@ def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
     for k in OPTIONAL_KEYS:
         if k in flat:
             out[k] = float(flat[k]) if flat[k] is not None and math.isfinite(float(flat[k])) else None
+    if isinstance(full.get("depth_median_ratio"), list):  # per camera, in the rig's camera order
+        out["depth_median_ratio"] = [None if v is None else round(float(v), 4) for v in full["depth_median_ratio"]]
     boot = full.get("bootstrap")
     if boot:
         out["ci"] = {k: v for k, v in boot["intervals"].items() if v is not None and k != "closed_gap"}

@@ -4,6 +4,7 @@
     python tools/benchmark.py --device cuda    # GPU figures (the paper's R50 256x704 6-camera DG step is the headline)
     python tools/benchmark.py --quick --no-append
     python tools/benchmark.py --device cuda --only gpu,voxel_pool --json bench.json   # what scripts/gpu_check.sh runs
+    python tools/benchmark.py --latency [--threads 1] [--frames 50]   # the latency protocol (docs/benchmarks.md)
 
 Figures: training samples/s + peak memory per model preset (each in a fresh process); the
 L_ov + L_p overhead of a cpu_small step (same config, DG losses on vs off); the bevdepth_r50
@@ -12,7 +13,10 @@ loading samples/s by worker count; nuScenes-schema reader speed; voxel_pool vs Q
 deformable attention (grid_sample) vs its plain reference;
 evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the ``gpu`` group
 (udga.benchmarks.gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
-50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900.
+50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900, and the latency rows on CUDA.
+--latency (the ``latency`` group, only when asked for): batch-1 latency of cpu_tiny and bevdepth_r50 (256x704),
+network / post-processing / total, median and p90 over --frames frames after 5 warm-up, PyTorch eager and
+ONNX Runtime on the CPU (udga.benchmarks.latency; ONNX Runtime is the deploy extra).
 """
 
 from __future__ import annotations
@@ -41,6 +45,10 @@ def main(argv=None) -> int:
     parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
                         "reader, voxel_pool, deform_attn, other, gpu); default: every group of the device")
     parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
+    parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
+    parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")
+    parser.add_argument("--frames", type=int, default=50, help="latency: timed frames per backend (>= 50 for the protocol)")
+    parser.add_argument("--threads", type=int, default=None, help="latency: PyTorch and ONNX Runtime threads (default torch's)")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
@@ -50,14 +58,18 @@ def main(argv=None) -> int:
     from udga.utils.files import write_json
 
     resolve_device(args.device)  # --device cuda without CUDA is a clear error
-    unknown = set(args.presets.split(",")) - set(PRESETS)
+    unknown = (set(args.presets.split(",")) | set(args.latency_presets.split(","))) - set(PRESETS)
     if unknown:
         parser.error(f"unknown preset(s) {sorted(unknown)}; available: {', '.join(PRESETS)}")
-    opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size,
-                        tuple(g for g in args.only.split(",") if g), args.data_root)
+    if args.frames < 1 or (args.threads is not None and args.threads < 1):
+        parser.error("--frames and --threads must be >= 1")
+    only = tuple(g for g in args.only.split(",") if g) + (("latency",) if args.latency else ())
+    opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size, only, args.data_root,
+                        tuple(args.latency_presets.split(",")), args.frames, args.threads)
     selected_groups(opts)  # an unknown group is an error before anything runs
     machine = machine_description(args.device)
-    title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "")
+    title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "") \
+        + (f" --latency --threads {args.threads or 'default'} --frames {args.frames}" if args.latency else "")
 
     def save_rows(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows
         write_json({"title": title, "machine": machine, "rows": [list(r) for r in rows]}, args.json)

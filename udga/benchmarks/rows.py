@@ -14,6 +14,7 @@ from typing import Callable, Optional
 from udga.benchmarks import gpu as bg
 from udga.benchmarks.evaluation import benchmark_intervals, benchmark_vs_devkit
 from udga.benchmarks.generation import benchmark_generation, benchmark_stages
+from udga.benchmarks.latency import build_case, latency_goal_rows, latency_rows
 from udga.benchmarks.losses import benchmark_dg_losses
 from udga.benchmarks.model import benchmark_train_step
 from udga.benchmarks.reader import benchmark_reader
@@ -22,6 +23,7 @@ from udga.benchmarks.training import (
 )
 from udga.config.overrides import quote
 from udga.data.synthetic import generate
+from udga.engine.onnx_runtime import import_onnxruntime
 from udga.engine.schema import load_config
 from udga.ops.benchmark import benchmark_deform_attn, benchmark_voxel_pool
 from udga.utils import get_logger
@@ -37,6 +39,9 @@ class BenchOptions:
     batch_size: Optional[int] = None  # training batch (default: the config's on CUDA, 1 on CPU)
     only: tuple[str, ...] = ()  # row groups to run (names of GROUPS); empty: every group of the device
     data_root: Optional[str] = None  # gpu group: a synthetic nusc root at 1600x900 (default: one is written to a temporary folder)
+    latency_presets: tuple[str, ...] = ("cpu_tiny", "bevdepth_r50")  # latency groups: the presets (docs/benchmarks.md)
+    latency_frames: int = 50  # latency groups: timed frames per backend, after 5 warm-up frames (quick: 5 after 1)
+    threads: Optional[int] = None  # latency groups: PyTorch and ONNX Runtime intra-op threads (None: torch's count)
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -182,6 +187,32 @@ def other_rows(args: BenchOptions) -> list:
 
 
 
+def _latency(args: BenchOptions, tmp: str, device: str, backends: tuple[str, ...]) -> list:
+    """Per latency preset: the rows of ``backends`` on ``device`` and the goal (ONNX Runtime <= eager)."""
+    frames, warmup = (5, 1) if args.quick else (args.latency_frames, 5)
+    rows = []
+    for preset in args.latency_presets:
+        onnx = Path(tmp) / f"latency_{preset}.onnx" if "onnxruntime" in backends else None
+        case = build_case(preset, ROOT / PRESETS[preset][0], device=device, onnx_path=onnx)
+        part, results = latency_rows(case, backends, frames, warmup, args.threads)
+        rows += part + latency_goal_rows(case, results)
+    return rows
+
+
+def latency_cpu_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    """The latency protocol on the CPU: PyTorch eager (as trained, and with the export's static lift) and ONNX Runtime."""
+    return _latency(args, tmp, "cpu", ("eager", "eager_static", "onnxruntime"))
+
+
+def gpu_latency_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
+    """The same rows on CUDA; ONNX Runtime only where onnxruntime-gpu gives the CUDA provider (else a row says so)."""
+    cuda_ort = "CUDAExecutionProvider" in import_onnxruntime().get_available_providers()
+    rows = _latency(args, tmp, args.device, ("eager", "eager_static", *(("onnxruntime",) if cuda_ort else ())))
+    if not cuda_ort:
+        rows.append(("latency onnxruntime on CUDA", "skipped", "no CUDAExecutionProvider (pip install onnxruntime-gpu)"))
+    return rows
+
+
 GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the order of the table; gpu_* on CUDA only
     "training": lambda args, tmp, done: training_rows(args),
     "dg_overhead": lambda args, tmp, done: dg_overhead_rows(args),
@@ -191,19 +222,22 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "voxel_pool": lambda args, tmp, done: voxel_pool_rows(args),
     "deform_attn": lambda args, tmp, done: deform_attn_rows(args),
     "other": lambda args, tmp, done: other_rows(args),
+    "latency": latency_cpu_rows,
     "gpu_steps": gpu_step_rows,
     "gpu_data": gpu_data_rows,
     "gpu_compile": gpu_compile_rows,
     "gpu_goal": gpu_goal_rows,
+    "gpu_latency": gpu_latency_rows,
 }
-ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal")}  # --only gpu
+ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency")}  # --only gpu
+OPT_IN = ("latency",)  # run only when asked for (--latency, --only latency): minutes of the R50 preset on a CPU
 
 
 def selected_groups(args: BenchOptions) -> list[str]:
     """``args.only`` (checked; ``gpu`` stands for every gpu_* group) or every group that runs on ``args.device``."""
     cuda = args.device.startswith("cuda")
     if not args.only:
-        return [g for g in GROUPS if cuda or not g.startswith("gpu_")]
+        return [g for g in GROUPS if (cuda or not g.startswith("gpu_")) and g not in OPT_IN]
     wanted = {g for name in args.only for g in ALIASES.get(name, (name,))}
     unknown = sorted(wanted - set(GROUPS))
     if unknown:

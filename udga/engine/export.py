@@ -47,7 +47,7 @@ from udga.utils.files import sha256_file
 
 logger = get_logger(__name__)
 
-__all__ = ["ExportSummary", "rig_batch", "write_onnx", "export_onnx", "max_difference"]
+__all__ = ["ExportSummary", "export_detector", "rig_batch", "write_onnx", "export_onnx", "max_difference"]
 
 INPUT_NAME = "imgs"
 OPSET = 17  # ScatterND's reduction needs 16
@@ -113,6 +113,20 @@ def write_onnx(graph: nn.Module, path: str | os.PathLike, example: torch.Tensor,
     return ops
 
 
+def export_detector(model: BEVDepthDetector, batch: dict[str, Any], cfg: Any, names: Sequence[str],
+                    out: str | os.PathLike, source: Optional[dict[str, Any]] = None,
+                    opset: int = OPSET) -> tuple[StaticBEVDepth, dict[str, int]]:
+    """``model`` (eval mode) for the calibration of ``batch`` (batch 1, no augmentation; ``names``: its cameras)
+    as the ONNX file ``out`` with the metadata of the module docstring (``cfg``: the resolved config; ``source``:
+    where the weights came from). Returns the exported graph module and the count of each ONNX op type."""
+    graph = StaticBEVDepth(model.eval(), batch).eval()
+    fingerprint = calibration_fingerprint(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], names, cfg.data.input_size)
+    metadata = {META_FORMAT: FORMAT, META_RIG: json.dumps(fingerprint.to_dict()),
+                META_CONFIG: json.dumps(config_to_dict(cfg)), META_OUTPUTS: json.dumps(graph.names),
+                META_SOURCE: json.dumps(source or {})}
+    return graph, write_onnx(graph, out, batch["imgs"], graph.names, metadata, opset)
+
+
 def _sources(checkpoint: str, base: Optional[str], root: str, frame: str) -> dict[str, Any]:
     return {"checkpoint": str(checkpoint), "checkpoint_sha256": sha256_file(checkpoint), "base": base,
             "base_sha256": sha256_file(base) if base else None, "rig_root": str(root), "frame": frame}
@@ -132,12 +146,7 @@ def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str,
     if not isinstance(model, BEVDepthDetector):
         raise ValueError(f"ONNX export is for the BEVDepth family (model.detector: bevdepth); {config} builds "
                          f"{type(model).__name__}")
-    graph = StaticBEVDepth(model, batch).eval()
-    fingerprint = calibration_fingerprint(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], names, cfg.data.input_size)
-    metadata = {META_FORMAT: FORMAT, META_RIG: json.dumps(fingerprint.to_dict()),
-                META_CONFIG: json.dumps(config_to_dict(cfg)), META_OUTPUTS: json.dumps(graph.names),
-                META_SOURCE: json.dumps(_sources(checkpoint, base, root, frame))}
-    ops = write_onnx(graph, out, batch["imgs"], graph.names, metadata, opset)
+    graph, ops = export_detector(model, batch, cfg, names, out, _sources(checkpoint, base, root, frame), opset)
     summary = ExportSummary(Path(out), tuple(names), tuple(batch["imgs"].shape), graph.names, graph.lift.num_points, ops=ops)
     if check:
         summary.max_abs_diff = max_difference(out, model, batch)

@@ -86,3 +86,20 @@ def test_resolution_stage_trains_both_depth_maps_on_the_same_seeds(tmp_path) -> 
         assert sizes == [[64, 160], [128, 352]]
         assert large["config"] == small["config"] == f"configs/synthetic/lyft2nusc_{name}.yaml"
         assert "depth_abs_rel" in large["target"]
+
+
+def test_the_released_stage_chooses_the_dg_recipe_on_the_source_val_only(tmp_path) -> None:
+    """source_choice: the highest source-val NDS* averaged over the seeds wins, whatever the target says; the
+    adaptation overrides carry the released recipe's focal constant."""
+    from udga.experiments.studies import DG_CANDIDATES, _focal_overrides, source_choice
+
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs")
+    source = {"dg": (0.30, 0.30), "dg_ovrobust": (0.35, 0.27), "dg_official": (0.32, 0.32)}  # means 0.30, 0.31, 0.32
+    for folder, _ in DG_CANDIDATES:
+        for seed, nds in zip(plan.seeds, source[folder]):
+            run = plan.work_of("lyft2nusc", seed) / folder
+            run.mkdir(parents=True)
+            (run / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
+            (run / "metrics_target.json").write_text(json.dumps({"nds_star": 0.9 if folder == "dg" else 0.1}))
+    assert source_choice(plan, "lyft2nusc") == "dg_official"
+    assert "model.depth_focal_constant=62" in _focal_overrides("lyft2nusc")

@@ -49,17 +49,7 @@ def adapt_row(plan: Plan, task: str, work: Path, method: str, split: str, row: s
     into ``work/<method><tag>_<split>``, its ``--no-adapters`` source evaluation, and its row."""
     s = plan.steps
     cfg, ckpt, run = f"configs/synthetic/{task}_{method}.yaml", work / base / "latest.pt", work / f"{method}{tag}_{split}"
-    if finished(run):
-        s.say(f"reusing {run}")
-    else:
-        s.say(f"{task}: {row} (python tools/adapt.py --config {cfg} --split {split} --base {ckpt})")
-        s.timed(run, "adapt", "--config", cfg, "--split", split, "--base", str(ckpt), f"train.work_dir={run}",
-                *s.roots(task), *s.extra, *overrides, "--auto-resume")
-    noad = None
-    if (run / "adapter.pt").is_file():
-        noad = run / "eval_val_no_adapters"
-        if not (noad / "metrics_source.json").is_file():
-            s.eval_without_adapters(noad, cfg, run / "adapter.pt", ckpt, *s.roots(task), *s.extra, *overrides)
+    noad = s.adapt_unless_finished(run, cfg, split, ckpt, *s.roots(task), *s.extra, *overrides, say=f"{task}: {row}")
     add_run(file or plan.out / f"main_{task}.json", row, run, wall=wall(run), no_adapters=noad)
 
 
@@ -201,7 +191,7 @@ STAGES: dict[str, Callable[[Plan], None]] = {
     "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
     "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
 }
-ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "zerolabel", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
+ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "released", "zerolabel", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
               "render")
 
 

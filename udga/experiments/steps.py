@@ -112,6 +112,24 @@ class Steps:
         self.tool("eval", "--config", config, "--checkpoint", str(adapter), "--base", str(base), "--no-adapters",
                   "--domains", "source", "--out-dir", str(out), *overrides, quiet=quiet)
 
+    def adapt_unless_finished(self, run: Path, config: str, split: str, base: Path, *overrides: str, say: str) -> Optional[Path]:
+        """Adapt the checkpoint ``base`` with ``config`` on the target's ``split`` labels into ``run`` unless that run
+        finished, then evaluate it with its adapters removed on the source (unless done); ``overrides`` (data roots,
+        :attr:`extra`, ...) in the caller's order go to both. Returns the ``--no-adapters`` folder (None without an
+        ``adapter.pt``: a method that trains the whole model)."""
+        if finished(run):
+            self.say(f"reusing {run}")
+        else:
+            self.say(f"{say} (python tools/adapt.py --config {config} --split {split} --base {base})")
+            self.timed(run, "adapt", "--config", config, "--split", split, "--base", str(base), f"train.work_dir={run}",
+                       *overrides, "--auto-resume")
+        if not (run / "adapter.pt").is_file():
+            return None
+        noad = run / "eval_val_no_adapters"
+        if not (noad / "metrics_source.json").is_file():
+            self.eval_without_adapters(noad, config, run / "adapter.pt", base, *overrides)
+        return noad
+
     def recalibrated_eval(self, out: Path, config: str, base: Path, frames: int, *overrides: str, say: str) -> None:
         """BatchNorm statistics of the checkpoint ``base`` recalibrated on ``frames`` unlabelled target train frames
         (``out/bnstats.pt``), then evaluated into ``out``, unless ``out`` holds its target metrics; ``overrides``

@@ -159,3 +159,17 @@ def test_paper_numbers_sit_beside_the_table(tmp_path: Path) -> None:
     paper["rows"]["Oracle"] = ["33.5M"]
     with pytest.raises(ValueError, match="row 'Oracle'"):
         format_text_table({**data, "paper": paper})
+
+
+def test_depth_ratio_columns_divide_target_by_source_per_camera_by_name():
+    """Per camera the mean over seeds of target / source median depth ratio, matched by camera name (the target lists
+    its cameras in another order), a camera without cells left out of its seed's mean."""
+    from udga.results.report import depth_ratio_columns
+
+    src = {"depth_median_ratio": [1.0, 0.5], "cameras": ["CAM_FRONT", "CAM_BACK"]}
+    recs = [{"source": src, "target": {"depth_median_ratio": [0.6, 1.2], "cameras": ["CAM_BACK", "CAM_FRONT"]}},
+            {"source": src, "target": {"depth_median_ratio": [1.0, None], "cameras": ["CAM_FRONT", "CAM_BACK"]}}]
+    head, rows = depth_ratio_columns([{"row": "DT", "records": recs}, {"row": "Oracle", "records": [{"source": src}]}])
+    assert head == ["Method", "FRONT", "BACK", "seeds"]
+    assert rows == [["DT", "1.10", "1.20", "2"]]
+    assert depth_ratio_columns([{"row": "Oracle", "records": [{"source": src}]}]) is None

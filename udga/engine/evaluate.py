@@ -172,6 +172,9 @@ def evaluate_predictions(preds: Predictions, eval_set: EvalSet, protocol: Any, o
     export_results(preds.boxes, poses, results_path)
     gt = {fid: eval_set.gt[fid] for fid in preds.boxes}
     info = {"results": str(results_path), "domain": eval_set.name, **(extra or {})}
+    frames = getattr(eval_set.dataset, "frames", None)
+    if frames:  # the camera order of the per-camera depth metrics (depth_median_ratio)
+        info["cameras"] = [c.name for c in frames[0].cameras]
     return score(preds.boxes, gt, protocol, dt=dt, oracle=oracle, out=out_dir / f"metrics_{tag}.json", extra=info,
                  allow_protocol_mismatch=allow_protocol_mismatch, scenes=eval_set.scenes, depth=preds.depth,
                  depth_bins=depth_bins, bootstrap=bootstrap)

@@ -71,6 +71,8 @@ def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
             out[k] = float(flat[k]) if flat[k] is not None and math.isfinite(float(flat[k])) else None
     if isinstance(full.get("depth_median_ratio"), list):  # per camera, in the rig's camera order
         out["depth_median_ratio"] = [None if v is None else round(float(v), 4) for v in full["depth_median_ratio"]]
+        if isinstance(full.get("cameras"), list) and len(full["cameras"]) == len(full["depth_median_ratio"]):
+            out["cameras"] = list(full["cameras"])
     boot = full.get("bootstrap")
     if boot:
         out["ci"] = {k: v for k, v in boot["intervals"].items() if v is not None and k != "closed_gap"}
@@ -388,11 +390,45 @@ def format_text_table(table: Mapping[str, Any]) -> str:
     return "\n".join([line(head), "  ".join("-" * w for w in widths), *(line(r) for r in cells)])
 
 
+def _camera_ratios(domain: Mapping[str, Any]) -> dict[str, float]:
+    """Camera name (or ``cam i``) -> median depth ratio of one record's domain (cameras without cells left out)."""
+    ratios = domain.get("depth_median_ratio") or []
+    names = domain.get("cameras") or [f"cam {i}" for i in range(len(ratios))]
+    return {n: v for n, v in zip(names, ratios) if v is not None}
+
+
+def depth_ratio_columns(groups: Sequence[Mapping[str, Any]]) -> Optional[tuple[list[str], list[list[str]]]]:
+    """Per row and camera, the target's median depth ratio (predicted / LiDAR) over the source's, the mean over
+    seeds: 1 when the depth scale carries over from the source rig to the target rig. None without such records."""
+    cams: list[str] = []
+    cells = []
+    for g in groups:
+        per_cam: dict[str, list[float]] = {}
+        for r in g["records"]:
+            src, tgt = _camera_ratios(r.get("source", {})), _camera_ratios(r.get("target", {}))
+            for name in (n for n in src if n in tgt):  # the source rig's camera order
+                per_cam.setdefault(name, []).append(tgt[name] / src[name])
+                cams += [] if name in cams else [name]
+        if per_cam:
+            cells.append((g["row"], per_cam, len(g["records"])))
+    if not cells:
+        return None
+    head = ["Method", *(c.replace("CAM_", "") for c in cams), "seeds"]
+    rows = [[row, *(f"{sum(v) / len(v):.2f}" if (v := per.get(c)) else "-" for c in cams), str(n)] for row, per, n in cells]
+    return head, rows
+
+
 def results_markdown(table: Mapping[str, Any]) -> str:
-    """A results file as a GitHub markdown table, then its pending rows (row name and command)."""
+    """A results file as a GitHub markdown table, then its pending rows (row name and command), then the per-camera
+    depth ratios where its records have them."""
     head, cells = table_cells(table)
     pending = [[p["row"], f"pending: `{p['command']}`"] for p in table.get("pending", [])]
-    return markdown_table(head, cells + pending)
+    out = markdown_table(head, cells + pending)
+    ratios = depth_ratio_columns(aggregate(table["rows"]))
+    if ratios:
+        out += ("\n\nPer camera, the target's median depth ratio (predicted / LiDAR) over the source's, mean over seeds "
+                "(1: the source rig's depth scale carries over):\n\n" + markdown_table(*ratios))
+    return out
 
 
 def _provenance(table: Mapping[str, Any]) -> str:

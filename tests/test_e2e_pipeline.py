@@ -60,10 +60,29 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
     start = next(i for i, line in enumerate(lines) if line.startswith("Method"))
     for name in ROWS:
         assert any(line.startswith(name) for line in lines[start:]), name
+    _assert_own_rig_inference(tmp_path / "work", proc)
     rerun = _run(tmp_path)
     assert rerun.returncode == 0, rerun.stderr[-3000:]
-    assert rerun.stderr.count("reusing") >= 6  # 2 worlds, 3 trainings, the adaptation (and its evaluation)
-    assert "training dt" not in rerun.stderr
+    assert rerun.stderr.count("reusing") >= 7  # 2 worlds, 3 trainings, the adaptation (and its evaluation), the inference
+    assert "training dt" not in rerun.stderr and "6/6 reusing the inference" in rerun.stderr
+
+
+def _assert_own_rig_inference(work: Path, proc: subprocess.CompletedProcess) -> None:
+    """Step 6: tools/infer.py on one converted val scene with the bank of the UDGA 5 % adapter; pictures, video."""
+    import cv2
+
+    record = json.loads((work / "infer" / "infer.json").read_text())
+    assert record["bank"] == str(work / "bank") and (work / "bank" / "nusc" / "adapter.pt").is_file()
+    (root,) = record["roots"].values()
+    assert root["models"] == {"nusc": 3}  # the tiny preset's val scene, every frame run by the bank's adapter
+    (video,) = sorted((work / "infer" / "nusc" / "videos").glob("*.mp4"))
+    cap = cv2.VideoCapture(str(video))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 3
+    cap.release()
+    pictures = sorted((work / "infer" / "nusc" / "pictures").glob("*.png"))
+    assert len(pictures) == 6 and all(cv2.imread(str(p)) is not None for p in pictures)  # multi-view + BEV per frame
+    own = next(line for line in proc.stdout.splitlines() if line.startswith("your own rig"))
+    assert str(work / "infer" / "nusc" / "pictures") in own and str(video) in own
 
 
 @pytest.mark.slow
@@ -83,6 +102,7 @@ def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> Non
         assert again_rows[name]["target"] == by_row[name]["target"], name
         assert again_rows[name]["commit"] == by_row[name]["commit"]
     assert math.isfinite(again_rows["UDGA 5%"]["target"]["nds_star"])
+    _assert_own_rig_inference(tmp_path / "work_shipped", shipped)
     dt = tmp_path / "releases" / "lyft2nusc_dt.pt"
     data = bytearray(dt.read_bytes())
     data[-100] ^= 0xFF

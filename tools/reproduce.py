@@ -72,6 +72,8 @@ def print_quickstart(plan, steps: Steps, task: str) -> None:
     print(format_text_table(json.loads(plan.table.read_text(encoding="utf-8"))))
     print(f"(table: {plan.table}; per-run metrics: {plan.work}/*/metrics_*.json; total wall time of this invocation: "
           f"{steps.elapsed():.0f} s)")
+    if plan.outputs:
+        print(f"your own rig (tools/infer.py with the adapter bank {plan.work / 'bank'}): {plan.outputs}")
 
 
 def main(argv=None) -> int:

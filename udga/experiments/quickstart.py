@@ -119,7 +119,7 @@ def quickstart(steps: Steps, task: str = "lyft2nusc", work: str | os.PathLike | 
         else:
             steps.say(f"2/6 generating the synthetic '{rig}' world ({steps.preset} preset) in {steps.data / rig}")
             steps.world(rig, fresh=True)
-    four_runs(steps, task, work, scratch, releases)
+    base = four_runs(steps, task, work, scratch, releases)
     src, tgt = RIGS_OF[task]
     table = work / f"table_{task}.json"
     table.unlink(missing_ok=True)

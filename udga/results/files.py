@@ -7,7 +7,6 @@ call these; the row itself is :func:`udga.results.report.run_record`.
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 from typing import Any, Optional, Sequence
@@ -15,6 +14,7 @@ from typing import Any, Optional, Sequence
 from udga.results.figures import write_plots
 from udga.results.release import read_manifest
 from udga.results.report import add_record, load_tables, releases_markdown, render_markdown, run_record
+from udga.results.store import read_results_file, write_results_file
 from udga.results.truth import truth_markdown
 from udga.utils import get_logger
 
@@ -53,11 +53,10 @@ def add_run(file: str | os.PathLike, row: str, run: str | os.PathLike, *, metric
 def add_pending(file: str | os.PathLike, row: str, command: str) -> None:
     """List ``row`` in ``file`` as not run yet, with the ``command`` that makes it (unless it has a record)."""
     path = Path(file)
-    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
+    data = read_results_file(path) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
     if row not in {r["row"] for r in data["rows"]}:
         data["pending"] = [p for p in data.get("pending", []) if p["row"] != row] + [{"row": row, "command": command}]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_results_file(path, data)
 
 
 def render_results(results: str | os.PathLike, md: str | os.PathLike, img: str | os.PathLike,

@@ -24,6 +24,7 @@ from typing import Any, Mapping, Optional, Sequence
 from udga.engine.schema import load_config
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.evaluation.metrics import closed_gap
+from udga.results.store import read_results_file, write_results_file
 from udga.utils import get_logger
 from udga.utils.markdown import markdown_table
 
@@ -109,20 +110,19 @@ def add_record(path: str | os.PathLike, record: Mapping[str, Any], table: Option
     """Insert ``record`` into the results file ``path`` (replacing the same row and seed);
     ``table`` gives ``kind``, ``task``, ``title`` when the file is new."""
     path = Path(path)
-    data = json.loads(path.read_text(encoding="utf-8")) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
+    data = read_results_file(path) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
     for key, value in (table or {}).items():
         data[key] = value
     data["rows"] = [r for r in data["rows"] if (r["row"], r.get("seed")) != (record["row"], record.get("seed"))]
     data["rows"].append(dict(record))
     data["pending"] = [p for p in data.get("pending", []) if p["row"] not in {r["row"] for r in data["rows"]}]
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    write_results_file(path, data)
     return data
 
 
 def load_tables(folder: str | os.PathLike) -> list[dict]:
     """Every ``*.json`` results file of ``folder``: main tables, then CARLA, then ablations (by name within)."""
-    tables = [json.loads(p.read_text(encoding="utf-8")) for p in sorted(Path(folder).glob("*.json"))]
+    tables = [read_results_file(p) for p in sorted(Path(folder).glob("*.json"))]
     kind = lambda t: KIND_ORDER.index(t["kind"]) if t.get("kind") in KIND_ORDER else len(KIND_ORDER)  # noqa: E731
     return sorted(tables, key=lambda t: (kind(t), t["table"]))
 

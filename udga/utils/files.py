@@ -9,7 +9,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-__all__ = ["write_json", "sha256_file"]
+__all__ = ["write_json", "write_text_atomic", "sha256_file"]
 
 
 def _plain(obj: Any) -> Any:
@@ -37,8 +37,16 @@ def write_json(obj: Any, path: str | os.PathLike) -> Path:
         text = json.dumps(_plain(obj), indent=2, allow_nan=False)
     except TypeError as err:
         raise TypeError(f"write_json({path}): {err}") from None
+    return write_text_atomic(path, text + "\n")
+
+
+def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
+    """Write ``text`` (UTF-8) to ``path`` through a temporary file beside it and a rename, so that a reader never
+    sees half a file; creates the folder; returns the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text + "\n", encoding="utf-8")
+    tmp.write_text(text, encoding="utf-8")
     os.replace(tmp, path)
     return path
 

@@ -39,6 +39,8 @@ run lyft2nusc_mos configs/synthetic/lyft2nusc_dg.yaml $L2N $MOS $OV
 run lyft2nusc_mos_static configs/synthetic/lyft2nusc_dg.yaml $L2N $MOS $STATIC $OV
 run lyft2nusc_mos_log0.02 configs/synthetic/lyft2nusc_dg.yaml $L2N $MOS loss.overlap.robust=log loss.overlap.robust_scale=0.02 $OV
 run lyft2nusc_none configs/synthetic/lyft2nusc_dg.yaml $L2N $OV
+run lyft2nusc_log0.02 configs/synthetic/lyft2nusc_dg.yaml $L2N loss.overlap.robust=log loss.overlap.robust_scale=0.02 $OV
+run nusc2nusc_height_mos_log0.02 configs/synthetic/nusc2nusc_height_dg.yaml $N2H $MOS loss.overlap.robust=log loss.overlap.robust_scale=0.02 $OV
 # Depth edges: what edge_tolerance leaves at 8x20 and at 16x44 depth cells (the 704x396 world)
 L2NH="data.source.root=$HIRES/lyft data.target.root=$HIRES/nusc"
 ROBUST=configs/synthetic/lyft2nusc_dg_ovrobust.yaml

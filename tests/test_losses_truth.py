@@ -101,3 +101,7 @@ def test_truth_tables_render_margins_and_the_closest_hypothesis(tmp_path):
     md = truth_markdown(tmp_path)
     assert "| domain | augmentation | encoding | L_ov | L_p |" in md
     assert "| source | on | interp | -0.128 (flat30m) | +0.329 (x1.1) |" in md
+    rows += [dict(rows[0], augment=False, margin=0.05, kept=0.4), dict(rows[1], augment=False, margin=0.2)]
+    (tmp_path / "a.json").write_text(json.dumps(rows))
+    md = truth_markdown(tmp_path)  # the summary: the smallest margin, truth-minimal rows / rows, the mean kept fraction
+    assert "| file | L_ov | L_p |" in md and "| `a` | -0.128 (1/2, kept 0.40) | +0.200 (2/2) |" in md

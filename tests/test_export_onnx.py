@@ -148,7 +148,7 @@ def test_adapters_export_with_the_base(world, exported, capsys):
     adapter = save_adapter_checkpoint(model, world / "ad" / "adapter.pt", base_checkpoint=CKPT)
     out = world / "adapted.onnx"
     rc = run_cli(load_tool("export").main, [UDGA, "--checkpoint", str(adapter), "--base", CKPT, "--root",
-                                            str(world / "rl"), "--out", str(out), *FAST])
+                                            str(world / "rl"), "--out", str(out), "--no-check", *FAST])
     assert rc == 0 and f"wrote {out}" in capsys.readouterr().out
     runtime = OnnxDetector(out, threads=1)
     loaded = _model(UDGA, str(adapter), CKPT)  # base + adapter.pt, as tools/infer.py loads it

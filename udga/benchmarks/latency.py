@@ -30,7 +30,7 @@ from udga.engine.export import export_detector
 from udga.engine.onnx_runtime import OnnxDetector, import_onnxruntime
 from udga.engine.schema import load_config
 from udga.models.build import build_detector
-from udga.models.static_lift import StaticBEVDepth
+from udga.models.static_lift import StaticBEVDepth, maps_by_task
 from udga.utils import get_logger
 
 log = get_logger(__name__)
@@ -103,6 +103,25 @@ def _sync(device: torch.device) -> Callable[[], None]:
     return (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else (lambda: None)
 
 
+def _steps(case: LatencyCase, backend: str, threads: int) -> tuple[Callable[[], Any], Callable[[Any], Any], torch.device]:
+    """``(network, post, device)`` of ``backend``: the timed network call, the post-processing of its output,
+    and where the network runs."""
+    model, batch = case.model, case.batch
+    device = batch["imgs"].device
+    if backend == "eager":
+        return (lambda: model(batch)), (lambda preds: model.predict(batch, preds)), device
+    if backend == "eager_static":
+        graph = StaticBEVDepth(model, batch).eval()
+
+        def post_static(maps: Sequence[torch.Tensor]) -> Any:
+            return model.predict(batch, {"task_outputs": maps_by_task(graph.names, maps)})
+        return (lambda: graph(batch["imgs"])), post_static, device
+    runtime = _runtime(case, device, threads)
+    imgs = runtime.check_batch({k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in batch.items()})
+    cuda = "CUDAExecutionProvider" in runtime.session.get_providers()
+    return (lambda: runtime.network(imgs)), runtime.decode, torch.device("cuda" if cuda else "cpu")
+
+
 @torch.no_grad()
 def measure(case: LatencyCase, backend: str, frames: int = 50, warmup: int = 5,
             threads: Optional[int] = None) -> dict[str, Any]:
@@ -110,38 +129,15 @@ def measure(case: LatencyCase, backend: str, frames: int = 50, warmup: int = 5,
     total, plus ``device``, ``threads``, ``frames``, ``warmup`` and ``boxes`` (after the score threshold)."""
     if backend not in BACKENDS:
         raise ValueError(f"unknown latency backend {backend!r}; available: {', '.join(BACKENDS)}")
-    device = case.batch["imgs"].device
     threads = int(threads or torch.get_num_threads())
     torch.set_num_threads(threads)
-    model, batch = case.model, case.batch
-    if backend == "eager":
-        network, post = (lambda: model(batch)), (lambda preds: model.predict(batch, preds))
-    elif backend == "eager_static":
-        graph = StaticBEVDepth(model, batch).eval()
-        imgs = batch["imgs"]
-        network = lambda: graph(imgs)  # noqa: E731
-        post = lambda maps: _decode_maps(model, graph.names, maps, batch)  # noqa: E731
-    else:
-        runtime = _runtime(case, device, threads)
-        imgs = runtime.check_batch({k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in batch.items()})
-        network, post = (lambda: runtime.network(imgs)), runtime.decode
-        device = torch.device("cuda" if "CUDAExecutionProvider" in runtime.session.get_providers() else "cpu")
+    network, post, device = _steps(case, backend, threads)
     times = time_frames(network, post, frames, warmup, _sync(device))
     dets = post(network())
     out: dict[str, Any] = {f"{m}_ms": percentiles(times[m]) for m in METRICS}
     out.update(device=str(device), threads=threads, frames=frames, warmup=warmup,
                boxes=int(sum(int((d["scores"] >= case.cfg.model.head.score_threshold).sum()) for d in dets)))
     return out
-
-
-def _decode_maps(model: torch.nn.Module, names: Sequence[str], maps: Sequence[torch.Tensor],
-                 batch: dict[str, Any]) -> list[dict[str, torch.Tensor]]:
-    """The static graph's flat outputs back into the head's per-task dicts, then ``model.predict``."""
-    tasks: dict[int, dict[str, torch.Tensor]] = {}
-    for name, value in zip(names, maps):
-        task, key = name.split(".", 1)
-        tasks.setdefault(int(task[len("task"):]), {})[key] = value
-    return model.predict(batch, {"task_outputs": [tasks[t] for t in sorted(tasks)]})
 
 
 def _runtime(case: LatencyCase, device: torch.device, threads: int) -> OnnxDetector:

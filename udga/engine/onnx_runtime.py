@@ -24,6 +24,7 @@ from udga.adapters.bank import RigFingerprint, Tolerance, rig_distance
 from udga.engine.schema import config_from_dict
 from udga.models.build import build_detector
 from udga.models.detector import undo_bev_aug
+from udga.models.static_lift import maps_by_task
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
@@ -130,11 +131,7 @@ class OnnxDetector:
     def network(self, imgs: np.ndarray) -> list[dict[str, torch.Tensor]]:
         """The graph on images [1, N, 3, H, W] (no check): per task ``{heatmap, reg, ...}`` [1, c, Y, X] tensors."""
         values = self.session.run(self.outputs, {self.input_name: imgs})
-        tasks: dict[int, dict[str, torch.Tensor]] = {}
-        for name, value in zip(self.outputs, values):
-            task, key = name.split(".", 1)
-            tasks.setdefault(int(task[len("task"):]), {})[key] = torch.from_numpy(value)
-        return [tasks[t] for t in sorted(tasks)]
+        return maps_by_task(self.outputs, [torch.from_numpy(v) for v in values])
 
     def decode(self, outputs: list[dict[str, torch.Tensor]]) -> list[dict[str, torch.Tensor]]:
         """The head's decoding (top-k, score threshold, circle NMS), as ``BEVDepthDetector.predict``: per sample

@@ -17,7 +17,7 @@ included) around it with the rig's camera vector as a constant: images in, the h
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import torch
 from torch import nn
@@ -26,7 +26,7 @@ from udga.models.depthnet import camera_vector
 from udga.models.detector import BEVDepthDetector
 from udga.ops import flat_cell_index
 
-__all__ = ["StaticLiftSplat", "StaticBEVDepth", "output_names"]
+__all__ = ["StaticLiftSplat", "StaticBEVDepth", "output_names", "maps_by_task"]
 
 
 class _ScatterAdd(torch.autograd.Function):
@@ -103,6 +103,15 @@ def output_names(detector: BEVDepthDetector) -> list[str]:
     """The graph's outputs in order: ``task<t>.<map>`` for every task t and head map (heatmap first)."""
     maps = ["heatmap", *detector.head.heads]
     return [f"task{t}.{name}" for t in range(len(detector.head.tasks)) for name in maps]
+
+
+def maps_by_task(names: Sequence[str], maps: Sequence[torch.Tensor]) -> list[dict[str, torch.Tensor]]:
+    """The inverse of :func:`output_names`: flat outputs -> per task ``{heatmap, reg, ...}`` (the head's form)."""
+    tasks: dict[int, dict[str, torch.Tensor]] = {}
+    for name, value in zip(names, maps, strict=True):
+        task, key = name.split(".", 1)
+        tasks.setdefault(int(task[len("task"):]), {})[key] = value
+    return [tasks[t] for t in sorted(tasks)]
 
 
 class StaticBEVDepth(nn.Module):

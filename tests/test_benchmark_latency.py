@@ -38,7 +38,7 @@ def test_rows_of_every_backend_on_cpu_tiny(tmp_path: Path):
             assert 0 < median <= p90, (backend, metric)
         assert r["total_ms"][0] >= r["network_ms"][0] * 0.5  # the total holds the network
     names = {name for name, _, _ in rows}
-    assert len(names) == 3 and all("batch 1" in n and "on cpu, 1 threads, 3 frames after 1 warm-up" in n for n in names)
+    assert len(names) == 3 and all("batch 1" in n and "on cpu, 1 threads, 3 frames after 1 warm-up, interleaved" in n for n in names)
     assert {m for _, m, _ in rows} == {f"{m}_ms_{s}" for m in ("network", "post", "total") for s in ("median", "p90")} | {"boxes"}
     (ratio, meets) = latency_goal_rows(case, results)
     assert ratio[2] == pytest.approx(results["onnxruntime"]["total_ms"][0] / results["eager"]["total_ms"][0])

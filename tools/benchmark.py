@@ -47,6 +47,8 @@ def main(argv=None) -> int:
     parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
     parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
     parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")
+    parser.add_argument("--latency-backends", default="eager,eager_static,onnxruntime",
+                        help="latency: eager (as trained), eager_static (the export's graph in PyTorch), onnxruntime")
     parser.add_argument("--frames", type=int, default=50, help="latency: timed frames per backend (>= 50 for the protocol)")
     parser.add_argument("--threads", type=int, default=None, help="latency: PyTorch and ONNX Runtime threads (default torch's)")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
@@ -61,11 +63,16 @@ def main(argv=None) -> int:
     unknown = (set(args.presets.split(",")) | set(args.latency_presets.split(","))) - set(PRESETS)
     if unknown:
         parser.error(f"unknown preset(s) {sorted(unknown)}; available: {', '.join(PRESETS)}")
+    from udga.benchmarks.latency import BACKENDS
+
+    if set(args.latency_backends.split(",")) - set(BACKENDS):
+        parser.error(f"unknown latency backend(s) in {args.latency_backends!r}; available: {', '.join(BACKENDS)}")
     if args.frames < 1 or (args.threads is not None and args.threads < 1):
         parser.error("--frames and --threads must be >= 1")
     only = tuple(g for g in args.only.split(",") if g) + (("latency",) if args.latency else ())
     opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size, only, args.data_root,
-                        tuple(args.latency_presets.split(",")), args.frames, args.threads)
+                        tuple(args.latency_presets.split(",")), args.frames, args.threads,
+                        tuple(args.latency_backends.split(",")))
     selected_groups(opts)  # an unknown group is an error before anything runs
     machine = machine_description(args.device)
     title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "") \

@@ -11,6 +11,9 @@ device and the thread count in every row.
   (``BEVDepthDetector.predict`` / :meth:`udga.engine.onnx_runtime.OnnxDetector.decode`).
 - **total**: both, timed around the pair (so its median is not the sum of the medians).
 
+The backends are interleaved frame by frame (one frame of each per round), so a change of the machine's load
+during the run hits every backend alike.
+
 The detector is the preset's, randomly initialised (seed 0; latency does not depend on the weights, the number
 of boxes reaching NMS does a little) on the ring rig of :func:`udga.benchmarks.model.random_batch`, one fixed frame.
 """
@@ -35,7 +38,7 @@ from udga.utils import get_logger
 
 log = get_logger(__name__)
 
-__all__ = ["BACKENDS", "LatencyCase", "percentiles", "time_frames", "build_case", "measure", "latency_rows", "latency_goal_rows"]
+__all__ = ["BACKENDS", "LatencyCase", "Backend", "percentiles", "time_frame", "time_rounds", "build_case", "measure", "latency_rows", "latency_goal_rows"]
 
 BACKENDS = ("eager", "eager_static", "onnxruntime")
 METRICS = ("network", "post", "total")
@@ -63,21 +66,38 @@ def percentiles(values: Sequence[float]) -> tuple[float, float]:
     return statistics.median(ordered), ordered[lo] + (ordered[hi] - ordered[lo]) * (pos - lo)
 
 
-def time_frames(network: Callable[[], Any], post: Callable[[Any], Any], frames: int, warmup: int,
-                sync: Callable[[], None] = lambda: None) -> dict[str, list[float]]:
-    """Milliseconds of ``network()`` and ``post(its output)`` per frame, ``warmup`` frames dropped first."""
-    out: dict[str, list[float]] = {m: [] for m in METRICS}
+@dataclass
+class Backend:
+    """One backend ready to time: the network call, the post-processing of its output, its synchronisation."""
+
+    network: Callable[[], Any]
+    post: Callable[[Any], Any]
+    device: torch.device
+    sync: Callable[[], None] = lambda: None
+
+
+def time_frame(backend: Backend) -> tuple[float, float, float]:
+    """Milliseconds (network, post, total) of one frame."""
+    t0 = time.perf_counter()
+    maps = backend.network()
+    backend.sync()
+    t1 = time.perf_counter()
+    backend.post(maps)
+    backend.sync()
+    t2 = time.perf_counter()
+    return 1000.0 * (t1 - t0), 1000.0 * (t2 - t1), 1000.0 * (t2 - t0)
+
+
+def time_rounds(backends: dict[str, Backend], frames: int, warmup: int) -> dict[str, dict[str, list[float]]]:
+    """Per backend the milliseconds of network / post / total of each frame. The backends are interleaved, one
+    frame each per round, so a change of the machine's load hits all of them alike; ``warmup`` rounds are dropped."""
+    out = {name: {m: [] for m in METRICS} for name in backends}
     for i in range(warmup + frames):
-        t0 = time.perf_counter()
-        maps = network()
-        sync()
-        t1 = time.perf_counter()
-        post(maps)
-        sync()
-        t2 = time.perf_counter()
-        if i >= warmup:
-            for name, value in zip(METRICS, (t1 - t0, t2 - t1, t2 - t0)):
-                out[name].append(1000.0 * value)
+        for name, backend in backends.items():
+            times = time_frame(backend)
+            if i >= warmup:
+                for metric, value in zip(METRICS, times):
+                    out[name][metric].append(value)
     return out
 
 
@@ -103,41 +123,45 @@ def _sync(device: torch.device) -> Callable[[], None]:
     return (lambda: torch.cuda.synchronize(device)) if device.type == "cuda" else (lambda: None)
 
 
-def _steps(case: LatencyCase, backend: str, threads: int) -> tuple[Callable[[], Any], Callable[[Any], Any], torch.device]:
-    """``(network, post, device)`` of ``backend``: the timed network call, the post-processing of its output,
+def _backend(case: LatencyCase, backend: str, threads: int) -> Backend:
+    """``backend`` (:data:`BACKENDS`) on ``case``: the timed network call, the post-processing of its output,
     and where the network runs."""
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown latency backend {backend!r}; available: {', '.join(BACKENDS)}")
     model, batch = case.model, case.batch
     device = batch["imgs"].device
     if backend == "eager":
-        return (lambda: model(batch)), (lambda preds: model.predict(batch, preds)), device
+        return Backend(lambda: model(batch), lambda preds: model.predict(batch, preds), device, _sync(device))
     if backend == "eager_static":
         graph = StaticBEVDepth(model, batch).eval()
 
         def post_static(maps: Sequence[torch.Tensor]) -> Any:
             return model.predict(batch, {"task_outputs": maps_by_task(graph.names, maps)})
-        return (lambda: graph(batch["imgs"])), post_static, device
+        return Backend(lambda: graph(batch["imgs"]), post_static, device, _sync(device))
     runtime = _runtime(case, device, threads)
     imgs = runtime.check_batch({k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in batch.items()})
     cuda = "CUDAExecutionProvider" in runtime.session.get_providers()
-    return (lambda: runtime.network(imgs)), runtime.decode, torch.device("cuda" if cuda else "cpu")
+    return Backend(lambda: runtime.network(imgs), runtime.decode, torch.device("cuda" if cuda else "cpu"))
 
 
 @torch.no_grad()
-def measure(case: LatencyCase, backend: str, frames: int = 50, warmup: int = 5,
-            threads: Optional[int] = None) -> dict[str, Any]:
-    """Time ``backend`` (:data:`BACKENDS`) on ``case``: ``{<metric>_ms: (median, p90)}`` for network, post and
-    total, plus ``device``, ``threads``, ``frames``, ``warmup`` and ``boxes`` (after the score threshold)."""
-    if backend not in BACKENDS:
-        raise ValueError(f"unknown latency backend {backend!r}; available: {', '.join(BACKENDS)}")
+def measure(case: LatencyCase, backends: Sequence[str], frames: int = 50, warmup: int = 5,
+            threads: Optional[int] = None) -> dict[str, dict[str, Any]]:
+    """Time ``backends`` (:data:`BACKENDS`) on ``case``, interleaved (:func:`time_rounds`): per backend
+    ``{<metric>_ms: (median, p90)}`` for network, post and total, plus ``device``, ``threads``, ``frames``,
+    ``warmup`` and ``boxes`` (after the score threshold)."""
     threads = int(threads or torch.get_num_threads())
     torch.set_num_threads(threads)
-    network, post, device = _steps(case, backend, threads)
-    times = time_frames(network, post, frames, warmup, _sync(device))
-    dets = post(network())
-    out: dict[str, Any] = {f"{m}_ms": percentiles(times[m]) for m in METRICS}
-    out.update(device=str(device), threads=threads, frames=frames, warmup=warmup,
-               boxes=int(sum(int((d["scores"] >= case.cfg.model.head.score_threshold).sum()) for d in dets)))
-    return out
+    ready = {name: _backend(case, name, threads) for name in backends}
+    times = time_rounds(ready, frames, warmup)
+    results = {}
+    for name, backend in ready.items():
+        dets = backend.post(backend.network())
+        r: dict[str, Any] = {f"{m}_ms": percentiles(times[name][m]) for m in METRICS}
+        r.update(device=str(backend.device), threads=threads, frames=frames, warmup=warmup,
+                 boxes=int(sum(int((d["scores"] >= case.cfg.model.head.score_threshold).sum()) for d in dets)))
+        results[name] = r
+    return results
 
 
 def _runtime(case: LatencyCase, device: torch.device, threads: int) -> OnnxDetector:
@@ -156,18 +180,17 @@ def case_label(case: LatencyCase, backend: str, result: dict[str, Any]) -> str:
     """The row name: preset, input, cameras, batch, backend, device, threads, frames after warm-up."""
     H, W = case.cfg.data.input_size
     return (f"latency {case.preset} ({H}x{W}, {case.cfg.model.num_cameras} cams, batch 1), {backend} on "
-            f"{result['device']}, {result['threads']} threads, {result['frames']} frames after {result['warmup']} warm-up")
+            f"{result['device']}, {result['threads']} threads, {result['frames']} frames after {result['warmup']} warm-up, interleaved")
 
 
 def latency_rows(case: LatencyCase, backends: Sequence[str], frames: int = 50, warmup: int = 5,
                  threads: Optional[int] = None) -> tuple[list[tuple[str, str, Any]], dict[str, dict[str, Any]]]:
     """The rows of ``backends`` on ``case`` (median and p90 of network / post / total, ms; the boxes) and the
-    results by backend."""
+    results by backend (:func:`measure`)."""
+    log.info("latency %s: %s interleaved, %d frames after %d warm-up", case.preset, ", ".join(backends), frames, warmup)
+    results = measure(case, backends, frames, warmup, threads)
     rows: list[tuple[str, str, Any]] = []
-    results: dict[str, dict[str, Any]] = {}
-    for backend in backends:
-        log.info("latency %s: %s, %d frames after %d warm-up", case.preset, backend, frames, warmup)
-        r = results[backend] = measure(case, backend, frames, warmup, threads)
+    for backend, r in results.items():
         name = case_label(case, backend, r)
         for m in METRICS:
             rows += [(name, f"{m}_ms_median", r[f"{m}_ms"][0]), (name, f"{m}_ms_p90", r[f"{m}_ms"][1])]

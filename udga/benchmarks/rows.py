@@ -42,6 +42,7 @@ class BenchOptions:
     latency_presets: tuple[str, ...] = ("cpu_tiny", "bevdepth_r50")  # latency groups: the presets (docs/benchmarks.md)
     latency_frames: int = 50  # latency groups: timed frames per backend, after 5 warm-up frames (quick: 5 after 1)
     threads: Optional[int] = None  # latency groups: PyTorch and ONNX Runtime intra-op threads (None: torch's count)
+    latency_backends: tuple[str, ...] = ("eager", "eager_static", "onnxruntime")  # latency groups (udga.benchmarks.latency.BACKENDS)
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -201,13 +202,14 @@ def _latency(args: BenchOptions, tmp: str, device: str, backends: tuple[str, ...
 
 def latency_cpu_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
     """The latency protocol on the CPU: PyTorch eager (as trained, and with the export's static lift) and ONNX Runtime."""
-    return _latency(args, tmp, "cpu", ("eager", "eager_static", "onnxruntime"))
+    return _latency(args, tmp, "cpu", args.latency_backends)
 
 
 def gpu_latency_rows(args: BenchOptions, tmp: str, done: list) -> list:  # noqa: ARG001 - group signature
     """The same rows on CUDA; ONNX Runtime only where onnxruntime-gpu gives the CUDA provider (else a row says so)."""
     cuda_ort = "CUDAExecutionProvider" in import_onnxruntime().get_available_providers()
-    rows = _latency(args, tmp, args.device, ("eager", "eager_static", *(("onnxruntime",) if cuda_ort else ())))
+    backends = tuple(b for b in args.latency_backends if cuda_ort or b != "onnxruntime")
+    rows = _latency(args, tmp, args.device, backends)
     if not cuda_ort:
         rows.append(("latency onnxruntime on CUDA", "skipped", "no CUDAExecutionProvider (pip install onnxruntime-gpu)"))
     return rows

@@ -6,7 +6,7 @@ device and the thread count in every row.
   eager is the detector as trained and evaluated (``model(batch)``: the lift-splat geometry computed per frame,
   the sparse ``voxel_pool``); ``eager_static`` is the same weights as the exported graph in PyTorch
   (:class:`udga.models.static_lift.StaticBEVDepth`: the geometry precomputed); ``onnxruntime`` runs the file of
-  :func:`udga.engine.export.write_onnx` (CPU, or CUDA with ``onnxruntime-gpu``).
+  :func:`udga.engine.export.export_detector` (CPU, or CUDA with ``onnxruntime-gpu``).
 - **post**: the head's decoding, top-k, score threshold, circle NMS and the boxes back in the ego frame
   (``BEVDepthDetector.predict`` / :meth:`udga.engine.onnx_runtime.OnnxDetector.decode`).
 - **total**: both, timed around the pair (so its median is not the sum of the medians).
@@ -38,7 +38,8 @@ from udga.utils import get_logger
 
 log = get_logger(__name__)
 
-__all__ = ["BACKENDS", "LatencyCase", "Backend", "percentiles", "time_frame", "time_rounds", "build_case", "measure", "latency_rows", "latency_goal_rows"]
+__all__ = ["BACKENDS", "LatencyCase", "Backend", "percentiles", "time_frame", "time_rounds", "build_case", "measure",
+           "latency_rows", "latency_goal_rows"]
 
 BACKENDS = ("eager", "eager_static", "onnxruntime")
 METRICS = ("network", "post", "total")

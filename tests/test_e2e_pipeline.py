@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from udga.results.store import read_results_file
+
 ROOT = Path(__file__).resolve().parents[1]
 ROWS = ("Direct Transfer", "Oracle", "DG", "UDGA 5%")
 
@@ -44,7 +46,7 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
     tmp_path, proc = scratch  # no shipped checkpoints in RELEASES: it says so and trains from scratch
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout  # progress on stderr, the table on stdout
-    table = json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())
+    table = read_results_file(tmp_path / "work" / "table_lyft2nusc.json")
     by_row = {r["row"]: r for r in table["rows"]}
     assert set(by_row) == set(ROWS)
     for name in ROWS:
@@ -89,14 +91,14 @@ def _assert_own_rig_inference(work: Path, proc: subprocess.CompletedProcess) -> 
 def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> None:
     tmp_path, proc = scratch
     assert proc.returncode == 0, proc.stderr[-3000:]
-    by_row = {r["row"]: r for r in json.loads((tmp_path / "work" / "table_lyft2nusc.json").read_text())["rows"]}
+    by_row = {r["row"]: r for r in read_results_file(tmp_path / "work" / "table_lyft2nusc.json")["rows"]}
     for name in ("dt", "oracle", "dg"):
         _ship(tmp_path, name)
     shipped = _run(tmp_path, work="work_shipped")
     assert shipped.returncode == 0, shipped.stdout[-3000:] + shipped.stderr[-3000:]
     assert "evaluating the shipped dg checkpoint" in shipped.stderr and "training dt" not in shipped.stderr
     assert "shipped DT / Oracle / DG checkpoints" in shipped.stdout
-    again = json.loads((tmp_path / "work_shipped" / "table_lyft2nusc.json").read_text())
+    again = read_results_file(tmp_path / "work_shipped" / "table_lyft2nusc.json")
     again_rows = {r["row"]: r for r in again["rows"]}
     for name in ("Direct Transfer", "Oracle", "DG"):  # the same weights on the same frames: the same numbers
         assert again_rows[name]["target"] == by_row[name]["target"], name

@@ -22,7 +22,6 @@ SHA-256 in the folder's manifest.json; `unpack` verifies a released file and wri
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -32,6 +31,7 @@ from udga.engine.cli import run_cli  # noqa: E402
 from udga.results.files import add_pending, add_run, render_results  # noqa: E402
 from udga.results.release import export_release, unpack_release  # noqa: E402
 from udga.results.report import format_text_table  # noqa: E402
+from udga.results.store import read_results_file  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
@@ -108,7 +108,7 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging()
     if args.cmd == "print":
-        print(format_text_table(json.loads(Path(args.file).read_text(encoding="utf-8"))))
+        print(format_text_table(read_results_file(args.file)))
         return 0
     return {"add": cmd_add, "pending": cmd_pending, "render": cmd_render, "ship": cmd_ship,
             "unpack": cmd_unpack}[args.cmd](args)

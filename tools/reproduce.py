@@ -14,7 +14,6 @@ Exit codes: 0 done; a failed run's own status (2 bad input, ...), after one line
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 from pathlib import Path
@@ -28,6 +27,7 @@ from udga.experiments.quickstart import quickstart  # noqa: E402
 from udga.experiments.reproduce import ALL_STAGES, DEFAULT_STAGES, run_stages  # noqa: E402
 from udga.experiments.steps import RIGS_OF, Steps, StepError  # noqa: E402
 from udga.results.report import format_text_table  # noqa: E402
+from udga.results.store import read_results_file  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
 
@@ -69,7 +69,7 @@ def print_quickstart(plan, steps: Steps, task: str) -> None:
     print(" The Source columns of 'UDGA 5%' are measured WITH its adapters;\n"
           "the last column repeats the source with the adapters REMOVED (the frozen DG base). [lo, hi]: 95 % scene-bootstrap\n"
           "intervals over the val scenes (Closed Gap: paired over the same draws); depth: expected depth against LiDAR.")
-    print(format_text_table(json.loads(plan.table.read_text(encoding="utf-8"))))
+    print(format_text_table(read_results_file(plan.table)))
     print(f"(table: {plan.table}; per-run metrics: {plan.work}/*/metrics_*.json; total wall time of this invocation: "
           f"{steps.elapsed():.0f} s)")
     if plan.outputs:

@@ -11,6 +11,12 @@ PIP=("$PY" -m pip install --quiet --disable-pip-version-check)
 # few modules its importers need are added. Tests skip it when absent; here it is present.
 "${PIP[@]}" --no-deps "nuscenes-devkit==1.2.0"
 "${PIP[@]}" matplotlib cachetools scikit-learn
-# Two CPU threads: the suite is sized for a 2-core machine and must not oversubscribe it.
+# Two workers of one CPU thread each on a 2-core machine (PYTEST_WORKERS=0: one process, two threads). Each worker takes
+# whole test files (--dist loadfile), so a module's fixtures (its tiny worlds, its trained run) are built once.
+WORKERS=${PYTEST_WORKERS:-2}
+if [ "$WORKERS" -gt 0 ]; then
+    export OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
+    exec "$PY" -m pytest -n "$WORKERS" --dist loadfile "$@"
+fi
 export OMP_NUM_THREADS=${OMP_NUM_THREADS:-2}
 exec "$PY" -m pytest "$@"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ast
 import re
+import shutil
 import sys
 from pathlib import Path
 
@@ -117,14 +118,23 @@ def test_rules_cover_every_layer():
     assert set(LAYERS) | {"sections"} == set(rules)
 
 
-def test_checker_catches_a_bad_import(tmp_path, monkeypatch):
+@pytest.fixture
+def tree_copy(tmp_path, monkeypatch) -> Path:
+    """The checkers pointed at a copy of ``udga/`` and docs/ARCHITECTURE.md in ``tmp_path`` (its ``udga``): a probe
+    module planted there never appears in the repository, where another test (or another test process) may be
+    reading or copying the package at the same time."""
+    shutil.copytree(PKG, tmp_path / "udga", ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    (tmp_path / "docs").mkdir()
+    shutil.copy2(ROOT / "docs" / "ARCHITECTURE.md", tmp_path / "docs" / "ARCHITECTURE.md")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", tmp_path)
+    monkeypatch.setattr(sys.modules[__name__], "PKG", tmp_path / "udga")
+    return tmp_path / "udga"
+
+
+def test_checker_catches_a_bad_import(tree_copy):
     """The checker itself fails on a models -> data import (so the test above can fail)."""
-    fake = PKG / "models" / "_arch_probe_tmp.py"
-    fake.write_text("from udga.data import dataset\nimport udga.engine\n", encoding="utf-8")
-    try:
-        bad = violations()
-    finally:
-        fake.unlink()
+    (tree_copy / "models" / "_arch_probe_tmp.py").write_text("from udga.data import dataset\nimport udga.engine\n", encoding="utf-8")
+    bad = violations()
     assert any("_arch_probe_tmp" in b and "udga.data" in b for b in bad)
     assert any("_arch_probe_tmp" in b and "udga.engine" in b for b in bad)
 
@@ -268,17 +278,12 @@ def test_allowed_cycle_imports_do_close_a_cycle():
             assert any(me in c for c in find_cycles({**graph, me: graph[me] | {mod}})), (f, mod)
 
 
-def test_checkers_catch_a_cycle_and_a_function_level_import():
+def test_checkers_catch_a_cycle_and_a_function_level_import(tree_copy):
     """The cycle and function-level checks themselves fail on a planted cycle (so the tests above can fail)."""
-    a, b = PKG / "models" / "_cycle_probe_a.py", PKG / "models" / "_cycle_probe_b.py"
-    a.write_text("import udga.models._cycle_probe_b\n", encoding="utf-8")
-    b.write_text("from udga.models import _cycle_probe_a\n\n\ndef f():\n    from udga.models import build\n",
-                 encoding="utf-8")
-    try:
-        cycles, calls = find_cycles(module_graph()), function_level_imports()
-    finally:
-        a.unlink()
-        b.unlink()
+    (tree_copy / "models" / "_cycle_probe_a.py").write_text("import udga.models._cycle_probe_b\n", encoding="utf-8")
+    (tree_copy / "models" / "_cycle_probe_b.py").write_text(
+        "from udga.models import _cycle_probe_a\n\n\ndef f():\n    from udga.models import build\n", encoding="utf-8")
+    cycles, calls = find_cycles(module_graph()), function_level_imports()
     assert ["udga.models._cycle_probe_a", "udga.models._cycle_probe_b", "udga.models._cycle_probe_a"] in cycles
     assert ("udga/models/_cycle_probe_b.py", 5, "udga.models.build") in calls
 

@@ -41,10 +41,21 @@ def test_plan_folders_and_rows(tmp_path) -> None:
         run_stages(plan, ["mian"])
 
 
+BUDGET = ("--budgets", "1", "2", "--budget-runs", "dt", "--seeds", "1", "--train-scenes", "1", "--extra", EXTRA)
+
+
+@pytest.fixture(scope="module")
+def staged(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
+    """One reproduction of the budget and resolution stages (one set of worlds; the budget's 1x DT is the
+    resolution's 8x20 DT, trained once)."""
+    tmp_path = tmp_path_factory.mktemp("stages")
+    return tmp_path, _reproduce(tmp_path, "budget", "resolution", *BUDGET)
+
+
 @pytest.mark.slow
-def test_budget_stage_trains_adds_curve_rows_and_reuses(tmp_path) -> None:
-    args = ("budget", "--budgets", "1", "2", "--budget-runs", "dt", "--seeds", "1", "--train-scenes", "1", "--extra", EXTRA)
-    proc = _reproduce(tmp_path, *args)
+def test_budget_stage_trains_adds_curve_rows_and_reuses(staged) -> None:
+    tmp_path, proc = staged
+    args = ("budget", *BUDGET)
     assert proc.returncode == 0, proc.stderr[-3000:]
     for mult, work in ((1, tmp_path / "works" / "lyft2nusc_seed1"), (2, tmp_path / "works" / "budget2x_seed1")):
         assert finished(work / "dt"), mult
@@ -71,8 +82,8 @@ def test_budget_stage_trains_adds_curve_rows_and_reuses(tmp_path) -> None:
 
 
 @pytest.mark.slow
-def test_resolution_stage_trains_both_depth_maps_on_the_same_seeds(tmp_path) -> None:
-    proc = _reproduce(tmp_path, "resolution", "--seeds", "1", "--extra", EXTRA)
+def test_resolution_stage_trains_both_depth_maps_on_the_same_seeds(staged) -> None:
+    tmp_path, proc = staged
     assert proc.returncode == 0, proc.stderr[-3000:]
     work = tmp_path / "works" / "lyft2nusc_seed1"
     table = json.loads((tmp_path / "results" / "resolution_lyft2nusc.json").read_text())

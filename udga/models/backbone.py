@@ -9,7 +9,7 @@ import torch
 from torch import nn
 from torchvision.models import resnet18, resnet34, resnet50
 
-from udga.models.blocks import SecondFPN
+from udga.models.blocks import SecondFPN, run_checkpointed
 from udga.utils import get_logger
 
 __all__ = ["ImageEncoder", "load_backbone_weights", "stage_channels"]
@@ -71,10 +71,10 @@ def load_backbone_weights(trunk: nn.Module, path: str) -> None:
 class _Trunk(nn.Module):
     """ResNet stem and the first ``num_stages`` stages; returns C2..C(1+num_stages) (strides 4, 8, 16, 32)."""
 
-    def __init__(self, depth: int, num_stages: int = 4) -> None:
+    def __init__(self, depth: int, num_stages: int = 4, checkpointing: bool = False) -> None:
         super().__init__()
         net = _RESNETS[depth][0](weights=None)
-        self.num_stages = num_stages
+        self.num_stages, self.checkpointing = num_stages, checkpointing
         self.conv1, self.bn1, self.relu, self.maxpool = net.conv1, net.bn1, net.relu, net.maxpool
         for i in range(1, num_stages + 1):
             setattr(self, f"layer{i}", getattr(net, f"layer{i}"))
@@ -86,7 +86,7 @@ class _Trunk(nn.Module):
         x = self.maxpool(x.contiguous(memory_format=torch.channels_last)).contiguous()  # [B*N, 64, H/4, W/4]
         outs = []
         for i in range(1, self.num_stages + 1):
-            x = getattr(self, f"layer{i}")(x)  # [B*N, C_i, H/2^(i+1), W/2^(i+1)]
+            x = run_checkpointed(getattr(self, f"layer{i}"), x, self.checkpointing)  # [B*N, C_i, H/2^(i+1), W/2^(i+1)]
             outs.append(x)
         return outs
 
@@ -104,10 +104,13 @@ class ImageEncoder(nn.Module):
             ``out_stride``); it must have ``out_channels``. The BEVFormer detector passes its FPN.
         num_stages: ResNet stages kept (4: the whole trunk; 2: stem + layer1 + layer2, strides 4 and 8,
             0.68M parameters for ResNet-18, the CPU presets' choice).
+        checkpointing: recompute each ResNet stage's activations in backward instead of keeping them
+            (``model.backbone.checkpointing``; the same values and gradients, less memory, a slower step).
     """
 
     def __init__(self, depth: int, out_stride: int, neck_channels: int, frozen_stages: int = -1,
-                 pretrained: Optional[str] = None, num_stages: int = 4, neck: Optional[nn.Module] = None) -> None:
+                 pretrained: Optional[str] = None, num_stages: int = 4, neck: Optional[nn.Module] = None,
+                 checkpointing: bool = False) -> None:
         super().__init__()
         if depth not in _RESNETS:
             raise ValueError(f"model.backbone.depth must be one of {sorted(_RESNETS)}, got {depth}")
@@ -115,7 +118,7 @@ class ImageEncoder(nn.Module):
             raise ValueError(f"model.backbone.num_stages must be in [1, 4], got {num_stages}")
         if not -1 <= frozen_stages <= num_stages:
             raise ValueError(f"model.backbone.frozen_stages must be in [-1, num_stages={num_stages}], got {frozen_stages}")
-        self.trunk = _Trunk(depth, num_stages)
+        self.trunk = _Trunk(depth, num_stages, checkpointing)
         if pretrained is not None:
             load_backbone_weights(self.trunk, pretrained)
         if neck is None:

@@ -1,14 +1,43 @@
-"""Shared building blocks: conv-BN-ReLU, a SECOND-FPN style neck, residual stages."""
+"""Shared building blocks: conv-BN-ReLU, a SECOND-FPN style neck, residual stages, activation checkpointing."""
 
 from __future__ import annotations
 
-from typing import Sequence
+from contextlib import contextmanager, nullcontext
+from typing import Iterator, Sequence
 
 import torch
 from torch import nn
+from torch.utils.checkpoint import checkpoint
 from torchvision.models.resnet import BasicBlock
 
-__all__ = ["conv_bn_relu", "SecondFPN", "residual_stage"]
+__all__ = ["conv_bn_relu", "SecondFPN", "residual_stage", "run_checkpointed"]
+
+
+@contextmanager
+def _batchnorm_stats_kept(module: nn.Module) -> Iterator[None]:
+    """Within: every BatchNorm of ``module`` normalises with its batch statistics as in training but leaves its
+    running statistics unchanged (momentum 0; ``num_batches_tracked`` restored on exit)."""
+    bns = [m for m in module.modules() if isinstance(m, nn.modules.batchnorm._BatchNorm)]
+    saved = [(m.momentum, None if m.num_batches_tracked is None else m.num_batches_tracked.clone()) for m in bns]
+    for m in bns:
+        m.momentum = 0.0
+    try:
+        yield
+    finally:
+        for m, (momentum, tracked) in zip(bns, saved):
+            m.momentum = momentum
+            if tracked is not None:
+                m.num_batches_tracked.copy_(tracked)
+
+
+def run_checkpointed(module: nn.Module, x: torch.Tensor, enabled: bool = True) -> torch.Tensor:
+    """``module(x)``, with activation checkpointing when ``enabled`` and a backward pass will follow (training, grad
+    on): the block's inner activations are recomputed during backward instead of kept. Values and gradients are
+    those of ``module(x)`` (dropout's random state is replayed), and the recomputation leaves BatchNorm's running
+    statistics as the forward pass set them, so one step updates them once, as without checkpointing."""
+    if not (enabled and module.training and torch.is_grad_enabled()):
+        return module(x)
+    return checkpoint(module, x, use_reentrant=False, context_fn=lambda: (nullcontext(), _batchnorm_stats_kept(module)))
 
 
 def conv_bn_relu(cin: int, cout: int, kernel: int = 3, stride: int = 1, padding: int | None = None, dilation: int = 1) -> nn.Sequential:

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from udga.models.blocks import conv_bn_relu, residual_stage
+from udga.models.blocks import conv_bn_relu, residual_stage, run_checkpointed
 
 __all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM", "CAMERA_VECTOR_NAMES", "CAMERA_NORMS"]
 
@@ -103,17 +103,19 @@ class DepthNet(nn.Module):
             ``scaled`` (the vector of :func:`camera_vector` with ``input_size``, unnormalised).
         camera_frame: ``sensor`` (the vector's extrinsics are cam2ego) or ``augmented`` (bev_aug @ cam2ego);
             read by the detector, which builds the vector.
+        checkpointing: recompute the residual blocks' activations in backward (``model.depthnet.checkpointing``).
     """
 
     def __init__(self, in_channels: int, mid_channels: int, context_channels: int, depth_channels: int,
                  num_res_blocks: int = 3, aspp_channels: int = 256, aspp_dilations: Sequence[int] = (6, 12, 18),
-                 aspp_dropout: float = 0.5, camera_norm: str = "batchnorm", camera_frame: str = "sensor") -> None:
+                 aspp_dropout: float = 0.5, camera_norm: str = "batchnorm", camera_frame: str = "sensor",
+                 checkpointing: bool = False) -> None:
         super().__init__()
         if camera_norm not in CAMERA_NORMS:
             raise ValueError(f"model.depthnet.camera_norm must be one of {CAMERA_NORMS}, got {camera_norm!r}")
         if camera_frame not in ("sensor", "augmented"):
             raise ValueError(f"model.depthnet.camera_frame must be 'sensor' or 'augmented', got {camera_frame!r}")
-        self.camera_norm, self.camera_frame = camera_norm, camera_frame
+        self.camera_norm, self.camera_frame, self.checkpointing = camera_norm, camera_frame, checkpointing
         self.reduce = conv_bn_relu(in_channels, mid_channels)
         # batchnorm (BEVDepth): running statistics of the source rig(s); a camera parameter that is
         # constant there (every cx of one rig) gets a near-zero variance, so another rig's value is
@@ -137,5 +139,8 @@ class DepthNet(nn.Module):
         ctx_gate_in = self.context_mlp(v)[..., None, None]  # [BN, mid, 1, 1]
         depth_gate_in = self.depth_mlp(v)[..., None, None]
         context = self.context_out(self.context_se(x, ctx_gate_in))
-        depth = self.depth_out(self.depth_trunk(self.depth_se(x, depth_gate_in)))
+        d = self.depth_se(x, depth_gate_in)
+        for block in self.depth_trunk[0]:  # the residual blocks, each recomputed in backward with checkpointing
+            d = run_checkpointed(block, d, self.checkpointing)
+        depth = self.depth_out(self.depth_trunk[1](d))  # ASPP, then the bin logits
         return depth, context

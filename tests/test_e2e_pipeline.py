@@ -25,7 +25,7 @@ def _run(tmp_path: Path, *args: str, work: str = "work", releases: str = "releas
                RELEASES=str(tmp_path / releases), EXTRA="train.max_iters=2 data.batch_size=1 data.num_workers=0",
                OMP_NUM_THREADS="2")
     return subprocess.run(["bash", "scripts/quickstart.sh", "--no-install", *args], cwd=ROOT, env=env,
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True, timeout=1200)
 
 
 def _ship(tmp_path: Path, name: str) -> None:

@@ -3,8 +3,6 @@ model.depthnet.checkpointing): the same loss, gradients and BatchNorm running st
 
 from __future__ import annotations
 
-import copy
-
 import torch
 
 from udga.benchmarks.model import random_batch
@@ -25,8 +23,11 @@ def test_checkpointing_keeps_loss_gradients_and_running_statistics():
     cfg = load_config("configs/model/cpu_tiny.yaml", ["model.depthnet.num_res_blocks=2"])
     torch.manual_seed(0)
     plain = build_detector(cfg.model, cfg.data.input_size).train()
-    ckpt = copy.deepcopy(plain)
-    ckpt.image_encoder.trunk.checkpointing = ckpt.depthnet.checkpointing = True
+    torch.manual_seed(0)
+    ckpt = build_detector(load_config("configs/model/cpu_tiny.yaml", ["model.depthnet.num_res_blocks=2", "model.backbone.checkpointing=true",
+                                                                      "model.depthnet.checkpointing=true"]).model, cfg.data.input_size).train()
+    ckpt.load_state_dict(plain.state_dict())
+    assert ckpt.image_encoder.trunk.checkpointing and ckpt.depthnet.checkpointing and not plain.depthnet.checkpointing
     batch = random_batch(cfg.model, cfg.data.input_size, batch_size=1, seed=3)
     loss0, grads0 = _step(plain, batch)
     loss1, grads1 = _step(ckpt, batch)

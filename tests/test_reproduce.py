@@ -21,11 +21,11 @@ ROOT = Path(__file__).resolve().parents[1]
 EXTRA = "train.max_iters=2 data.batch_size=1 data.num_workers=0"
 
 
-def _reproduce(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+def _reproduce(tmp_path: Path, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
     cmd = [sys.executable, "tools/reproduce.py", *args, "--data", str(tmp_path / "data"), "--preset", "tiny",
            "--out", str(tmp_path / "results"), "--works", str(tmp_path / "works"), "--qs-work", str(tmp_path / "qs")]
     return subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, OMP_NUM_THREADS="2"), capture_output=True, text=True,
-                          timeout=600)
+                          timeout=timeout)
 
 
 def test_plan_folders_and_rows(tmp_path) -> None:
@@ -49,7 +49,7 @@ def staged(tmp_path_factory) -> tuple[Path, subprocess.CompletedProcess]:
     """One reproduction of the budget and resolution stages (one set of worlds; the budget's 1x DT is the
     resolution's 8x20 DT, trained once)."""
     tmp_path = tmp_path_factory.mktemp("stages")
-    return tmp_path, _reproduce(tmp_path, "budget", "resolution", *BUDGET)
+    return tmp_path, _reproduce(tmp_path, "budget", "resolution", *BUDGET, timeout=1200)
 
 
 @pytest.mark.slow

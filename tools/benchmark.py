@@ -14,6 +14,8 @@ deformable attention (grid_sample) vs its plain reference;
 evaluation speed; DG-loss time; synthetic generation frames/s. On CUDA also the ``gpu`` group
 (udga.benchmarks.gpu): the bevdepth_r50 step per speed lever and at batch 1/4/8 against the
 50 samples/s goal, data loading and JPEG decoding (CPU vs GPU) at nuScenes' 1600x900, and the latency rows on CUDA.
+--only memory: peak memory of the bevdepth_r50 DG step at 256x704 and 384x704 with and without activation
+checkpointing (only when asked for; on CUDA part of ``--only gpu``).
 --latency (the ``latency`` group, only when asked for): batch-1 latency of cpu_tiny and bevdepth_r50 (256x704),
 network / post-processing / total, median and p90 over --frames frames after 5 warm-up, PyTorch eager and
 ONNX Runtime on the CPU (udga.benchmarks.latency; ONNX Runtime is the deploy extra).
@@ -43,7 +45,7 @@ def main(argv=None) -> int:
     parser.add_argument("--no-append", action="store_true", help="print only; do not append to --out")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"), help="markdown file to append to")
     parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
-                        "reader, voxel_pool, deform_attn, other, gpu); default: every group of the device")
+                        "reader, voxel_pool, deform_attn, other, gpu; latency and memory only when named); default: every group of the device")
     parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
     parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
     parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")

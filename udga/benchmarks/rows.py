@@ -73,6 +73,26 @@ def training_rows(args: BenchOptions) -> list:
     return rows
 
 
+MEMORY_SIZES = ((256, 704), (384, 704))  # the R50 inputs of the paper's configs and of the released code
+
+
+def memory_rows(args: BenchOptions) -> list:
+    """Peak memory of one R50 DG step (batch 1, a fresh process each) at the two input sizes, with and without
+    activation checkpointing of the image trunk and the DepthNet's residual blocks (CPU: peak RSS; CUDA: the
+    allocator's peak)."""
+    rows = []
+    path, extra = PRESETS["bevdepth_r50"]
+    for H, W in MEMORY_SIZES:
+        for on in (False, True):
+            flag = str(on).lower()
+            r = benchmark_training_isolated(ROOT / path, [*extra, f"data.input_size=[{H},{W}]", f"model.backbone.checkpointing={flag}",
+                                                          f"model.depthnet.checkpointing={flag}"],
+                                            device=args.device, steps=1 if args.quick else 2, warmup=1, batch_size=1)
+            rows += _rows(f"memory bevdepth_r50 {H}x{W}, batch 1, checkpointing {'on' if on else 'off'} (fresh process)", r,
+                          ["peak_mem_mib", "baseline_mem_mib", "step_ms"])
+    return rows
+
+
 def dg_overhead_rows(args: BenchOptions) -> list:
     path, extra = PRESETS["cpu_small"]
     cfg = load_config(ROOT / path, [*extra, *(["train.amp=bf16"] if args.device.startswith("cuda") else [])])
@@ -225,14 +245,15 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "deform_attn": lambda args, tmp, done: deform_attn_rows(args),
     "other": lambda args, tmp, done: other_rows(args),
     "latency": latency_cpu_rows,
+    "memory": lambda args, tmp, done: memory_rows(args),
     "gpu_steps": gpu_step_rows,
     "gpu_data": gpu_data_rows,
     "gpu_compile": gpu_compile_rows,
     "gpu_goal": gpu_goal_rows,
     "gpu_latency": gpu_latency_rows,
 }
-ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency")}  # --only gpu
-OPT_IN = ("latency",)  # run only when asked for (--latency, --only latency): minutes of the R50 preset on a CPU
+ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency", "memory")}  # --only gpu (memory: the CUDA rows of the checkpointing table)
+OPT_IN = ("latency", "memory")  # run only when asked for (--latency, --only latency / memory): minutes of the R50 preset on a CPU
 
 
 def selected_groups(args: BenchOptions) -> list[str]:

@@ -51,11 +51,13 @@ def build_bevdepth(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetec
     if H % deepest or W % deepest:
         raise ValueError(f"data.input_size {H}x{W} must be divisible by {deepest} (the stride of the ResNet's "
                          f"deepest kept stage, model.backbone.num_stages={bb.num_stages})")
-    encoder = ImageEncoder(bb.depth, bb.out_stride, bb.neck_channels, bb.frozen_stages, bb.pretrained, bb.num_stages)
+    encoder = ImageEncoder(bb.depth, bb.out_stride, bb.neck_channels, bb.frozen_stages, bb.pretrained, bb.num_stages,
+                           checkpointing=bb.checkpointing)
     D = num_depth_bins(cfg.depth_bins)
     dn = cfg.depthnet
     depthnet = DepthNet(encoder.out_channels, dn.mid_channels, cfg.context_channels, D, dn.num_res_blocks,
-                        dn.aspp_channels, dn.aspp_dilations, dn.aspp_dropout, dn.camera_norm, dn.camera_frame)
+                        dn.aspp_channels, dn.aspp_dilations, dn.aspp_dropout, dn.camera_norm, dn.camera_frame,
+                        checkpointing=dn.checkpointing)
     lift = LiftSplat((H // bb.out_stride, W // bb.out_stride), bb.out_stride, cfg.depth_bins, cfg.bev_range,
                      cfg.bev_resolution, cfg.z_range)
     be = cfg.bev_encoder
@@ -97,7 +99,8 @@ def build_bevformer(cfg: ModelConfig, input_size: Sequence[int]) -> BEVFormerDet
                          f"got {bf.num_levels}")
     C = bf.embed_dims
     fpn = SingleScaleFPN(stage_channels(bb.depth)[bb.num_stages - bf.num_levels:bb.num_stages], C)
-    image_encoder = ImageEncoder(bb.depth, deepest, C, bb.frozen_stages, bb.pretrained, bb.num_stages, neck=fpn)
+    image_encoder = ImageEncoder(bb.depth, deepest, C, bb.frozen_stages, bb.pretrained, bb.num_stages, neck=fpn,
+                                 checkpointing=bb.checkpointing)
     encoder = BEVFormerEncoder(bf.encoder_layers, C, bf.num_heads, bf.num_levels, bf.ffn_channels, bf.dropout,
                                bf.tsa_points, bf.sca_points)
     decoder = Decoder(bf.decoder_layers, C, bf.num_heads, bf.ffn_channels, bf.dropout, bf.decoder_points)

@@ -16,6 +16,7 @@ class BackboneConfig:
     out_stride: int = 16  # stride the neck brings every level to (16, or 8 for small inputs)
     neck_channels: int = 128  # SECOND-FPN channels per level; the neck outputs num_stages x this
     num_stages: int = 4  # ResNet stages kept (4: the whole trunk; 2: stem + layer1-2, strides 4 and 8, for CPU-sized models)
+    checkpointing: bool = False  # activation checkpointing of each ResNet stage (the released config's with_cp): the same values and gradients, less memory, slower steps (each stage runs twice; docs/benchmarks.md)
 
 
 @dataclass
@@ -29,6 +30,7 @@ class DepthNetConfig:
     aspp_dropout: float = 0.5  # dropout after the ASPP projection
     camera_norm: Literal["batchnorm", "scaled"] = "batchnorm"  # camera vector: batchnorm (BEVDepth; its statistics pin the source rig) or scaled (unit-free input intrinsics, no statistics; docs/results.md)
     camera_frame: Literal["sensor", "augmented"] = "sensor"  # extrinsics in the camera vector: sensor (BEVDepth: cam2ego, the BEV augmentation as its own 5 values) or augmented (bev_aug @ cam2ego: the released code, whose yaw copies rotate the extrinsics the DepthNet sees)
+    checkpointing: bool = False  # activation checkpointing of the depth branch's residual blocks (as model.backbone.checkpointing)
 
 
 @dataclass

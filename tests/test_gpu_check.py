@@ -155,9 +155,10 @@ def test_benchmark_groups_are_checked_before_anything_runs(group, message):
 
     with pytest.raises(ValueError, match=message):
         selected_groups(BenchOptions(device="cpu", only=(group,)))
-    assert selected_groups(BenchOptions(device="cuda", only=("gpu", "voxel_pool"))) == [
-        "voxel_pool", "gpu_steps", "gpu_data", "gpu_compile", "gpu_goal"]
-    assert "gpu_steps" not in selected_groups(BenchOptions(device="cpu"))
+    assert selected_groups(BenchOptions(device="cuda", only=("gpu", "voxel_pool"))) == [  # what scripts/gpu_check.sh runs
+        "voxel_pool", "memory", "gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency"]
+    cpu_default = selected_groups(BenchOptions(device="cpu"))
+    assert "gpu_steps" not in cpu_default and "latency" not in cpu_default and "memory" not in cpu_default  # opt-in
 
 
 def test_the_lever_rows_on_the_cpu_time_each_lever_and_its_speedup():

@@ -21,7 +21,8 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
-from udga.engine.schema import load_config
+import yaml
+
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.evaluation.metrics import closed_gap
 from udga.results.store import read_results_file, write_results_file
@@ -82,6 +83,16 @@ def read_metrics(folder: str | os.PathLike, domain: str) -> dict[str, Any]:
     return out
 
 
+def _run_seed(path: Path) -> int:
+    """``train.seed`` of a run's resolved ``config.yaml``, read as plain YAML: a long-lived stage process then reads
+    runs written by a newer schema (a key added while it ran) without failing on the key it does not know."""
+    raw = yaml.safe_load(path.read_text())
+    try:
+        return int(raw["train"]["seed"])
+    except (KeyError, TypeError) as e:
+        raise ValueError(f"{path}: a resolved run config without train.seed") from e
+
+
 def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] = None,
                no_adapters_dir: Optional[str] = None, wall_s: Optional[float] = None,
                domains: Sequence[str] = ("source", "target")) -> dict[str, Any]:
@@ -91,7 +102,7 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
     env = _read_json(run_dir / "env.json", "run environment (env.json)")
     seed = None
     if (run_dir / "config.yaml").is_file():
-        seed = load_config(run_dir / "config.yaml", history=True).train.seed
+        seed = _run_seed(run_dir / "config.yaml")
     config = next((a for a in env.get("argv", []) if a.endswith(".yaml")), None)
     rec: dict[str, Any] = {
         "row": row, "seed": seed, "config": config, "argv": env.get("argv"), "commit": env.get("git_commit"),

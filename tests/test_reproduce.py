@@ -102,15 +102,40 @@ def test_resolution_stage_trains_both_depth_maps_on_the_same_seeds(staged) -> No
 def test_the_released_stage_chooses_the_dg_recipe_on_the_source_val_only(tmp_path) -> None:
     """source_choice: the highest source-val NDS* averaged over the seeds wins, whatever the target says; the
     adaptation overrides carry the released recipe's focal constant."""
-    from udga.experiments.studies import DG_CANDIDATES, _focal_overrides, source_choice
+    from udga.experiments.released import _focal_overrides, dg_candidates, source_choice
 
     plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs")
-    source = {"dg": (0.30, 0.30), "dg_ovrobust": (0.35, 0.27), "dg_official": (0.32, 0.32)}  # means 0.30, 0.31, 0.32
-    for folder, _ in DG_CANDIDATES:
+    source = {"dg": (0.30, 0.30), "dg_ovrobust": (0.35, 0.27), "dg_official_ov0.2": (0.32, 0.32)}  # means 0.30, 0.31, 0.32
+    for folder, _ in dg_candidates(0.2):
         for seed, nds in zip(plan.seeds, source[folder]):
             run = plan.work_of("lyft2nusc", seed) / folder
             run.mkdir(parents=True)
             (run / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
             (run / "metrics_target.json").write_text(json.dumps({"nds_star": 0.9 if folder == "dg" else 0.1}))
-    assert source_choice(plan, "lyft2nusc") == "dg_official"
+    assert source_choice(plan, "lyft2nusc", 0.2) == "dg_official_ov0.2"
     assert "model.depth_focal_constant=62" in _focal_overrides("lyft2nusc")
+
+
+def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
+    """released_weight: every λ_ov candidate is (re)used from its run folder and added to the selection table; the
+    best source-val NDS* wins although the target says otherwise, and a tie goes to the released ssl_weight."""
+    from udga.experiments.released import RELSELECT, released_folder, released_weight
+    from udga.results.store import read_results_file
+
+    def fake_run(run: Path, source: float, target: float) -> None:
+        run.mkdir(parents=True)
+        (run / "status.json").write_text(json.dumps({"finished": True}))
+        (run / "env.json").write_text(json.dumps({"argv": ["tools/train.py", "configs/synthetic/lyft2nusc_dg_official.yaml"]}))
+        (run / "config.yaml").write_text("train: {seed: 1}\n")
+        for domain, nds in (("source", source), ("target", target)):
+            (run / f"metrics_{domain}.json").write_text(json.dumps({"nds_star": nds, **dict.fromkeys(("mAP", "mATE", "mASE", "mAOE"), 0.5),
+                                                                     "num_frames": 4}))
+
+    for source_nds, expected in (((0.30, 0.33, 0.31), RELSELECT[1]), ((0.33, 0.33, 0.30), RELSELECT[0])):
+        out = tmp_path / f"out{expected:g}"
+        plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / f"w{expected:g}", qs_work=tmp_path / "qs", out=out)
+        for weight, nds in zip(RELSELECT, source_nds):
+            fake_run(plan.work_of("lyft2nusc", 1) / released_folder("dg_official", weight), nds, 0.9 - nds)
+        assert released_weight(plan, "lyft2nusc") == expected
+        rows = read_results_file(out / "relselect_lyft2nusc.json")["rows"]
+        assert [r["seed"] for r in rows] == [1, 1, 1] and rows[0]["row"] == "λ_ov 1 (released ssl_weight)"

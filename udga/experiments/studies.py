@@ -4,16 +4,14 @@ val split, and UDGA on the BEVFormer-style detector (the appendix's table)."""
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
 from typing import Callable, Sequence
 
-from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
 from udga.experiments.steps import finished, wall
+from udga.experiments.released import released_stage
 from udga.results.files import add_run
 
-__all__ = ["STUDIES", "ovfix_stage", "released_stage", "source_choice", "zerolabel_stage", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
+__all__ = ["STUDIES", "ovfix_stage", "zerolabel_stage", "resolution_stage", "orientation_stage", "dgselect_stage", "bfselect_stage", "bevformer_stage"]
 
 ORIENTATION = (  # name, row, overrides
     ("independent", "BEVDepth flips (independent)", ()),
@@ -96,79 +94,6 @@ def ovfix_stage(plan: Plan) -> None:
                                             say=f"ovfix {task} seed {seed}: {row}")
                     add_run(file, row, run, wall=wall(run), **meta)
                     meta = {}
-
-
-RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's released-recipe focal constant)
-    ("dg_official", "DG (released recipe)", "dg_official", ()),
-    ("dt_focal", "DT + focal", "dt", ("focal",)),
-    ("dt_focal_scaled", "DT + focal, scaled camera vector", "dt", ("focal", "model.depthnet.camera_norm=scaled")),
-    ("dg_official_no_ld", "released recipe without L_d", "dg_official", ("loss.depth_weight=0.0",)),
-    ("dg_official_no_focal", "released recipe without focal normalisation", "dg_official", ("model.depth_normalization=none",)),
-    ("dg_official_expected", "released recipe with the paper text's L_ov form for the logits form", "dg_official",
-     ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap_weight=5.0")),
-    ("dg_official_no_yaw", "released recipe without yaw copies", "dg_official", ("data.augment.yaw_copies=0",)),
-)
-DG_CANDIDATES = (  # run folder, row: the DG recipes the source val split chooses among for UDGA / Adapter 5 %
-    ("dg", "DG"), ("dg_ovrobust", "DG, L_ov static + robust"), ("dg_official", "DG (released recipe)"))
-
-
-def _focal_overrides(task: str) -> list[str]:
-    """The model overrides that make a config's model the released recipe's (focal depth, its constant, the augmented
-    camera frame), read from ``configs/synthetic/<task>_dg_official.yaml``."""
-    c = load_config(f"configs/synthetic/{task}_dg_official.yaml", []).model.depth_focal_constant
-    return ["model.depth_normalization=focal", f"model.depth_focal_constant={c:g}"]
-
-
-def source_choice(plan: Plan, task: str) -> str:
-    """The run folder of :data:`DG_CANDIDATES` with the highest source-val NDS* averaged over ``plan.seeds`` (the
-    target val is never read)."""
-    def mean(folder: str) -> float:
-        vals = [json.loads((plan.work_of(task, s) / folder / "metrics_source.json").read_text())["nds_star"] for s in plan.seeds]
-        return sum(vals) / len(vals)
-    scores = {folder: mean(folder) for folder, _ in DG_CANDIDATES}
-    plan.steps.say(f"released {task}: source val NDS* of the DG recipes {scores}")
-    return max(scores, key=scores.get)
-
-
-def released_stage(plan: Plan) -> None:
-    """The authors' released recipe beside the paper's text, every seed of every task: DT, Oracle, DG (paper text),
-    DG with the robust L_ov, DG (released recipe), DT + focal depth (and the scaled camera vector), the released recipe
-    with each of its four levers removed, then UDGA 5 % and Adapter 5 % on the DG recipe the source val chooses."""
-    s = plan.steps
-    for task in plan.tasks:
-        file, focal = plan.out / f"released_{task}.json", _focal_overrides(task)
-        meta = dict(kind="main", task=task, title=f"The released recipe beside the paper's text: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
-                    note="DG is the paper text (L_ov + L_p + ext aug, no LiDAR depth); 'DG (released recipe)' is "
-                         f"configs/synthetic/{task}_dg_official.yaml (L_d + the logits L_ov, λ_p 0, focal depth, yaw copies, "
-                         "the augmented camera frame; docs/differences.md); each 'without' row removes one lever. UDGA / Adapter 5 % "
-                         "adapt the DG recipe with the best source-val NDS* over the seeds (named in the row). All rows of a seed "
-                         "trained on one machine (paired intervals); depth ratios: per camera, median predicted / LiDAR depth.")
-        rows = [("dt", "Direct Transfer", "dt", ()), ("oracle", "Oracle", "oracle", ()), ("dg", "DG", "dg", ()),
-                ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust", ()), *RELEASED]
-        for folder, row, suffix, overrides in rows:
-            for seed in plan.seeds:
-                run = plan.work_of(task, seed) / folder
-                extra = [o for o in overrides if o != "focal"] + (focal if "focal" in overrides else [])
-                s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}", *extra,
-                                        say=f"released {task} seed {seed}: {row}")
-                add_run(file, row, run, wall=wall(run), **meta)
-                meta = {}
-        _adapt_chosen(plan, task, file, focal)
-
-
-def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str]) -> None:
-    """UDGA 5 % and Adapter 5 % of every seed on the DG recipe of :func:`source_choice` (the adaptation configs with
-    the chosen base's model: the released recipe's focal depth and camera frame)."""
-    s, chosen = plan.steps, source_choice(plan, task)
-    label = dict(DG_CANDIDATES)[chosen]
-    model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen == "dg_official" else []
-    for seed in plan.seeds:
-        work = plan.work_of(task, seed)
-        for method, row in (("udga", f"UDGA 5% on {label}"), ("adapter", f"Adapter 5% on {label}")):
-            run = work / f"{method}_5pct_on_{chosen}"
-            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{method}.yaml", "5pct", work / chosen / "latest.pt",
-                                           *s.roots(task), *s.extra, *model, f"train.seed={seed}", say=f"released {task} seed {seed}: {row}")
-            add_run(file, row, run, wall=wall(run), no_adapters=noad)
 
 
 def zerolabel_stage(plan: Plan) -> None:

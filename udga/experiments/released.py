@@ -1,0 +1,144 @@
+"""The ``released`` stage: the authors' released recipe (github SAITPublic/UDGA, branch master) beside the paper's
+text on the synthetic tasks, every seed, then few-label adaptation on the DG recipe the source val split chooses.
+
+Its order on each task:
+
+1. :func:`released_weight`: the released recipe's one free weight, λ_ov of the logits form, chosen on the **source**
+   val split among :data:`RELSELECT` (first seed; ``relselect_<task>.json``);
+2. the rows of every seed: DT, Oracle, DG (paper text), DG with the robust L_ov, DG (released recipe) at the chosen
+   λ_ov, DT + focal depth (and with the scaled camera vector), the released recipe with each of its four levers
+   removed (:data:`RELEASED`);
+3. :func:`source_choice` among :func:`dg_candidates` (source val NDS* over the seeds), then UDGA 5 % and
+   Adapter 5 % on the chosen base.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Sequence
+
+from udga.engine.schema import load_config
+from udga.experiments.plan import Plan
+from udga.experiments.steps import wall
+from udga.results.files import add_run
+
+__all__ = ["RELEASED", "RELSELECT", "dg_candidates", "released_folder", "released_weight", "source_choice",
+           "released_stage"]
+
+RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
+RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's focal constant; "ov": the chosen λ_ov,
+    # and the run folder gets the suffix _ov<λ>)
+    ("dg_official", "DG (released recipe)", "dg_official", ("ov",)),
+    ("dt_focal", "DT + focal", "dt", ("focal",)),
+    ("dt_focal_scaled", "DT + focal, scaled camera vector", "dt", ("focal", "model.depthnet.camera_norm=scaled")),
+    ("dg_official_no_ld", "released recipe without L_d", "dg_official", ("ov", "loss.depth_weight=0.0")),
+    ("dg_official_no_focal", "released recipe without focal normalisation", "dg_official",
+     ("ov", "model.depth_normalization=none")),
+    ("dg_official_expected", "released recipe with the paper text's L_ov form for the logits form", "dg_official",
+     ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap_weight=5.0")),
+    ("dg_official_no_yaw", "released recipe without yaw copies", "dg_official", ("ov", "data.augment.yaw_copies=0")),
+)
+PAPER_TEXT_ROWS = (  # run folder, row, config suffix: the main tables' runs (trained here when missing)
+    ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"), ("dg", "DG", "dg"),
+    ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust"))
+
+
+def released_folder(folder: str, weight: float) -> str:
+    """The run folder of a released-recipe row trained at λ_ov ``weight`` (``dg_official`` -> ``dg_official_ov1``)."""
+    return f"{folder}_ov{weight:g}"
+
+
+def dg_candidates(weight: float) -> tuple[tuple[str, str], ...]:
+    """(run folder, row) of the DG recipes the source val split chooses among for UDGA / Adapter 5 %: the paper
+    text's, the robust L_ov's and the released recipe's at λ_ov ``weight``."""
+    return (("dg", "DG"), ("dg_ovrobust", "DG, L_ov static + robust"),
+            (released_folder("dg_official", weight), "DG (released recipe)"))
+
+
+def _source_nds(run: Path) -> float:
+    return float(json.loads((run / "metrics_source.json").read_text())["nds_star"])
+
+
+def _focal_overrides(task: str) -> list[str]:
+    """The model overrides that make a config's model the released recipe's (focal depth and its constant), read
+    from ``configs/synthetic/<task>_dg_official.yaml``."""
+    c = load_config(f"configs/synthetic/{task}_dg_official.yaml", []).model.depth_focal_constant
+    return ["model.depth_normalization=focal", f"model.depth_focal_constant={c:g}"]
+
+
+def released_weight(plan: Plan, task: str) -> float:
+    """λ_ov of the released recipe on ``task``: each of :data:`RELSELECT` trained for the first seed into
+    ``<work>/dg_official_ov<λ>`` (the seed's "DG (released recipe)" run when chosen) and added to
+    ``relselect_<task>.json``; the highest source-val NDS* wins. The target val is never read."""
+    s, seed = plan.steps, plan.first
+    file = plan.out / f"relselect_{task}.json"
+    meta = dict(kind="selection", task=task,
+                title=f"The released recipe's λ_ov: synthetic {task.replace('2', ' -> ', 1)}, chosen on the source val split",
+                note="Candidates are ranked by the source columns (val split of the training rig); the target columns "
+                     f"are reported, never used to choose. configs/synthetic/{task}_dg_official.yaml with "
+                     "loss.overlap_weight=<λ>, first seed.")
+    scores = {}
+    for weight in RELSELECT:
+        run = plan.work_of(task, seed) / released_folder("dg_official", weight)
+        s.train_unless_finished(run, f"configs/synthetic/{task}_dg_official.yaml", *s.roots(task), f"train.seed={seed}",
+                                f"loss.overlap_weight={weight:g}", say=f"relselect {task}: λ_ov {weight:g}")
+        add_run(file, f"λ_ov {weight:g}" + (" (released ssl_weight)" if weight == RELSELECT[0] else ""), run,
+                wall=wall(run), **meta)
+        meta = {}
+        scores[weight] = _source_nds(run)
+    s.say(f"relselect {task}: source val NDS* per λ_ov {scores}")
+    return max(scores, key=scores.get)
+
+
+def source_choice(plan: Plan, task: str, weight: float) -> str:
+    """The run folder of :func:`dg_candidates` with the highest source-val NDS* averaged over ``plan.seeds`` (the
+    target val is never read)."""
+    scores = {folder: sum(_source_nds(plan.work_of(task, s) / folder) for s in plan.seeds) / len(plan.seeds)
+              for folder, _ in dg_candidates(weight)}
+    plan.steps.say(f"released {task}: source val NDS* of the DG recipes {scores}")
+    return max(scores, key=scores.get)
+
+
+def _row_overrides(overrides: Sequence[str], focal: Sequence[str], weight: float) -> list[str]:
+    out = [o for o in overrides if o not in ("focal", "ov")]
+    return out + (list(focal) if "focal" in overrides else []) + ([f"loss.overlap_weight={weight:g}"] if "ov" in overrides else [])
+
+
+def released_stage(plan: Plan) -> None:
+    """The module's stage: on every task λ_ov chosen on the source val, the rows of every seed, then UDGA 5 % and
+    Adapter 5 % on the DG recipe the source val chooses."""
+    s = plan.steps
+    for task in plan.tasks:
+        file, focal, weight = plan.out / f"released_{task}.json", _focal_overrides(task), released_weight(plan, task)
+        meta = dict(kind="main", task=task, title=f"The released recipe beside the paper's text: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
+                    note="DG is the paper text (L_ov + L_p + ext aug, no LiDAR depth); 'DG (released recipe)' is "
+                         f"configs/synthetic/{task}_dg_official.yaml (L_d + the logits L_ov, λ_p 0, focal depth, yaw copies, "
+                         f"the augmented camera frame; docs/differences.md) at λ_ov {weight:g}, chosen on the source val split "
+                         f"(relselect_{task}); each 'without' row removes one lever. UDGA / Adapter 5 % adapt the DG recipe "
+                         "with the best source-val NDS* over the seeds (named in the row). All rows of a seed trained on one "
+                         "machine (paired intervals); depth ratios: per camera, median predicted / LiDAR depth.")
+        rows = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)
+        for folder, row, suffix, overrides in rows:
+            for seed in plan.seeds:
+                run = plan.work_of(task, seed) / (released_folder(folder, weight) if "ov" in overrides else folder)
+                s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
+                                        *_row_overrides(overrides, focal, weight), say=f"released {task} seed {seed}: {row}")
+                add_run(file, row, run, wall=wall(run), **meta)
+                meta = {}
+        _adapt_chosen(plan, task, file, focal, weight)
+
+
+def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float) -> None:
+    """UDGA 5 % and Adapter 5 % of every seed on the DG recipe of :func:`source_choice` (the adaptation configs with
+    the chosen base's model: the released recipe's focal depth and camera frame)."""
+    s, chosen = plan.steps, source_choice(plan, task, weight)
+    label = dict(dg_candidates(weight))[chosen]
+    model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith("dg_official") else []
+    for seed in plan.seeds:
+        work = plan.work_of(task, seed)
+        for method, row in (("udga", f"UDGA 5% on {label}"), ("adapter", f"Adapter 5% on {label}")):
+            run = work / f"{method}_5pct_on_{chosen}"
+            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{method}.yaml", "5pct", work / chosen / "latest.pt",
+                                           *s.roots(task), *s.extra, *model, f"train.seed={seed}", say=f"released {task} seed {seed}: {row}")
+            add_run(file, row, run, wall=wall(run), no_adapters=noad)

@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+from udga.results.claims import claims_markdown
 from udga.results.figures import write_plots
 from udga.results.release import read_manifest
 from udga.results.report import add_record, load_tables, releases_markdown, render_markdown, run_record
@@ -74,7 +75,7 @@ def render_results(results: str | os.PathLike, md: str | os.PathLike, img: str |
     links += [str(p.resolve().relative_to(md_dir)) for p in qual if p.resolve().is_relative_to(md_dir)]
     rel_dir = Path(results) / "checkpoints"
     text = render_markdown(tables, header, links, releases_markdown(read_manifest(rel_dir), rel_dir.as_posix()),
-                           truth_markdown(Path(results) / "truth"))
+                           claims_markdown(tables) + truth_markdown(Path(results) / "truth"))
     if check:
         old = Path(md).read_text(encoding="utf-8") if Path(md).is_file() else ""
         if old != text:

@@ -1,0 +1,59 @@
+"""The claims table (udga.results.claims): verdicts from paired intervals over the common seeds, the Closed Gap
+against the goal, and the section rendered from a released_<task> file."""
+
+from __future__ import annotations
+
+import pytest
+
+from udga.results.claims import claim_cell, claims_markdown, gap_cell, verdict
+
+DRAWS = 40
+
+
+def record(row: str, seed: int, target: float, source: float = 0.3, spread: float = 0.0, abs_rel: float = 0.2) -> dict:
+    """A results record whose bootstrap draws are ``target + spread * k`` for k in -1, 0, 1 (evenly cycled)."""
+    def domain(nds: float) -> dict:
+        draws = [nds + spread * ((k % 3) - 1) for k in range(DRAWS)]
+        return {"nds_star": nds, "mAP": nds, "mATE": 0.5, "mASE": 0.2, "mAOE": 1.0, "depth_abs_rel": abs_rel,
+                "draws": {"nds_star": draws, "mAP": draws, "depth_abs_rel": [abs_rel] * DRAWS}, "fingerprint": "f"}
+    return {"row": row, "seed": seed, "target": domain(target), "source": domain(source)}
+
+
+@pytest.mark.parametrize("lo, hi, higher, seeds, word", [
+    (0.01, 0.05, True, 3, "reproduced"), (-0.05, -0.01, True, 3, "reversed"), (-0.01, 0.05, True, 3, "not resolved"),
+    (-0.05, -0.01, False, 3, "reproduced"), (0.01, 0.05, False, 3, "reversed"), (0.01, 0.05, True, 2, "indication: reproduced")])
+def test_the_verdict_follows_the_protocol(lo, hi, higher, seeds, word) -> None:
+    assert verdict(lo, hi, higher, seeds) == word
+
+
+def test_a_claim_pairs_the_common_seeds_only() -> None:
+    """DG has seeds 0-2 at +0.05 over DT; DT lacks seed 2, whose DG record (far below) must not enter the mean."""
+    rows = [record("Direct Transfer", s, 0.20) for s in (0, 1)] + [record("DG", 0, 0.25), record("DG", 1, 0.25),
+                                                                 record("DG", 2, 0.00)]
+    assert claim_cell(rows, "DG", "Direct Transfer", "nds_star", "target", True) == \
+        "indication: reproduced: +0.050 [+0.050, +0.050] (2 seeds)"
+    assert claim_cell(rows, "DG (released recipe)", "Direct Transfer", "nds_star", "target", True) == "not run"
+
+
+def test_a_claim_reads_the_paired_interval() -> None:
+    """Equal means with opposite-phase draws: the paired difference spans 0 (not resolved); lower AbsRel is better."""
+    rows = [record("Direct Transfer", s, 0.20, spread=0.02) for s in range(3)]
+    rows += [{**record("DG", s, 0.20, spread=-0.02, abs_rel=0.1)} for s in range(3)]
+    cell = claim_cell(rows, "DG", "Direct Transfer", "nds_star", "target", True)
+    assert cell.startswith("not resolved: +0.000 [-0.040, +0.040]")
+    assert claim_cell(rows, "DG", "Direct Transfer", "depth_abs_rel", "target", False).startswith("reproduced: -0.100")
+
+
+def test_the_gap_row_against_the_goal() -> None:
+    """DT 0.2, Oracle 0.4, UDGA 0.35: 75 % of the gap, above the 50 % goal with every draw."""
+    rows = [record(name, s, v) for s in range(3) for name, v in
+            (("Direct Transfer", 0.2), ("Oracle", 0.4), ("UDGA 5% on DG", 0.35))]
+    assert gap_cell(rows, "DG") == "reached: +75.0 % [+75.0, +75.0] (3 seeds)"
+    assert gap_cell(rows, "DG (released recipe)").startswith("not run")
+
+
+def test_the_section_renders_from_a_released_file_only() -> None:
+    rows = [record("Direct Transfer", 0, 0.2), record("DG", 0, 0.18)]
+    assert claims_markdown([{"table": "main_lyft2nusc", "rows": rows}]) == ""
+    text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
+    assert "### lyft2nusc" in text and "indication: reversed: -0.020" in text and "| paper text |" in text

@@ -1,0 +1,105 @@
+"""The claims table of docs/results.md: the paper's DG and adaptation claims read in three recipes side by side,
+the paper's text, the authors' released code, and ours (udga's truth-minimal L_ov), from the ``released`` stage's
+files (``results/synthetic/released_<task>.json``; :mod:`udga.experiments.released`).
+
+A claim compares two rows of one file on one metric and domain, over the seeds both rows have, with the paired 95 %
+scene-bootstrap interval of the difference of their seed means (:func:`udga.results.report.paired_difference`).
+Its verdict follows the protocol of docs/results.md: **reproduced** when the interval excludes the reverse ordering,
+**reversed** when it excludes the claimed one, **not resolved** otherwise; with fewer than 3 seeds a verdict is an
+**indication** only. The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps, paired_difference
+from udga.utils.markdown import markdown_table
+
+__all__ = ["CLAIMS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "verdict"]
+
+RECIPES = (  # column, the recipe's DG row in released_<task>.json
+    ("paper text", "DG"), ("released code", "DG (released recipe)"), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
+CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with
+    ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT),
+    ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT),
+    ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT),
+)
+GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
+MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
+
+
+def verdict(lo: float, hi: float, higher_is_better: bool, seeds: int) -> str:
+    """The protocol's word for a difference (row - ref) whose paired interval is [lo, hi]."""
+    good, bad = (lo > 0, hi < 0) if higher_is_better else (hi < 0, lo > 0)
+    word = "reproduced" if good else "reversed" if bad else "not resolved"
+    return word if seeds >= MIN_SEEDS else f"indication: {word}"
+
+
+def _common(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[dict[str, Any]]:
+    """The :func:`aggregate` groups of ``names`` over the seeds all of them have (empty when one is missing)."""
+    seeds = None
+    for name in names:
+        have = {r.get("seed") for r in rows if r["row"] == name}
+        seeds = have if seeds is None else seeds & have
+    if not seeds:
+        return []
+    groups = {g["row"]: g for g in aggregate([r for r in rows if r["row"] in names and r.get("seed") in seeds])}
+    return [groups[n] for n in names]
+
+
+def claim_cell(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str,
+               higher_is_better: bool) -> str:
+    """One cell: the verdict, the difference of seed means and its interval, the seeds (or why there is none)."""
+    pair = _common(rows, (row, ref))
+    if not pair:
+        return "not run"
+    diff = paired_difference(pair[0], pair[1], domain, metric)
+    n = len(pair[0]["seeds"])
+    if diff is None:
+        return f"no paired draws ({n} seeds)"
+    d, lo, hi = diff
+    return f"{verdict(lo, hi, higher_is_better, n)}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({n} seeds)"
+
+
+def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
+    """The Closed Gap of "UDGA 5% on <base>" with its interval against :data:`GAP_GOAL` (or why there is none)."""
+    udga = f"UDGA 5% on {base}"
+    groups = _common(rows, (DT, "Oracle", udga))
+    if not groups:
+        return "not run (the source val chose another base)" if not any(r["row"] == udga for r in rows) else "not run"
+    gap, ci = closed_gaps(groups)[udga], closed_gap_intervals(groups)[udga]
+    n = len(groups[2]["seeds"])
+    if gap is None or ci is None:
+        return f"no paired draws ({n} seeds)"
+    word = "reached" if ci[0] > GAP_GOAL else "not reached" if ci[1] < GAP_GOAL else "not resolved"
+    word = word if n >= MIN_SEEDS else f"indication: {word}"
+    return f"{word}: {gap:+.1f} % [{ci[0]:+.1f}, {ci[1]:+.1f}] ({n} seeds)"
+
+
+def _task_table(table: Mapping[str, Any]) -> str:
+    rows = table["rows"]
+    body: list[list[str]] = []
+    for claim, metric, domain, higher, ref in CLAIMS:
+        body.append([claim, *(claim_cell(rows, dg, ref, metric, domain, higher) for _, dg in RECIPES)])
+    body.append([f"UDGA 5 % on that DG closes >= {GAP_GOAL:g} % of the gap (Closed Gap)",
+                 *(gap_cell(rows, dg) for _, dg in RECIPES)])
+    return markdown_table(["claim", *(c for c, _ in RECIPES)], body)
+
+
+def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
+    """The claims section of docs/results.md: one table per ``released_<task>`` file ("" when there is none)."""
+    released = [t for t in tables if t["table"].startswith("released_")]
+    if not released:
+        return ""
+    parts = ["## The paper's claims in three recipes: paper text, released code, ours\n",
+             "Made from the `released` stage's files (`python tools/reproduce.py released --seeds 0 1 2`). Each cell: "
+             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer) and its paired 95 % "
+             "scene-bootstrap interval, over the seeds both rows have. Reproduced: the interval excludes the reverse "
+             f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The adaptation row reads the Closed Gap "
+             "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]
+    for t in released:
+        parts.append(f"### {t.get('task', t['table'])}\n")
+        parts.append(_task_table(t) + "\n")
+    return "\n".join(parts)
+

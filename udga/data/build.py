@@ -10,11 +10,12 @@ from torch.utils.data import DataLoader, Dataset, Sampler
 
 from udga.data.config import DataConfig, DatasetConfig
 from udga.data.dataset import DetectionDataset, collate
-from udga.data.formats import read_frames
+from udga.data.formats import nuscenes_reader, read_frames
 from udga.data.records import FrameRecord
 from udga.utils import seed_worker
 
-__all__ = ["build_dataset", "dataset_from_frames", "build_dataloader", "domain_config", "read_domain_frames", "reader_options"]
+__all__ = ["build_dataset", "dataset_from_frames", "build_dataloader", "domain_config", "read_domain_frames", "reader_options",
+           "prepare_frame_indexes"]
 
 
 def domain_config(data_cfg: DataConfig, domain: str) -> DatasetConfig:
@@ -28,21 +29,30 @@ def domain_config(data_cfg: DataConfig, domain: str) -> DatasetConfig:
     raise ValueError(f"domain must be 'source' or 'target', got '{domain}'")
 
 
-def reader_options(ds: DatasetConfig) -> dict:
-    """Reader keyword arguments of one dataset config."""
+def reader_options(ds: DatasetConfig, index_cache: str = "") -> dict:
+    """Reader keyword arguments of one dataset config (``index_cache``: ``data.index_cache``, nuScenes schema only)."""
     if ds.format == "waymo":
         return dict(box_component=ds.waymo_box_component, cache_dir=ds.waymo_cache_dir or None,
                     ego_z_offset=ds.ego_z_offset, frame_step=ds.waymo_frame_step)
     if ds.format == "rig_log":  # no LiDAR
         return dict(ego_z_offset=ds.ego_z_offset, cameras=list(ds.cameras) or None)
-    return dict(repair_lidar=ds.repair_lidar, ego_z_offset=ds.ego_z_offset, cameras=list(ds.cameras) or None)
+    return dict(repair_lidar=ds.repair_lidar, ego_z_offset=ds.ego_z_offset, cameras=list(ds.cameras) or None,
+                index_cache=index_cache)
+
+
+def prepare_frame_indexes(data_cfg: DataConfig) -> None:
+    """Build (or load) the frame index of every configured nuScenes-schema domain now, which writes its cache
+    entry: the engine calls this on rank 0 before a barrier, so that the other ranks load the cache."""
+    for ds in (data_cfg.source, data_cfg.target):
+        if ds is not None and ds.format in ("nuscenes", "lyft"):
+            nuscenes_reader(ds.root, ds.version, lyft=ds.format == "lyft", **reader_options(ds, data_cfg.index_cache))
 
 
 def read_domain_frames(data_cfg: DataConfig, domain: str, split: str) -> list[FrameRecord]:
     """Frame records of ``split`` (``'train'`` / ``'val'`` use the configured split names; else a name or file)."""
     ds = domain_config(data_cfg, domain)
     name = {"train": ds.train_split, "val": ds.val_split}.get(split, split)
-    return read_frames(ds.format, ds.root, ds.version, name, **reader_options(ds))
+    return read_frames(ds.format, ds.root, ds.version, name, **reader_options(ds, data_cfg.index_cache))
 
 
 def build_dataset(

@@ -80,4 +80,7 @@ class DataConfig:
     few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split
     batch_size: int = 1  # samples per step per process
     num_workers: int = 2  # DataLoader worker processes
+    # folder of the nuScenes-schema readers' frame-index cache (udga/data/formats/index_cache.py): an entry per table
+    # folder, rebuilt when a table's size or mtime changes; "" = $UDGA_INDEX_CACHE, else ~/.cache/udga/index; "off" = none
+    index_cache: str = ""
     skip_missing: bool = False  # skip frames with missing/corrupt files (logged per process, dataset.skipped) instead of failing; evaluation drops them up front, never substitutes

@@ -21,7 +21,7 @@ from udga.adapters.checkpoint import adapter_state_dict, load_adapter_state_dict
 from udga.adapters.freeze import lr_scale, setup_adaptation
 from udga.config import config_to_dict
 from udga.config.overrides import quote
-from udga.data.build import read_domain_frames
+from udga.data.build import prepare_frame_indexes, read_domain_frames
 from udga.data.dataset import collate
 from udga.drawing.frame import render_sample
 from udga.engine.build import build_model, check_base, check_consistency, check_data_roots, split_file, train_dataset
@@ -69,6 +69,8 @@ def setup(config: str, overrides: Sequence[str], resume: bool | str,
         if lock:
             lock_work_dir(work_dir)  # one run per work dir: a second process refuses, naming the holder's PID
         prepare_work_dir(work_dir, bool(resume), cfg.train.overwrite)
+        if ctx.distributed:  # rank 0 writes the frame-index cache; after the barrier the other ranks load it
+            prepare_frame_indexes(cfg.data)
     barrier()
     seed_everything(cfg.train.seed, cfg.train.deterministic)
     return cfg, ctx, work_dir, bool(resume)

@@ -4,6 +4,9 @@
 
 - ``nuscenes``: :class:`NuScenesSchemaReader` (nuScenes and the synthetic world);
 - ``lyft``: the same reader with ``lyft=True``;
+
+  one reader per dataset and options (:func:`nuscenes_reader`), shared by every split read in this process
+  (train, val, a few-label split) while its tables are unchanged;
 - ``waymo``: :class:`WaymoV2Reader` (``version`` is the split folder, e.g. ``training``;
   ``split`` an optional segment-list file);
 - ``rig_log``: :class:`RigLogReader` (a fixed camera rig and a frame table under ``root``;
@@ -12,19 +15,43 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
 import numpy as np
 
-from udga.data.formats.nuscenes import NuScenesSchemaReader, official_splits
+from udga.data.formats.index_cache import table_key
+from udga.data.formats.nuscenes import REQUIRED_TABLES, NuScenesSchemaReader, find_table_dir, official_splits
+from udga.data.formats.nuscenes_index import INDEX_FORMAT
 from udga.data.formats.rig_log import RigLogReader
 from udga.data.formats.waymo import WaymoV2Reader
 from udga.data.records import FrameRecord
 
-__all__ = ["FORMATS", "read_frames", "NuScenesSchemaReader", "RigLogReader", "official_splits", "estimate_ground_offset"]
+__all__ = ["FORMATS", "read_frames", "nuscenes_reader", "NuScenesSchemaReader", "RigLogReader", "official_splits",
+           "estimate_ground_offset"]
 
 FORMATS = ("nuscenes", "lyft", "waymo", "rig_log")
+_SHARED_READERS = 4  # nuScenes-schema readers kept per process (a run reads two domains)
+_readers: "OrderedDict[tuple, NuScenesSchemaReader]" = OrderedDict()
+
+
+def nuscenes_reader(root: str, version: str, lyft: bool = False, **options: Any) -> NuScenesSchemaReader:
+    """The process's :class:`NuScenesSchemaReader` of ``root`` / ``version`` with ``options``: built once and shared
+    by every later call with the same arguments while the table files keep their sizes and modification times
+    (a changed table gives a new reader); the last few are kept."""
+    table_dir, _ = find_table_dir(root, version, lyft)
+    opts = tuple(sorted((k, tuple(v) if isinstance(v, list) else v) for k, v in options.items()))
+    stats = table_key(table_dir, REQUIRED_TABLES, INDEX_FORMAT)
+    key = (str(Path(root).resolve()), version, lyft, opts, repr(stats))
+    reader = _readers.get(key)
+    if reader is None:
+        reader = NuScenesSchemaReader(root, version, lyft=lyft, **options)
+        _readers[key] = reader
+        while len(_readers) > _SHARED_READERS:
+            _readers.popitem(last=False)
+    _readers.move_to_end(key)
+    return reader
 
 
 def read_frames(fmt: str, root: str, version: str, split: Optional[str], **options: Any) -> list[FrameRecord]:
@@ -40,11 +67,11 @@ def read_frames(fmt: str, root: str, version: str, split: Optional[str], **optio
             frames have no boxes), or None for all segments of ``version``; for ``rig_log`` a key
             of ``splits.yaml``, a log-list file, or None for all logs.
         options: reader keyword arguments (``repair_lidar``, ``ego_z_offset``, ``cameras``,
-            ``require_labels``, ...; Waymo: ``box_component``, ``cache_dir``, ``frame_step``,
+            ``require_labels``, ``index_cache``, ...; Waymo: ``box_component``, ``cache_dir``, ``frame_step``,
             ``require_labels``; rig_log: ``ego_z_offset``, ``cameras``).
     """
     if fmt in ("nuscenes", "lyft"):
-        return NuScenesSchemaReader(root, version, lyft=fmt == "lyft", **options).frames(split)
+        return nuscenes_reader(root, version, lyft=fmt == "lyft", **options).frames(split)
     if fmt == "waymo":
         if split is not None and "/" not in split and (Path(root) / split).is_dir():
             version, split = split, None  # train_split: training, val_split: validation

@@ -1,11 +1,12 @@
 """One reader for every nuScenes-schema dataset: nuScenes, Lyft Level 5 and the synthetic world.
 
-The JSON tables under ``{root}/{version}/`` are loaded once into dicts keyed by token and
-indexed (key-frame sample_data per (sample, channel), annotations per sample), so building
-the frame list is one linear pass. Every sensor is composed exactly into the ego frame of
-the key frame: ``sensor -> ego(t_sensor) -> global -> ego(t_key)``, where ``t_key`` is the
-timestamp of the key-frame LIDAR_TOP sample_data (the nuScenes convention), or of the first
-camera when the dataset has no LiDAR.
+The JSON tables under ``{root}/{version}/`` are read once into a :class:`~udga.data.formats.nuscenes_index.NuScenesIndex`
+(key-frame sample_data, the ego poses they use, annotations as arrays grouped by sample; sweeps and every
+other row are dropped as each table is parsed), which an on-disk cache keeps between processes
+(:mod:`udga.data.formats.index_cache`, ``index_cache``). Building the frame list is then one linear pass
+with the transforms of all frames composed at once. Every sensor is composed exactly into the ego frame of
+the key frame: ``sensor -> ego(t_sensor) -> global -> ego(t_key)``, where ``t_key`` is the timestamp of the
+key-frame LIDAR_TOP sample_data (the nuScenes convention), or of the first camera when the dataset has no LiDAR.
 
 Boxes: nuScenes stores the geometric centre in the global frame, ``size = (w, l, h)`` and a
 rotation quaternion (w, x, y, z); the reader outputs ``(x, y, z, l, w, h, yaw)`` in the
@@ -21,12 +22,15 @@ from typing import Any, Optional, Sequence
 
 import numpy as np
 
+from udga.data.formats.index_cache import cache_folder, load_entry, store_entry, table_key
+from udga.data.formats.nuscenes_index import INDEX_FORMAT, NuScenesIndex, build_index
 from udga.data.formats.splits_io import read_scene_list
 from udga.data.records import CameraRecord, FrameRecord
-from udga.geometry import invert_transform, make_transform, normalize_quaternion, quat_to_rotmat, rotmat_to_yaw
+from udga.geometry import invert_transform, make_transform, rotmat_to_yaw
 from udga.utils import get_logger
 
-__all__ = ["NuScenesSchemaReader", "CAMERA_ORDER", "IGNORED_CHANNELS", "REQUIRED_TABLES", "LABEL_TABLES", "official_splits"]
+__all__ = ["NuScenesSchemaReader", "CAMERA_ORDER", "IGNORED_CHANNELS", "REQUIRED_TABLES", "LABEL_TABLES", "official_splits",
+           "find_table_dir"]
 
 _LOG = get_logger(__name__)
 
@@ -44,43 +48,13 @@ CAMERA_ORDER = (
 IGNORED_CHANNELS = ("CAM_FRONT_ZOOMED",)  # Lyft's narrow front camera: not part of the surround rig
 # Lyft Kaggle layout: data folders carry a "train_" / "test_" prefix that sample_data filenames omit
 _LYFT_FOLDERS = ("images", "lidar", "maps")
-_MAX_VEL_DT = 1.5  # s; like the devkit, no velocity from annotations further apart than this
 _SPLITS_FILE = Path(__file__).with_name("nuscenes_splits.json")
-
-
-try:  # optional: orjson parses the large tables (sample_data, sample_annotation) several times faster
-    from orjson import loads as _json_loads
-except ImportError:
-    _json_loads = json.loads
 
 
 def official_splits() -> dict[str, list[str]]:
     """The official nuScenes scene lists (train, val, test, mini_train, mini_val, ...)."""
     with open(_SPLITS_FILE, encoding="utf-8") as f:
         return json.load(f)
-
-
-def _poses(rows: Sequence[dict], what: str) -> np.ndarray:
-    """Rows with ``translation`` [3] and ``rotation`` (w, x, y, z) [4] -> transforms [n, 4, 4].
-
-    Quaternions with abs(|q| - 1) < 1e-3 are normalised; a larger deviation or a wrong shape is
-    an error naming the table (``what``) and the row's token.
-    """
-    if not rows:
-        return np.zeros((0, 4, 4))
-    try:
-        t = np.asarray([r["translation"] for r in rows], dtype=np.float64)
-        q = np.asarray([r["rotation"] for r in rows], dtype=np.float64)
-    except (ValueError, TypeError):
-        t = q = np.zeros((0,))
-    if t.shape != (len(rows), 3) or q.shape != (len(rows), 4):
-        bad = next(r for r in rows if np.shape(r["translation"]) != (3,) or np.shape(r["rotation"]) != (4,))
-        raise ValueError(f"{what} {bad['token']}: expected translation [3] and rotation [4]")
-    norm = np.linalg.norm(q, axis=-1)
-    bad = np.nonzero(np.abs(norm - 1.0) >= 1e-3)[0]
-    if bad.size:
-        raise ValueError(f"{what} {rows[bad[0]]['token']}: quaternion norm is {norm[bad[0]]:.6g}, off by >= 1e-3 from a unit quaternion")
-    return make_transform(quat_to_rotmat(normalize_quaternion(q)), t)
 
 
 def _intrinsics(value: Any, what: str) -> np.ndarray:
@@ -94,9 +68,24 @@ def _intrinsics(value: Any, what: str) -> np.ndarray:
     return K
 
 
-def _timestamp(value: Any) -> int:
-    """Microseconds as int (Lyft stores floats such as 1.557858039302e+15)."""
-    return int(round(float(value)))
+def _kaggle_prefix(version: str) -> str:
+    return "test" if "test" in version.lower() else "train"
+
+
+def find_table_dir(root: str, version: str, lyft: bool = False) -> tuple[Path, Path]:
+    """(table folder, data folder that ``sample_data.filename`` is relative to) of the first layout found
+    (see :class:`NuScenesSchemaReader`). Raises FileNotFoundError naming every ``sample.json`` tried."""
+    base = Path(root)
+    candidates = [(base / version, base)]
+    if lyft:
+        kaggle = _kaggle_prefix(version)
+        candidates += [(base / version / version, base / version),  # mmdetection3d
+                       (base / f"{kaggle}_data", base)]  # Kaggle's train_data / test_data
+    for tables, data in candidates:
+        if (tables / "sample.json").is_file():
+            return tables, data
+    tried = ", ".join(str(t / "sample.json") for t, _ in candidates)
+    raise FileNotFoundError(f"nuScenes-schema tables not found: no {tried}")
 
 
 class NuScenesSchemaReader:
@@ -125,6 +114,8 @@ class NuScenesSchemaReader:
         require_labels: whether the annotation tables (:data:`LABEL_TABLES`) must exist. None:
             required unless this is a test set (``test`` in ``version``, e.g. ``v1.01-test``); a test
             set without them gives frames without boxes, for inference.
+        index_cache: the frame-index cache folder (``data.index_cache``): empty = the default
+            (:func:`udga.data.formats.index_cache.cache_folder`), ``off`` = none.
     """
 
     def __init__(
@@ -138,6 +129,7 @@ class NuScenesSchemaReader:
         cameras: Optional[Sequence[str]] = None,
         lidar_channel: str = "LIDAR_TOP",
         require_labels: Optional[bool] = None,
+        index_cache: str = "",
     ) -> None:
         self.root = str(root)
         self.version = version
@@ -145,121 +137,52 @@ class NuScenesSchemaReader:
         self.repair_lidar = repair_lidar
         self.ego_z_offset = float(ego_z_offset)
         self.lidar_channel = lidar_channel
-        test_set = "test" in version.lower()
-        self._kaggle = "test" if test_set else "train"  # Kaggle folder prefix: train_data, train_images, ...
-        self.table_dir, self.data_root = self._find_table_dir()
-        if require_labels is None:
-            require_labels = not test_set
-        self.require_labels = bool(require_labels)
-        self.tables = {name: self._load_table(name) for name in REQUIRED_TABLES}
-        if self.tables["sample_annotation"] and not self.tables["instance"]:
-            raise FileNotFoundError(f"{self.table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
-        self._index()
+        self._kaggle = _kaggle_prefix(version)  # Kaggle folder prefix: train_data, train_images, ...
+        self.table_dir, self.data_root = find_table_dir(self.root, version, lyft)
+        self._data_root = str(self.data_root)
+        self.require_labels = bool(not ("test" in version.lower()) if require_labels is None else require_labels)
+        self._check_tables()
+        self.index = self._load_index(index_cache)
+        ix = self.index
+        self._scene_row = {tok: i for i, tok in enumerate(ix.scene_token)}
+        self._scene_by_name = {name: tok for tok, name in zip(ix.scene_token, ix.scene_name)}
+        self._sample_row = {tok: i for i, tok in enumerate(ix.sample_token)}
+        self._col = {c: i for i, c in enumerate(ix.channels)}
+        self._modality = ix.modality
+        self._K: dict[int, np.ndarray] = {}  # validated intrinsics per calibrated_sensor row
         self.cameras = list(cameras) if cameras else self._default_cameras()
         unknown = [c for c in self.cameras if self._modality.get(c) != "camera"]
         if unknown:
             raise ValueError(f"unknown camera channel(s) {unknown} in {self.table_dir}; available: {self._default_cameras()}")
 
     # ------------------------------------------------------------------ loading
-    def _find_table_dir(self) -> tuple[Path, Path]:
-        """(table folder, data folder that ``sample_data.filename`` is relative to) of the first layout found."""
-        root = Path(self.root)
-        candidates = [(root / self.version, root)]
-        if self.lyft:
-            candidates += [(root / self.version / self.version, root / self.version),  # mmdetection3d
-                           (root / f"{self._kaggle}_data", root)]  # Kaggle's train_data / test_data
-        for tables, data in candidates:
-            if (tables / "sample.json").is_file():
-                return tables, data
-        tried = ", ".join(str(t / "sample.json") for t, _ in candidates)
-        raise FileNotFoundError(f"nuScenes-schema tables not found: no {tried}")
-
-    def _load_table(self, name: str) -> dict[str, dict]:
-        path = self.table_dir / f"{name}.json"
-        if not path.is_file():
+    def _check_tables(self) -> None:
+        """Every table of :data:`REQUIRED_TABLES` exists (the label tables only when ``require_labels``)."""
+        for name in REQUIRED_TABLES:
+            path = self.table_dir / f"{name}.json"
+            if path.is_file():
+                continue
             if name in LABEL_TABLES and not self.require_labels:
                 _LOG.info("%s: no %s table (test set): frames without boxes", self.table_dir, name)
-                return {}
+                continue
             hint = (f" (only a test set, a version named *test*, may lack the annotation tables {list(LABEL_TABLES)})"
                     if name in LABEL_TABLES else "")
             raise FileNotFoundError(f"nuScenes-schema table missing: {path}{hint}")
-        try:
-            rows = _json_loads(path.read_bytes())
-        except ValueError as err:  # json.JSONDecodeError and orjson.JSONDecodeError are ValueErrors
-            raise ValueError(f"table {path} is not valid JSON: {err}") from None
-        if not isinstance(rows, list):
-            raise ValueError(f"table {path} must hold a JSON list of records")
-        return {row["token"]: row for row in rows}
 
-    def _index(self) -> None:
-        t = self.tables
-        self._channel_of_cs = {
-            tok: t["sensor"][cs["sensor_token"]]["channel"] for tok, cs in t["calibrated_sensor"].items()
-        }
-        self._modality = {s["channel"]: s.get("modality", "") for s in t["sensor"].values()}
-        cs_rows = list(t["calibrated_sensor"].values())
-        cs_T = _poses(cs_rows, "calibrated_sensor")
-        self._cs_pose = {r["token"]: cs_T[i] for i, r in enumerate(cs_rows)}
-        self._K: dict[str, np.ndarray] = {}  # validated intrinsics per calibrated_sensor token
-        self._key_sd: dict[tuple[str, str], dict] = {}
-        for sd in t["sample_data"].values():
-            if sd.get("is_key_frame", False):
-                channel = self._channel_of_cs[sd["calibrated_sensor_token"]]
-                self._key_sd[(sd["sample_token"], channel)] = sd
-        self._index_ego_poses()
-        self._index_annotations()
-        self._scene_by_name = {s["name"]: tok for tok, s in t["scene"].items()}
-
-    def _index_ego_poses(self) -> None:
-        """Transforms [P, 4, 4] of the ego poses that key-frame sample_data use, computed at once."""
-        poses = self.tables["ego_pose"]
-        toks = sorted({sd["ego_pose_token"] for sd in self._key_sd.values()})
-        missing = [tk for tk in toks if tk not in poses]
-        if missing:
-            sd = next(sd for sd in self._key_sd.values() if sd["ego_pose_token"] == missing[0])
-            raise KeyError(f"sample_data {sd['token']}: ego_pose {missing[0]} is not in {self.table_dir / 'ego_pose.json'}")
-        mats = _poses([poses[tk] for tk in toks], "ego_pose")
-        self._ego_pose = {tk: mats[i] for i, tk in enumerate(toks)}
-
-    def _index_annotations(self) -> None:
-        """Annotation geometry as arrays (global frame) and per-sample row indices."""
-        t = self.tables
-        rows = list(t["sample_annotation"].values())
-        self._ann_rows = rows
-        pose = _poses(rows, "sample_annotation")  # [A, 4, 4] box -> global
-        self._ann_pose = pose
-        sizes = np.asarray([r["size"] for r in rows], dtype=np.float64).reshape(-1, 3)  # (w, l, h)
-        self._ann_lwh = sizes[:, [1, 0, 2]]
-        self._ann_npts = np.asarray([int(r.get("num_lidar_pts", -1)) for r in rows], dtype=np.int64)
-        self._ann_vel = self._annotation_velocities(rows, pose[:, :3, 3])
-        per_sample: dict[str, list[int]] = {}
-        for i, r in enumerate(rows):
-            per_sample.setdefault(r["sample_token"], []).append(i)
-        self._anns_of = {k: np.asarray(v, dtype=np.int64) for k, v in per_sample.items()}
-        self._category_of_instance = {
-            tok: t["category"][inst["category_token"]]["name"] for tok, inst in t["instance"].items()
-        }
-
-    def _annotation_velocities(self, rows: list[dict], centres: np.ndarray) -> np.ndarray:
-        """Central-difference velocities [A, 3] m/s, global frame, from the neighbouring annotations.
-
-        Like the devkit: NaN without neighbours, or when they are more than 1.5 s apart
-        (3 s for a central difference).
-        """
-        index = {r["token"]: i for i, r in enumerate(rows)}
-        ar = np.arange(len(rows))
-        prev = np.asarray([index.get(r.get("prev") or "", -1) for r in rows], dtype=np.int64)
-        nxt = np.asarray([index.get(r.get("next") or "", -1) for r in rows], dtype=np.int64)
-        samples = self.tables["sample"]
-        ts = np.asarray([_timestamp(samples[r["sample_token"]]["timestamp"]) * 1e-6 for r in rows], dtype=np.float64)
-        first = np.where(prev >= 0, prev, ar)
-        last = np.where(nxt >= 0, nxt, ar)
-        dt = ts[last] - ts[first] if len(rows) else np.zeros(0)
-        limit = np.where((prev >= 0) & (nxt >= 0), 2 * _MAX_VEL_DT, _MAX_VEL_DT)
-        ok = (first != last) & (dt > 0) & (dt <= limit)
-        vel = np.full((len(rows), 3), np.nan)
-        vel[ok] = (centres[last[ok]] - centres[first[ok]]) / dt[ok, None]
-        return vel
+    def _load_index(self, setting: str) -> NuScenesIndex:
+        """The index from the cache when its entry is current, else built from the tables (and cached)."""
+        folder = cache_folder(setting)
+        key = table_key(self.table_dir, REQUIRED_TABLES, INDEX_FORMAT)
+        arrays = load_entry(folder, self.table_dir, key)
+        if arrays is not None:
+            try:
+                return NuScenesIndex.from_arrays(arrays)
+            except (ValueError, TypeError, KeyError) as err:
+                _LOG.warning("frame index cache of %s is corrupt (%s): rebuilding it", self.table_dir, err)
+        index = build_index(self.table_dir)
+        if table_key(self.table_dir, REQUIRED_TABLES, INDEX_FORMAT) == key:  # not changed while read
+            store_entry(folder, self.table_dir, key, index.to_arrays())
+        return index
 
     def _default_cameras(self) -> list[str]:
         chans = {c for c, m in self._modality.items() if m == "camera" and c not in IGNORED_CHANNELS}
@@ -273,7 +196,7 @@ class NuScenesSchemaReader:
         nuScenes split name, tried in that order.
         """
         if split is None:
-            return list(self.tables["scene"].keys())
+            return list(self.index.scene_token)
         names = self._split_names(split)
         present = [self._scene_by_name[n] for n in names if n in self._scene_by_name]
         if not present:
@@ -304,88 +227,122 @@ class NuScenesSchemaReader:
     # ------------------------------------------------------------------ frames
     def frames(self, split: Optional[str] = None) -> list[FrameRecord]:
         """One FrameRecord per key frame of the split's scenes, in scene then time order."""
-        out: list[FrameRecord] = []
-        for scene_tok in self.split_scenes(split):
-            scene = self.tables["scene"][scene_tok]
-            tok, seen = scene["first_sample_token"], set()
-            while tok:
-                sample = self.tables["sample"].get(tok)
-                if sample is None:
-                    raise KeyError(f"scene {scene['name']}: sample token {tok} is not in sample.json")
-                if tok in seen:
-                    raise ValueError(f"scene {scene['name']}: the sample 'next' links form a cycle at {tok}")
-                seen.add(tok)
-                out.append(self._frame(sample, scene_tok))
-                tok = sample.get("next", "")
+        rows, scenes = self._walk(self.split_scenes(split))
+        if not rows:
+            return []
+        ix = self.index
+        rows_a = np.asarray(rows, dtype=np.int64)
+        ref, lidar, cams = self._sample_data(rows_a)
+        shift = make_transform(np.eye(3), np.array([0.0, 0.0, self.ego_z_offset]))
+        ego2global = ix.ego_pose[ix.sd_ego[ref]] @ invert_transform(shift)  # [F, 4, 4] shifted key ego -> global
+        global2ego = invert_transform(ego2global)
+        cam2ego = (global2ego[:, None] @ ix.ego_pose[ix.sd_ego[cams]]) @ ix.cs_pose[ix.sd_cs[cams]]  # [F, N, 4, 4]
+        has_lidar = lidar >= 0
+        lidar2ego = np.broadcast_to(np.eye(4), ego2global.shape).copy()
+        lr = lidar[has_lidar]
+        lidar2ego[has_lidar] = (global2ego[has_lidar] @ ix.ego_pose[ix.sd_ego[lr]]) @ ix.cs_pose[ix.sd_cs[lr]]
+        boxes, vel, ann, off = self._boxes(rows_a, global2ego)
+        out = []
+        for f, (n, scene) in enumerate(zip(rows, scenes)):
+            a, b = int(off[f]), int(off[f + 1])
+            out.append(FrameRecord(
+                frame_id=ix.sample_token[n], scene_id=scene, timestamp=int(ix.sample_timestamp[n]), ego2global=ego2global[f],
+                cameras=self._cameras(cams[f], cam2ego[f]), lidar_path=self._path(ix.sd_filename[lidar[f]]) if has_lidar[f] else None,
+                lidar2ego=lidar2ego[f], boxes=boxes[a:b], categories=ann["category"][a:b], num_lidar_pts=ann["npts"][a:b],
+                velocities=vel[a:b], attributes=ann["attribute"][a:b], instance_ids=ann["instance"][a:b],
+                annotation_ids=ann["token"][a:b], prev_id=ix.sample_prev[n] or None, next_id=ix.sample_next[n] or None,
+                lidar_repair=self.repair_lidar,
+            ))
         return out
 
-    def _ego2global(self, sd: dict) -> np.ndarray:
-        return self._ego_pose[sd["ego_pose_token"]]
+    def _walk(self, scene_tokens: Sequence[str]) -> tuple[list[int], list[str]]:
+        """Sample rows of the scenes in scene then time order (following ``next``), and each one's scene token."""
+        ix, rows, scenes = self.index, [], []
+        for scene_tok in scene_tokens:
+            s = self._scene_row[scene_tok]
+            tok, seen = ix.scene_first[s], set()
+            while tok:
+                n = self._sample_row.get(tok)
+                if n is None:
+                    raise KeyError(f"scene {ix.scene_name[s]}: sample token {tok} is not in sample.json")
+                if tok in seen:
+                    raise ValueError(f"scene {ix.scene_name[s]}: the sample 'next' links form a cycle at {tok}")
+                seen.add(tok)
+                rows.append(n)
+                scenes.append(scene_tok)
+                tok = ix.sample_next[n]
+        return rows, scenes
 
-    def _sensor2ego(self, sd: dict) -> tuple[np.ndarray, dict]:
-        cs = self.tables["calibrated_sensor"][sd["calibrated_sensor_token"]]
-        return self._cs_pose[cs["token"]], cs
+    def _sample_data(self, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Key-frame sample_data rows of each frame: the reference [F] (LiDAR, else the first camera), the LiDAR [F]
+        (-1 where none) and the cameras [F, N]; a frame without them is an error naming its sample."""
+        none = np.full(len(rows), -1, dtype=np.int64)
+
+        def column(channel: str) -> np.ndarray:
+            c = self._col.get(channel)
+            return none if c is None else self.index.key_sd[rows, c]
+        lidar = column(self.lidar_channel)
+        cams = np.stack([column(ch) for ch in self.cameras], axis=1) if self.cameras else np.zeros((len(rows), 0), np.int64)
+        ref = np.where(lidar >= 0, lidar, cams[:, 0] if self.cameras else none)
+        bad = np.nonzero((ref < 0) | (cams < 0).any(axis=1))[0]
+        if bad.size:
+            f = int(bad[0])
+            stok = self.index.sample_token[rows[f]]
+            if ref[f] < 0:
+                raise KeyError(f"sample {stok}: no key-frame sample_data for {self.lidar_channel} or {self.cameras[:1]}")
+            ch = self.cameras[int(np.argmax(cams[f] < 0))]
+            raise KeyError(f"sample {stok}: no key-frame sample_data for camera {ch}")
+        return ref, lidar, cams
+
+    def _cameras(self, sd_rows: np.ndarray, cam2ego: np.ndarray) -> list[CameraRecord]:
+        """The camera records of one frame: key-frame sample_data rows [N], cam2ego [N, 4, 4]."""
+        ix, out = self.index, []
+        for i, (channel, k) in enumerate(zip(self.cameras, sd_rows.tolist())):
+            cs = int(ix.sd_cs[k])
+            K = self._K.get(cs)
+            if K is None:
+                K = self._K[cs] = _intrinsics(ix.cs_intrinsic[cs], f"calibrated_sensor {ix.cs_token[cs]} ({channel})")
+            w, h = ix.sd_size[k].tolist()
+            out.append(CameraRecord(name=channel, image_path=self._path(ix.sd_filename[k]), K=K, cam2ego=cam2ego[i],
+                                    width=w, height=h))
+        return out
 
     def _path(self, filename: str) -> str:
         """``filename`` under the data folder; for Lyft, when absent there, under Kaggle's ``train_*`` (``test_*``)."""
-        path = os.path.join(self.data_root, filename)
+        path = os.path.join(self._data_root, filename)
         if self.lyft and not os.path.exists(path):
             head, _, rest = filename.replace("\\", "/").partition("/")
             if head in _LYFT_FOLDERS:
-                alt = os.path.join(self.data_root, f"{self._kaggle}_{head}", rest)
+                alt = os.path.join(self._data_root, f"{self._kaggle}_{head}", rest)
                 if os.path.exists(alt):
                     return alt
         return path
 
-    def _frame(self, sample: dict, scene_tok: str) -> FrameRecord:
-        stok = sample["token"]
-        lidar_sd = self._key_sd.get((stok, self.lidar_channel))
-        ref_sd = lidar_sd
-        if ref_sd is None and self.cameras:
-            ref_sd = self._key_sd.get((stok, self.cameras[0]))
-        if ref_sd is None:
-            raise KeyError(f"sample {stok}: no key-frame sample_data for {self.lidar_channel} or {self.cameras[:1]}")
-        shift = make_transform(np.eye(3), np.array([0.0, 0.0, self.ego_z_offset]))
-        ego2global = self._ego2global(ref_sd) @ invert_transform(shift)  # shifted key ego -> global
-        global2ego = invert_transform(ego2global)
-        cams = [self._camera(stok, ch, global2ego) for ch in self.cameras]
-        lidar2ego, lidar_path = np.eye(4), None
-        if lidar_sd is not None:
-            s2e, _ = self._sensor2ego(lidar_sd)
-            lidar2ego = global2ego @ self._ego2global(lidar_sd) @ s2e
-            lidar_path = self._path(lidar_sd["filename"])
-        boxes, cats, npts, vel, attrs, insts, anns = self._boxes(stok, global2ego)
-        return FrameRecord(
-            frame_id=stok, scene_id=scene_tok, timestamp=_timestamp(sample["timestamp"]),
-            ego2global=ego2global, cameras=cams, lidar_path=lidar_path, lidar2ego=lidar2ego,
-            boxes=boxes, categories=cats, num_lidar_pts=npts, velocities=vel, attributes=attrs,
-            instance_ids=insts, annotation_ids=anns, prev_id=sample.get("prev") or None,
-            next_id=sample.get("next") or None, lidar_repair=self.repair_lidar,
-        )
+    def _boxes(self, rows: np.ndarray, global2ego: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict[str, list], np.ndarray]:
+        """Boxes [M, 7] and velocities [M, 2] (ego-frame xy) of every frame's annotations in the (shifted) key-frame
+        ego frame, their per-box fields, and the offsets [F + 1]: frame f's boxes are rows off[f]:off[f + 1]."""
+        ix = self.index
+        start, end = ix.ann_start[rows], ix.ann_start[rows + 1]
+        counts = end - start
+        off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        idx = np.repeat(start - off[:-1], counts) + np.arange(off[-1])  # [M] annotation rows, frame by frame
+        frame = np.repeat(np.arange(len(rows)), counts)
+        T = global2ego[frame] @ ix.ann_pose[idx]  # [M, 4, 4] box -> ego
+        boxes = np.concatenate([T[:, :3, 3], ix.ann_lwh[idx], rotmat_to_yaw(T[:, :3, :3])[:, None]], axis=1).reshape(-1, 7)
+        vel = np.concatenate([ix.ann_vel[idx[off[f]:off[f + 1]]] @ global2ego[f, :3, :3].T for f in range(len(rows))])[:, :2]
+        pick = idx.tolist()
+        names = self._names()
+        ann = {"category": [names["category"][i] for i in pick], "attribute": [names["attribute"][i] for i in pick],
+               "instance": [names["instance"][i] for i in pick], "token": [ix.ann_token[i] for i in pick],
+               "npts": ix.ann_npts[idx]}
+        return boxes, vel, ann, off
 
-    def _camera(self, stok: str, channel: str, global2ego: np.ndarray) -> CameraRecord:
-        sd = self._key_sd.get((stok, channel))
-        if sd is None:
-            raise KeyError(f"sample {stok}: no key-frame sample_data for camera {channel}")
-        s2e, cs = self._sensor2ego(sd)
-        K = self._K.get(cs["token"])
-        if K is None:
-            K = self._K[cs["token"]] = _intrinsics(cs.get("camera_intrinsic"), f"calibrated_sensor {cs['token']} ({channel})")
-        return CameraRecord(
-            name=channel, image_path=self._path(sd["filename"]), K=K,
-            cam2ego=global2ego @ self._ego2global(sd) @ s2e,
-            width=int(sd.get("width") or 0), height=int(sd.get("height") or 0),
-        )
-
-    def _boxes(self, stok: str, global2ego: np.ndarray):
-        """Boxes [M, 7] and per-box fields of one sample, in the (shifted) key-frame ego frame."""
-        idx = self._anns_of.get(stok, np.zeros(0, dtype=np.int64))
-        T = global2ego @ self._ann_pose[idx]  # [M, 4, 4] box -> ego
-        boxes = np.concatenate([T[:, :3, 3], self._ann_lwh[idx], rotmat_to_yaw(T[:, :3, :3])[:, None]], axis=1)  # [M, 7]
-        vel = (self._ann_vel[idx] @ global2ego[:3, :3].T)[:, :2]  # [M, 2] ego-frame xy
-        anns = [self._ann_rows[i] for i in idx]
-        cats = [self._category_of_instance[a["instance_token"]] for a in anns]
-        attr_tab = self.tables["attribute"]
-        attrs = [attr_tab[a["attribute_tokens"][0]]["name"] if a.get("attribute_tokens") else "" for a in anns]
-        return (boxes.reshape(-1, 7), cats, self._ann_npts[idx], vel, attrs,
-                [a["instance_token"] for a in anns], [a["token"] for a in anns])
+    def _names(self) -> dict[str, list[str]]:
+        """Per annotation row: category and attribute name, instance token (computed once)."""
+        if not hasattr(self, "_ann_names"):
+            ix = self.index
+            self._ann_names = {
+                "category": [ix.category_name[c] for c in ix.ann_category.tolist()],
+                "attribute": [ix.attribute_name[c] for c in ix.ann_attribute.tolist()],
+                "instance": [ix.instance_token[c] for c in ix.ann_instance.tolist()]}
+        return self._ann_names

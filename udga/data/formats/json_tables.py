@@ -1,0 +1,167 @@
+"""JSON tables (a list of flat records, as nuScenes ships them) read block by block with orjson.
+
+A nuScenes v1.0-trainval table is up to about 1.3 GB of JSON (sample_data: 2.6 M rows) of which a reader
+keeps a small part. :func:`read_table` never holds all rows as Python objects at once: it reads
+``block_bytes`` at a time, cuts the text at the last record boundary (``}`` ``,`` ``{`` between two
+records), parses that piece as a list and hands it to ``convert``, which keeps what it needs. A cut that
+falls inside a string or a nested value leaves a piece that is not valid JSON (an unterminated string,
+an unclosed bracket), so a wrong cut can never pass silently: the table is then parsed whole instead,
+with the same result.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any, Callable, Collection, Optional, TypeVar
+
+import numpy as np
+import orjson
+
+__all__ = ["read_table", "TableError", "BLOCK_BYTES", "Selector", "unless_false", "token_in"]
+
+T = TypeVar("T")
+# (piece of records as JSON text, [R] offsets of each record's "{") -> [R] bool: the records that may be needed
+Selector = Callable[[bytes, np.ndarray], np.ndarray]
+BLOCK_BYTES = 32 << 20  # bytes read per block (about 80,000 sample_data rows)
+_BOUNDARY = re.compile(rb"\}\s*,\s*\{")
+_WHITESPACE = b" \t\r\n"
+_LEADING = re.compile(rb"\s*")
+
+
+class TableError(ValueError):
+    """A table file that is not a JSON list of records; the message names the file."""
+
+
+class _NoCut(Exception):
+    """The block-by-block parse cannot be used for this file (an odd layout); it is parsed whole."""
+
+
+def _parse(text: bytes, path: Path) -> list:
+    rows = orjson.loads(text)
+    if not isinstance(rows, list):
+        raise TableError(f"table {path} must hold a JSON list of records")
+    return rows
+
+
+def _parse_whole(path: Path, convert: Callable[[list[dict]], T]) -> list[T]:
+    try:
+        rows = _parse(path.read_bytes(), path)
+    except orjson.JSONDecodeError as err:
+        raise TableError(f"table {path} is not valid JSON: {err}") from None
+    return [convert(rows)]
+
+
+def _last_cut(buf: bytearray) -> tuple[int, int]:
+    """(index just after the last complete record's ``}``, index of the next record's ``{``) in ``buf``, or (-1, -1)."""
+    pos = len(buf)
+    while True:
+        pos = buf.rfind(b"}", 0, pos)
+        if pos < 0:
+            return -1, -1
+        m = _BOUNDARY.match(buf, pos)
+        if m:
+            return pos + 1, m.end() - 1
+
+
+def _loads(text: Any) -> list:
+    try:
+        rows = orjson.loads(text)
+    except orjson.JSONDecodeError:
+        raise _NoCut() from None
+    if not isinstance(rows, list):
+        raise _NoCut()
+    return rows
+
+
+def _selected(piece: bytes, select: Selector) -> list:
+    """The rows of ``piece`` (records with separators, no brackets) that ``select`` may keep, parsed."""
+    arr = np.frombuffer(piece, dtype=np.uint8)
+    opens, closes = np.flatnonzero(arr == 123), np.flatnonzero(arr == 125)  # "{", "}"
+    flat = len(opens) == len(closes) and bool(np.all(opens < closes)) and bool(np.all(closes[:-1] < opens[1:]))
+    if not flat:  # nested objects or braces in strings: every row is parsed
+        return _loads(b"[" + piece + b"]")
+    keep = np.flatnonzero(select(piece, opens)).tolist()
+    return _loads(b"[" + b",".join([piece[opens[i]:closes[i] + 1] for i in keep]) + b"]")
+
+
+def _piece(buf: bytearray, end: int, select: Optional[Selector]) -> list:
+    """The rows of ``buf[1:end]`` (``buf[0]`` is ``[`` or a separator byte; ``buf[end]`` one after a ``}``)."""
+    if select is not None:
+        return _selected(bytes(memoryview(buf)[1:end]), select)
+    buf[0], buf[end] = ord("["), ord("]")  # separator bytes become the brackets: no copy of the piece
+    with memoryview(buf) as view:
+        return _loads(view[:end + 1])
+
+
+def _parse_blocks(path: Path, convert: Callable[[list[dict]], T], block_bytes: int, select: Optional[Selector]) -> list[T]:
+    out: list[T] = []
+    with open(path, "rb") as f:
+        buf = bytearray(f.read(block_bytes))
+        first = _LEADING.match(buf).end()
+        if buf[first:first + 1] != b"[":
+            raise _NoCut()
+        del buf[:first]
+        while True:
+            block = f.read(block_bytes)
+            if not block:
+                break
+            buf += block
+            end, rest = _last_cut(buf)
+            if end > 0:
+                out.append(convert(_piece(buf, end, select)))
+                del buf[:rest - 1]  # keeps one separator byte before the next record
+    tail = buf.rstrip(_WHITESPACE)
+    if not tail.endswith(b"]"):
+        raise _NoCut()
+    if tail[1:-1].strip(_WHITESPACE):
+        out.append(convert(_piece(tail, len(tail) - 1, select)))
+    return out
+
+
+def unless_false(key: str) -> Selector:
+    """A :data:`Selector` that keeps the records with a ``key`` whose value is not the JSON literal ``false``
+    (``convert`` then decides); records without such a key (only ``false``, or the key absent) are dropped,
+    so ``convert`` must treat an absent ``key`` as false."""
+    pattern = re.compile(b'"' + re.escape(key.encode()) + rb'"\s*:(?!\s*false\b)')
+
+    def select(piece: bytes, opens: np.ndarray) -> np.ndarray:
+        keep = np.zeros(len(opens), dtype=bool)
+        found = np.fromiter((m.start() for m in pattern.finditer(piece)), dtype=np.int64)
+        keep[np.searchsorted(opens, found, side="right") - 1] = True
+        return keep
+    return select
+
+
+def token_in(tokens: Collection[str]) -> Selector:
+    """A :data:`Selector` that keeps the records whose (first) ``"token"`` is one of ``tokens``; when the byte scan
+    does not find one plain token (no escaped characters) in every record, every record is kept."""
+    wanted = {t.encode() for t in tokens}
+    pattern = re.compile(rb'\{[^{}]*?"token"\s*:\s*"([^"\\]*)"')  # a record's first token, never past its braces
+
+    def select(piece: bytes, opens: np.ndarray) -> np.ndarray:
+        found = pattern.findall(piece)
+        if len(found) != len(opens):
+            return np.ones(len(opens), dtype=bool)
+        return np.fromiter((t in wanted for t in found), dtype=bool, count=len(found))
+    return select
+
+
+def read_table(path: str | Path, convert: Callable[[list[dict]], T], block_bytes: int = BLOCK_BYTES,
+               select: Optional[Selector] = None) -> list[T]:
+    """``convert`` applied to the rows of a JSON-list table, piece by piece; one result per piece, in order.
+
+    ``convert`` gets consecutive runs of rows (together every row, in file order) and must not keep the
+    list it is given: what it returns is all that stays. It must have no side effects (a file whose
+    layout cannot be cut is parsed again, whole). ``select`` (optional) skips, before parsing, records
+    that ``convert`` would drop anyway (its records are a superset of what ``convert`` keeps; it is
+    applied to pieces whose records are flat objects, every brace outside strings).
+
+    Raises:
+        TableError: the file is not valid JSON or not a list (its path and the parser's message).
+    """
+    path = Path(path)
+    try:
+        return _parse_blocks(path, convert, block_bytes, select)
+    except _NoCut:
+        return _parse_whole(path, convert)

@@ -87,7 +87,8 @@ class _Tokens:
         self.rng = rng
 
     def __call__(self, n: int) -> list[str]:
-        return [b.hex() for b in np.frombuffer(self.rng.bytes(16 * n), dtype="S16")] if n else []
+        text = self.rng.bytes(16 * n).hex()
+        return [text[32 * i:32 * i + 32] for i in range(n)]
 
 
 def _static_tables(w: _TableWriter, new: _Tokens, n_logs: int, channels: tuple[str, ...]) -> dict[str, list[str]]:

@@ -27,6 +27,7 @@ BLOCK_BYTES = 32 << 20  # bytes read per block (about 80,000 sample_data rows)
 _BOUNDARY = re.compile(rb"\}\s*,\s*\{")
 _WHITESPACE = b" \t\r\n"
 _LEADING = re.compile(rb"\s*")
+_FIRST_TOKEN = re.compile(rb'\{\s*"token"\s*:\s*"([^"\\]*)"')
 
 
 class TableError(ValueError):
@@ -133,6 +134,24 @@ def unless_false(key: str) -> Selector:
     return select
 
 
+def _fixed_tokens(piece: bytes, opens: np.ndarray) -> Optional[list[bytes]]:
+    """Each record's token when every record starts with the same bytes up to it (``{"token": "``, as the first
+    record) and every token has the first one's length and is followed by its quote; else None."""
+    m = _FIRST_TOKEN.match(piece, int(opens[0]))
+    arr = np.frombuffer(piece, dtype=np.uint8)
+    if m is None or not opens.size:
+        return None
+    L, n = m.start(1) - int(opens[0]), m.end(1) - m.start(1)
+    if int(opens[-1]) + L + n >= len(arr):
+        return None
+    win = arr[opens[:, None] + np.arange(L + n + 1)]  # [R, L + n + 1]
+    tok = win[:, L:L + n]
+    if not (np.all(win[:, :L] == win[0, :L]) and np.all(win[:, L + n] == ord('"'))
+            and not np.isin(tok, np.frombuffer(b'"\\{}', dtype=np.uint8)).any()):
+        return None
+    return np.ascontiguousarray(tok).view(f"S{n}").ravel().tolist() if n else None
+
+
 def token_in(tokens: Collection[str]) -> Selector:
     """A :data:`Selector` that keeps the records whose (first) ``"token"`` is one of ``tokens``; when the byte scan
     does not find one plain token (no escaped characters) in every record, every record is kept."""
@@ -140,7 +159,9 @@ def token_in(tokens: Collection[str]) -> Selector:
     pattern = re.compile(rb'\{[^{}]*?"token"\s*:\s*"([^"\\]*)"')  # a record's first token, never past its braces
 
     def select(piece: bytes, opens: np.ndarray) -> np.ndarray:
-        found = pattern.findall(piece)
+        found = _fixed_tokens(piece, opens)
+        if found is None:
+            found = pattern.findall(piece)
         if len(found) != len(opens):
             return np.ones(len(opens), dtype=bool)
         return np.fromiter((t in wanted for t in found), dtype=bool, count=len(found))

@@ -140,6 +140,7 @@ class NuScenesSchemaReader:
         self._kaggle = _kaggle_prefix(version)  # Kaggle folder prefix: train_data, train_images, ...
         self.table_dir, self.data_root = find_table_dir(self.root, version, lyft)
         self._data_root = str(self.data_root)
+        self._data_prefix = self._data_root if self._data_root.endswith("/") else self._data_root + "/"
         self.require_labels = bool(not ("test" in version.lower()) if require_labels is None else require_labels)
         self._check_tables()
         self.index = self._load_index(index_cache)
@@ -242,12 +243,16 @@ class NuScenesSchemaReader:
         lr = lidar[has_lidar]
         lidar2ego[has_lidar] = (global2ego[has_lidar] @ ix.ego_pose[ix.sd_ego[lr]]) @ ix.cs_pose[ix.sd_cs[lr]]
         boxes, vel, ann, off = self._boxes(rows_a, global2ego)
+        cameras = self._cameras(cams, cam2ego)
+        lidar_paths = self._paths(np.maximum(lidar, 0).tolist())
+        lidar_paths = [p if k >= 0 else None for p, k in zip(lidar_paths, lidar.tolist())]
+        offs, stamps = off.tolist(), ix.sample_timestamp[rows_a].tolist()
         out = []
         for f, (n, scene) in enumerate(zip(rows, scenes)):
-            a, b = int(off[f]), int(off[f + 1])
+            a, b = offs[f], offs[f + 1]
             out.append(FrameRecord(
-                frame_id=ix.sample_token[n], scene_id=scene, timestamp=int(ix.sample_timestamp[n]), ego2global=ego2global[f],
-                cameras=self._cameras(cams[f], cam2ego[f]), lidar_path=self._path(ix.sd_filename[lidar[f]]) if has_lidar[f] else None,
+                frame_id=ix.sample_token[n], scene_id=scene, timestamp=stamps[f], ego2global=ego2global[f],
+                cameras=cameras[f], lidar_path=lidar_paths[f],
                 lidar2ego=lidar2ego[f], boxes=boxes[a:b], categories=ann["category"][a:b], num_lidar_pts=ann["npts"][a:b],
                 velocities=vel[a:b], attributes=ann["attribute"][a:b], instance_ids=ann["instance"][a:b],
                 annotation_ids=ann["token"][a:b], prev_id=ix.sample_prev[n] or None, next_id=ix.sample_next[n] or None,
@@ -294,18 +299,26 @@ class NuScenesSchemaReader:
             raise KeyError(f"sample {stok}: no key-frame sample_data for camera {ch}")
         return ref, lidar, cams
 
-    def _cameras(self, sd_rows: np.ndarray, cam2ego: np.ndarray) -> list[CameraRecord]:
-        """The camera records of one frame: key-frame sample_data rows [N], cam2ego [N, 4, 4]."""
-        ix, out = self.index, []
-        for i, (channel, k) in enumerate(zip(self.cameras, sd_rows.tolist())):
-            cs = int(ix.sd_cs[k])
-            K = self._K.get(cs)
-            if K is None:
-                K = self._K[cs] = _intrinsics(ix.cs_intrinsic[cs], f"calibrated_sensor {ix.cs_token[cs]} ({channel})")
-            w, h = ix.sd_size[k].tolist()
-            out.append(CameraRecord(name=channel, image_path=self._path(ix.sd_filename[k]), K=K, cam2ego=cam2ego[i],
-                                    width=w, height=h))
-        return out
+    def _cameras(self, sd_rows: np.ndarray, cam2ego: np.ndarray) -> list[list[CameraRecord]]:
+        """The camera records of every frame: key-frame sample_data rows [F, N], cam2ego [F, N, 4, 4]."""
+        ix = self.index
+        cs_rows, sizes = ix.sd_cs[sd_rows].tolist(), ix.sd_size[sd_rows].tolist()
+        for cs, channel in {c: ch for frame in cs_rows for c, ch in zip(frame, self.cameras)}.items():
+            if cs not in self._K:
+                self._K[cs] = _intrinsics(ix.cs_intrinsic[cs], f"calibrated_sensor {ix.cs_token[cs]} ({channel})")
+        K, names, n = self._K, self.cameras, len(self.cameras)
+        paths = self._paths(sd_rows.ravel().tolist())
+        return [[CameraRecord(name=ch, image_path=p, K=K[c], cam2ego=c2e, width=w, height=h)
+                 for ch, p, c, c2e, (w, h) in zip(names, paths[f * n:(f + 1) * n], cs, frame_c2e, size)]
+                for f, (cs, frame_c2e, size) in enumerate(zip(cs_rows, cam2ego, sizes))]
+
+    def _paths(self, sd_rows: Sequence[int]) -> list[str]:
+        """:meth:`_path` of the files of key-frame sample_data rows (the plain join at once where it applies)."""
+        names = self.index.sd_filename
+        if self.lyft or os.sep != "/" or not self._data_root:
+            return [self._path(names[k]) for k in sd_rows]
+        prefix = self._data_prefix
+        return [names[k] if names[k].startswith("/") else prefix + names[k] for k in sd_rows]
 
     def _path(self, filename: str) -> str:
         """``filename`` under the data folder; for Lyft, when absent there, under Kaggle's ``train_*`` (``test_*``)."""

@@ -23,7 +23,7 @@ __all__ = ["read_table", "TableError", "BLOCK_BYTES", "Selector", "unless_false"
 T = TypeVar("T")
 # (piece of records as JSON text, [R] offsets of each record's "{") -> [R] bool: the records that may be needed
 Selector = Callable[[bytes, np.ndarray], np.ndarray]
-BLOCK_BYTES = 32 << 20  # bytes read per block (about 80,000 sample_data rows)
+BLOCK_BYTES = 8 << 20  # bytes read per block (about 20,000 sample_data rows): what a block costs in memory stays small
 _BOUNDARY = re.compile(rb"\}\s*,\s*\{")
 _WHITESPACE = b" \t\r\n"
 _LEADING = re.compile(rb"\s*")

@@ -49,6 +49,7 @@ IGNORED_CHANNELS = ("CAM_FRONT_ZOOMED",)  # Lyft's narrow front camera: not part
 # Lyft Kaggle layout: data folders carry a "train_" / "test_" prefix that sample_data filenames omit
 _LYFT_FOLDERS = ("images", "lidar", "maps")
 _SPLITS_FILE = Path(__file__).with_name("nuscenes_splits.json")
+_BOX_CHUNK = 1 << 16  # annotations transformed per batch by frames()
 
 
 def official_splits() -> dict[str, list[str]]:
@@ -340,8 +341,11 @@ class NuScenesSchemaReader:
         off = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
         idx = np.repeat(start - off[:-1], counts) + np.arange(off[-1])  # [M] annotation rows, frame by frame
         frame = np.repeat(np.arange(len(rows)), counts)
-        T = global2ego[frame] @ ix.ann_pose[idx]  # [M, 4, 4] box -> ego
-        boxes = np.concatenate([T[:, :3, 3], ix.ann_lwh[idx], rotmat_to_yaw(T[:, :3, :3])[:, None]], axis=1).reshape(-1, 7)
+        boxes = np.zeros((len(idx), 7))
+        for a in range(0, len(idx), _BOX_CHUNK):  # [chunk, 4, 4] box -> ego at a time: a bounded temporary
+            part = slice(a, a + _BOX_CHUNK)
+            T = global2ego[frame[part]] @ ix.ann_pose[idx[part]]
+            boxes[part] = np.concatenate([T[:, :3, 3], ix.ann_lwh[idx[part]], rotmat_to_yaw(T[:, :3, :3])[:, None]], axis=1)
         vel = np.concatenate([ix.ann_vel[idx[off[f]:off[f + 1]]] @ global2ego[f, :3, :3].T for f in range(len(rows))])[:, :2]
         pick = idx.tolist()
         names = self._names()

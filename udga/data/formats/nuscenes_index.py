@@ -176,20 +176,35 @@ def _ego_poses(table_dir: Path, key: list[tuple]) -> tuple[dict[str, int], np.nd
     return row, np.concatenate([p[1] for p in parts]) if parts else np.zeros((0, 4, 4))
 
 
-def _annotation_parts(table_dir: Path) -> dict[str, Any]:
-    """The annotation columns in table order (rows of ``sample_annotation.json``; empty when it is absent)."""
-    def keep(rows: list[dict]) -> dict[str, Any]:
-        return {"token": [r["token"] for r in rows], "sample": [r["sample_token"] for r in rows],
-                "instance": [r["instance_token"] for r in rows],
-                "attribute": [r["attribute_tokens"][0] if r.get("attribute_tokens") else "" for r in rows],
-                "prev": [r.get("prev") or "" for r in rows], "next": [r.get("next") or "" for r in rows],
-                "npts": [int(r.get("num_lidar_pts", -1)) for r in rows],
-                "size": np.asarray([r["size"] for r in rows], dtype=np.float64).reshape(-1, 3), "pose": poses(rows, "sample_annotation")}
+def _annotation_parts(table_dir: Path, sample_row: dict[str, int], instance: dict[str, tuple[str, str]],
+                      attribute: dict[str, str]) -> dict[str, Any]:
+    """The annotation columns in table order (rows of ``sample_annotation.json``; empty when it is absent).
+
+    ``instance``: token -> (the same token, its category name); ``attribute``: token -> name. Each block keeps only
+    compact columns: sample rows, instance tokens and names shared with those tables, links inside the block
+    shared with its tokens."""
     path = table_dir / "sample_annotation.json"
+
+    def keep(rows: list[dict]) -> dict[str, Any]:
+        if rows and not instance:
+            raise FileNotFoundError(f"{table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
+        own = {r["token"]: r["token"] for r in rows}  # a link to a row of this block shares its token's string
+        missing = next((r for r in rows if r["sample_token"] not in sample_row), None)
+        if missing is not None:
+            raise KeyError(f"sample_annotation {missing['token']}: sample {missing['sample_token']} is not in {table_dir / 'sample.json'}")
+        inst = [instance[r["instance_token"]] for r in rows]
+        return {"token": list(own.values()) if len(own) == len(rows) else [r["token"] for r in rows],
+                "sample": np.asarray([sample_row[r["sample_token"]] for r in rows], dtype=np.int64),
+                "instance": [i[0] for i in inst], "category": [i[1] for i in inst],
+                "attribute": [attribute[r["attribute_tokens"][0]] if r.get("attribute_tokens") else "" for r in rows],
+                "prev": [own.get(r.get("prev") or "", r.get("prev") or "") for r in rows],
+                "next": [own.get(r.get("next") or "", r.get("next") or "") for r in rows],
+                "npts": np.asarray([int(r.get("num_lidar_pts", -1)) for r in rows], dtype=np.int64),
+                "size": np.asarray([r["size"] for r in rows], dtype=np.float64).reshape(-1, 3), "pose": poses(rows, "sample_annotation")}
     parts = read_table(path, keep) if path.is_file() else []
-    out: dict[str, Any] = {k: [v for p in parts for v in p[k]] for k in ("token", "sample", "instance", "attribute", "prev", "next", "npts")}
-    out["size"] = np.concatenate([p["size"] for p in parts]) if parts else np.zeros((0, 3))
-    out["pose"] = np.concatenate([p["pose"] for p in parts]) if parts else np.zeros((0, 4, 4))
+    out: dict[str, Any] = {k: [v for p in parts for v in p[k]] for k in ("token", "instance", "category", "attribute", "prev", "next")}
+    for k, shape in (("sample", (0,)), ("npts", (0,)), ("size", (0, 3)), ("pose", (0, 4, 4))):
+        out[k] = np.concatenate([p[k] for p in parts]) if parts else np.zeros(shape, dtype=np.int64 if len(shape) == 1 else np.float64)
     return out
 
 
@@ -217,27 +232,21 @@ def _velocities(ann: dict[str, Any], ts: np.ndarray) -> np.ndarray:
 
 def _annotations(table_dir: Path, sample_row: dict[str, int], sample_ts: np.ndarray, names: Callable[[str], dict[str, str]]) -> dict[str, Any]:
     """The index's ``ann_*`` fields (grouped by sample), ``names(table)``: token -> name of a small table."""
-    ann = _annotation_parts(table_dir)
-    if ann["token"] and not (table_dir / "instance.json").is_file():
-        raise FileNotFoundError(f"{table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
-    missing = next((s for s in ann["sample"] if s not in sample_row), None)
-    if missing is not None:
-        raise KeyError(f"sample_annotation: sample {missing} is not in {table_dir / 'sample.json'}")
-    sample = np.asarray([sample_row[s] for s in ann["sample"]], dtype=np.int64)
-    vel = _velocities(ann, sample_ts[sample] * 1e-6 if len(sample) else np.zeros(0))
+    labelled = (table_dir / "sample_annotation.json").is_file()
     category = names("category")
-    inst_cat = {r["token"]: r["category_token"] for r in (_whole(table_dir, "instance") if ann["token"] else [])}
-    if ann["token"] and not inst_cat:
-        raise FileNotFoundError(f"{table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
-    attr = {"": "", **names("attribute")}
+    instance = {r["token"]: (r["token"], category[r["category_token"]])
+                for r in (_whole(table_dir, "instance") if labelled and (table_dir / "instance.json").is_file() else [])}
+    ann = _annotation_parts(table_dir, sample_row, instance, names("attribute"))
+    sample = ann["sample"]
+    vel = _velocities(ann, sample_ts[sample] * 1e-6 if len(sample) else np.zeros(0))
     order = np.argsort(sample, kind="stable")  # by sample, table order within a sample
     pick = order.tolist()
     inst_codes, inst_tokens = _codes([ann["instance"][i] for i in pick])
-    cat_codes, cat_names = _codes([category[inst_cat[ann["instance"][i]]] for i in pick])
-    attr_codes, attr_names = _codes([attr[ann["attribute"][i]] for i in pick])
+    cat_codes, cat_names = _codes([ann["category"][i] for i in pick])
+    attr_codes, attr_names = _codes([ann["attribute"][i] for i in pick])
     return {"ann_start": np.concatenate([[0], np.cumsum(np.bincount(sample, minlength=len(sample_ts)))]).astype(np.int64),
             "ann_pose": ann["pose"][order], "ann_lwh": ann["size"][order][:, [1, 0, 2]],
-            "ann_npts": np.asarray(ann["npts"], dtype=np.int64)[order], "ann_vel": vel[order],
+            "ann_npts": ann["npts"][order], "ann_vel": vel[order],
             "ann_token": [ann["token"][i] for i in pick], "ann_instance": inst_codes, "instance_token": inst_tokens,
             "ann_category": cat_codes, "category_name": cat_names, "ann_attribute": attr_codes, "attribute_name": attr_names}
 

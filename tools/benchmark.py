@@ -45,14 +45,15 @@ def main(argv=None) -> int:
     parser.add_argument("--no-append", action="store_true", help="print only; do not append to --out")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"), help="markdown file to append to")
     parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
-                        "reader, voxel_pool, deform_attn, other, gpu; latency and memory only when named); default: every group of the device")
-    parser.add_argument("--data-root", default=None, help="gpu group: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
+                        "reader, voxel_pool, deform_attn, other, gpu; latency, memory, index and loader only when named); default: every group of the device")
+    parser.add_argument("--data-root", default=None, help="gpu and loader groups: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
     parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
     parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")
     parser.add_argument("--latency-backends", default="eager,eager_static,onnxruntime",
                         help="latency: eager (as trained), eager_static (the export's graph in PyTorch), onnxruntime")
     parser.add_argument("--frames", type=int, default=50, help="latency: timed frames per backend (>= 50 for the protocol)")
     parser.add_argument("--threads", type=int, default=None, help="latency: PyTorch and ONNX Runtime threads (default torch's)")
+    parser.add_argument("--meta-fraction", type=float, default=0.25, help="index group: fraction of nuScenes trainval's metadata")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     only = tuple(g for g in args.only.split(",") if g) + (("latency",) if args.latency else ())
     opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size, only, args.data_root,
                         tuple(args.latency_presets.split(",")), args.frames, args.threads,
-                        tuple(args.latency_backends.split(",")))
+                        tuple(args.latency_backends.split(",")), meta_fraction=args.meta_fraction)
     selected_groups(opts)  # an unknown group is an error before anything runs
     machine = machine_description(args.device)
     title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "") \

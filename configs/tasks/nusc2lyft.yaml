@@ -5,6 +5,8 @@ data:
   source: {format: nuscenes, root: data/nuscenes, version: v1.0-trainval, train_split: train, val_split: val}
   target: {format: lyft, root: data/lyft, version: v1.01-train, train_split: data/lyft/train.txt, val_split: data/lyft/val.txt}
   input_size: [256, 704]   # the source's resolution (App. B); the model is built for it
+  reduced_decode: true     # JPEGs decoded at 1/2 (1/4, 1/8) where the resize allows: same geometry, pixels
+                           # slightly off a full decode + resize, faster loading (docs/benchmarks.md); off in configs/synthetic
 loss:
   depth_weight: 0.0        # DT and Oracle add λ_d, DG and UDGA λ_ov + λ_p (configs/methods/dg.yaml)
   overlap: {form: distribution}   # L_ov's form wherever λ_ov > 0

@@ -5,6 +5,8 @@ data:
   source: {format: waymo, root: data/waymo, version: training, train_split: training, val_split: validation, waymo_frame_step: 5}
   target: {format: nuscenes, root: data/nuscenes, version: v1.0-trainval, train_split: train, val_split: val}
   input_size: [320, 704]   # the source's resolution (App. B); the model is built for it
+  reduced_decode: true     # JPEGs decoded at 1/2 (1/4, 1/8) where the resize allows: same geometry, pixels
+                           # slightly off a full decode + resize, faster loading (docs/benchmarks.md); off in configs/synthetic
 model:
   num_cameras: 0          # Waymo has 5 cameras, nuScenes 6: the model accepts any count
 loss:

@@ -14,6 +14,8 @@ from typing import Callable, Optional
 from udga.benchmarks import gpu as bg
 from udga.benchmarks.evaluation import benchmark_intervals, benchmark_vs_devkit
 from udga.benchmarks.generation import benchmark_generation, benchmark_stages
+from udga.benchmarks.index import benchmark_metadata_scale
+from udga.benchmarks.loader import loader_throughput_rows
 from udga.benchmarks.latency import build_case, latency_goal_rows, latency_rows
 from udga.benchmarks.losses import benchmark_dg_losses
 from udga.benchmarks.model import benchmark_train_step
@@ -43,6 +45,7 @@ class BenchOptions:
     latency_frames: int = 50  # latency groups: timed frames per backend, after 5 warm-up frames (quick: 5 after 1)
     threads: Optional[int] = None  # latency groups: PyTorch and ONNX Runtime intra-op threads (None: torch's count)
     latency_backends: tuple[str, ...] = ("eager", "eager_static", "onnxruntime")  # latency groups (udga.benchmarks.latency.BACKENDS)
+    meta_fraction: float = 0.25  # index group: the fraction of nuScenes v1.0-trainval's metadata rows (quick: 1/64)
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -127,6 +130,25 @@ def reader_rows(args: BenchOptions) -> list:
     return _rows(f"nuScenes-schema reader ({int(r['samples'])} samples, {int(r['annotations'])} annotations; "
                  f"*_full_s extrapolated to {FULL_NUSCENES})", r,
                  ["frames_per_s", "load_tables_s", "frames_s", "build_full_s", "load_and_build_full_s"])
+
+
+INDEX_KEYS = ["table_mib", "write_s"] + [f"{case}_{k}" for case in ("cold", "warm", "devkit")
+                                         for k in ("s", "peak_mib", "full_s", "full_mib")] + ["cold_meets_goal", "warm_meets_goal"]
+
+
+def index_rows(args: BenchOptions) -> list:
+    """The frame index at metadata scale: cold / warm cache and the devkit, each in a fresh process (udga.benchmarks.index)."""
+    fraction = 1 / 64 if args.quick else args.meta_fraction
+    r = benchmark_metadata_scale(fraction)
+    return _rows(f"frame index, {fraction:.4g} of nuScenes v1.0-trainval metadata ({int(r['rows_samples'])} samples, sweeps; "
+                 "read_frames train + val; *_full_* extrapolated; goals cold <= 25 s / 3 GiB, warm <= 3 s / 1 GiB)", r, INDEX_KEYS)
+
+
+def loader_rows(args: BenchOptions, tmp: str) -> list:
+    """One DataLoader worker at 1600x900 with temporal pairs and reduced decoding off / on (udga.benchmarks.loader)."""
+    root = Path(args.data_root) if args.data_root else bg.synthetic_root(Path(tmp) / "syn1600", scenes=2 if args.quick else 3,
+                                                                         frames=3 if args.quick else 4, workers=2)
+    return loader_throughput_rows(ROOT / PRESETS["bevdepth_r50"][0], root, samples=4 if args.quick else 24)
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:
@@ -241,6 +263,8 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "adapters": lambda args, tmp, done: adapter_rows(args),
     "data": lambda args, tmp, done: data_rows(args, tmp),
     "reader": lambda args, tmp, done: reader_rows(args),
+    "index": lambda args, tmp, done: index_rows(args),
+    "loader": lambda args, tmp, done: loader_rows(args, tmp),
     "voxel_pool": lambda args, tmp, done: voxel_pool_rows(args),
     "deform_attn": lambda args, tmp, done: deform_attn_rows(args),
     "other": lambda args, tmp, done: other_rows(args),
@@ -253,7 +277,7 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "gpu_latency": gpu_latency_rows,
 }
 ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency", "memory")}  # --only gpu (memory: the CUDA rows of the checkpointing table)
-OPT_IN = ("latency", "memory")  # run only when asked for (--latency, --only latency / memory): minutes of the R50 preset on a CPU
+OPT_IN = ("latency", "memory", "index", "loader")  # run only when asked for (--latency, --only latency / memory / index / loader): minutes each on a CPU
 
 
 def selected_groups(args: BenchOptions) -> list[str]:

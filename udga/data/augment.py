@@ -22,7 +22,7 @@ from udga.data.config import AugmentConfig
 from udga.geometry import wrap_angle
 
 __all__ = [
-    "ImageAugParams", "sample_image_aug", "virtual_camera_aug", "image_aug_matrix", "warp_image", "valid_region",
+    "ImageAugParams", "sample_image_aug", "virtual_camera_aug", "image_aug_matrix", "warp_image", "valid_region", "decode_reduction",
     "sample_bev_aug", "bev_aug_matrix", "transform_boxes", "mirror_parity",
 ]
 
@@ -108,14 +108,27 @@ def _post_resize_matrix(out_hw: tuple[int, int], p: ImageAugParams) -> np.ndarra
     return rot @ flip @ crop
 
 
-def warp_image(img: np.ndarray, img_hw_out: tuple[int, int], p: ImageAugParams) -> np.ndarray:
+def decode_reduction(img_hw: tuple[int, int], p: ImageAugParams, reductions: tuple[int, ...] = (8, 4, 2)) -> int:
+    """The largest JPEG decode reduction ``r`` (of ``reductions``, else 1) that ``p`` allows for a stored image of
+    ``img_hw``: ``r`` divides both sides and the resized image is no larger than the stored one decoded at ``1/r``
+    (the resize still shrinks, or keeps the size). The geometry is the same either way (:func:`warp_image`)."""
+    H, W = img_hw
+    nh, nw = _resized_hw(img_hw, p.scale)
+    return next((r for r in reductions if H % r == 0 and W % r == 0 and nh <= H // r and nw <= W // r), 1)
+
+
+def warp_image(img: np.ndarray, img_hw_out: tuple[int, int], p: ImageAugParams,
+               stored_hw: Optional[tuple[int, int]] = None) -> np.ndarray:
     """Apply ``p`` to an image [H, W, 3] -> [outH, outW, 3] (same dtype), exactly per ``image_aug_matrix``.
 
     The resize uses ``cv2.resize`` (area filter when shrinking, no aliasing); crop, flip and
-    rotation one ``cv2.warpAffine``; pixels from outside the image are 0.
+    rotation one ``cv2.warpAffine``; pixels from outside the image are 0. ``stored_hw``: the stored size when
+    ``img`` was decoded smaller (:func:`decode_reduction`); the resize goes to the size ``p`` gives the stored
+    image, so ``image_aug_matrix(stored_hw, ...)`` stays the map (both follow OpenCV's half-pixel convention).
     """
-    nh, nw = _resized_hw(img.shape[:2], p.scale)
-    interp = cv2.INTER_AREA if p.scale < 1 else cv2.INTER_LINEAR
+    nh, nw = _resized_hw(stored_hw or img.shape[:2], p.scale)
+    shrink = p.scale < 1 if stored_hw is None else nw < img.shape[1]
+    interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
     resized = cv2.resize(img, (nw, nh), interpolation=interp)
     oh, ow = img_hw_out
     M = _post_resize_matrix(img_hw_out, p)

@@ -77,6 +77,10 @@ class DataConfig:
     min_lidar_pts: int = 1  # drop training boxes with fewer LiDAR points (boxes with unknown count -1 are kept)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # training augmentation
     load_prev: bool = False  # also load the previous key frame (temporal pairs for the photometric loss)
+    # decode JPEGs at 1/2, 1/4 or 1/8 of their size (OpenCV IMREAD_REDUCED_COLOR_*) where the resize still shrinks the
+    # decoded image: the same geometry (img_aug, intrinsics), pixels slightly different from full decode + resize, about
+    # twice the loading speed at 1600x900 -> 256x704. On in the real configs (configs/tasks), off in the synthetic ones
+    reduced_decode: bool = False
     few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split
     batch_size: int = 1  # samples per step per process
     num_workers: int = 2  # DataLoader worker processes

@@ -40,11 +40,11 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from udga.data.augment import (ImageAugParams, bev_aug_matrix, virtual_camera_aug, image_aug_matrix, mirror_parity, sample_bev_aug, sample_image_aug, transform_boxes,
-                               valid_region, warp_image)
+from udga.data.augment import (ImageAugParams, bev_aug_matrix, decode_reduction, virtual_camera_aug, image_aug_matrix, mirror_parity,
+                               sample_bev_aug, sample_image_aug, transform_boxes, valid_region, warp_image)
 from udga.data.config import AugmentConfig
 from udga.data.depth import lidar_depth_maps
-from udga.data.formats.io import load_image, load_lidar_points
+from udga.data.formats.io import decode_image, load_image, load_lidar_points
 from udga.data.motion import moving_cells, moving_objects
 from udga.data.records import FrameRecord
 from udga.geometry import invert_transform
@@ -140,6 +140,10 @@ class DetectionDataset(Dataset):
             (a later failure raises), so every evaluated frame appears exactly once.
         box_range: (xmin, ymin, zmin, xmax, ymax, zmax) for box centres, augmented ego frame.
         min_lidar_pts: training boxes with 0 <= num_lidar_pts < this are dropped.
+        virtual_focal: camera channel -> network-input focal length of the evaluation's virtual camera.
+        reduced_decode: decode JPEGs at 1/2, 1/4 or 1/8 of their size where the resize allows it
+            (:func:`udga.data.augment.decode_reduction`; ``data.reduced_decode``): the same geometry, pixels
+            slightly different from a full decode and resize.
     """
 
     def __init__(
@@ -160,6 +164,7 @@ class DetectionDataset(Dataset):
         box_range: Sequence[float] = (-51.2, -51.2, -5.0, 51.2, 51.2, 3.0),
         min_lidar_pts: int = 0,
         virtual_focal: Optional[Mapping[str, float]] = None,
+        reduced_decode: bool = False,
     ) -> None:
         self.classes = list(classes)
         self.class_map = dict(class_map)
@@ -171,6 +176,9 @@ class DetectionDataset(Dataset):
             raise ValueError("classes must name at least one class")
         self.mean = np.asarray(img_mean, dtype=np.float32).reshape(3, 1, 1)
         self.std = np.asarray(img_std, dtype=np.float32).reshape(3, 1, 1)
+        # [3, 256] float32: each 8-bit value normalised per channel, the same float32 arithmetic as on the image
+        self._lut = (np.arange(256, dtype=np.float32)[None] / 255.0 - self.mean[:, :, 0]) / self.std[:, :, 0]
+        self.reduced_decode = bool(reduced_decode)
         self.stride = int(depth_stride)
         self.augment = augment
         self.train = train
@@ -282,26 +290,31 @@ class DetectionDataset(Dataset):
             out["moving"] = out["prev"].pop("cur_moving")
         return out
 
-    def _views(self, fr: FrameRecord, params: list[tuple[tuple[int, int], ImageAugParams]]) -> dict[str, np.ndarray]:
+    def _views(self, fr: FrameRecord, params: list[tuple[tuple[int, int], ImageAugParams]],
+               geometry: Optional[tuple[np.ndarray, np.ndarray]] = None) -> dict[str, np.ndarray]:
         """Images [N, 3, H, W] normalised, intrinsics [N, 3, 3], cam2ego [N, 4, 4], img_aug [N, 3, 3],
-        img_valid [N, H, W] bool (pixels showing the image, not the crop / rotation padding)."""
-        imgs, Ks, c2e, augs, valid = [], [], [], [], []
-        for cam, (hw, p) in zip(fr.cameras, params):
-            img = load_image(cam.image_path, hw if cam.height and cam.width else None, cam.K, cam.distortion)
-            if tuple(img.shape[:2]) != tuple(hw):
+        img_valid [N, H, W] bool (pixels showing the image, not the crop / rotation padding). ``geometry``: the
+        (img_aug, img_valid) of the same ``params`` when already made (the previous frame reuses the current's)."""
+        H, W = self.input_size
+        imgs = np.empty((len(fr.cameras), 3, H, W), dtype=np.float32)
+        for n, (cam, (hw, p)) in enumerate(zip(fr.cameras, params)):
+            known = bool(cam.height and cam.width)
+            r = decode_reduction(hw, p) if self.reduced_decode and known and cam.distortion is None else 1
+            img = decode_image(cam.image_path, hw if known else None, cam.K, cam.distortion, reduce=r)  # BGR
+            if r == 1 and tuple(img.shape[:2]) != tuple(hw):
                 raise ValueError(f"image {cam.image_path}: size {img.shape[:2]} differs from {hw}")
-            warped = warp_image(img, self.input_size, p).astype(np.float32).transpose(2, 0, 1) / 255.0  # [3, H, W]
-            imgs.append((warped - self.mean) / self.std)
-            Ks.append(cam.K)
-            c2e.append(cam.cam2ego)
-            augs.append(image_aug_matrix(hw, self.input_size, p))
-            valid.append(valid_region(hw, self.input_size, p))
+            warped = warp_image(img, self.input_size, p, hw if r > 1 else None)  # [H, W, 3] BGR uint8
+            for c in range(3):  # RGB channel c, normalised: (v / 255 - mean) / std through a table of the 256 values
+                imgs[n, c] = self._lut[c][warped[..., 2 - c]]
+        if geometry is None:
+            geometry = (np.stack([image_aug_matrix(hw, self.input_size, p) for hw, p in params]).astype(np.float32),
+                        np.stack([valid_region(hw, self.input_size, p) for hw, p in params]))
         return {
-            "imgs": np.stack(imgs).astype(np.float32),
-            "intrinsics": np.stack(Ks).astype(np.float32),
-            "cam2ego": np.stack(c2e).astype(np.float32),
-            "img_aug": np.stack(augs).astype(np.float32),
-            "img_valid": np.stack(valid),
+            "imgs": imgs,
+            "intrinsics": np.stack([cam.K for cam in fr.cameras]).astype(np.float32),
+            "cam2ego": np.stack([cam.cam2ego for cam in fr.cameras]).astype(np.float32),
+            "img_aug": geometry[0],
+            "img_valid": geometry[1],
         }
 
     def _targets(self, fr: FrameRecord, bev_aug: np.ndarray, labelled: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -332,7 +345,7 @@ class DetectionDataset(Dataset):
         prev = self.prev_frame(self._index[fr.frame_id])
         valid = prev is not None
         if valid:
-            views = self._views(prev, params)
+            views = self._views(prev, params, (cur_views["img_aug"], cur_views["img_valid"]))
             motion = invert_transform(fr.ego2global) @ prev.ego2global  # previous ego -> current ego
         else:
             views, motion = cur_views, np.eye(4)

@@ -70,21 +70,29 @@ def cell_rays(K: np.ndarray, cam2ego: np.ndarray, img_aug: np.ndarray, input_hw:
     return cam2ego[:, :3, 3].astype(np.float64), np.stack(dirs)
 
 
+_BOX_BATCH = 64  # boxes tested together by ray_box_hits
+
+
 def ray_box_hits(origin: np.ndarray, dirs: np.ndarray, boxes: np.ndarray, margin: float) -> np.ndarray:
     """[M] bool: ray ``origin`` [3] + t ``dirs`` [M, 3] (t > 0) crosses any box [K, 7] (x, y, z, l, w, h, yaw),
-    each grown by ``margin`` metres on every side (slab test in the box frame)."""
+    each grown by ``margin`` metres on every side (slab test in the box frame; boxes in batches, the arithmetic of
+    one box at a time)."""
     hit = np.zeros(dirs.shape[0], dtype=bool)
-    for box in np.asarray(boxes, dtype=np.float64).reshape(-1, 7):
-        c, s = np.cos(box[6]), np.sin(box[6])
-        R = np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])  # ego -> box axes
-        o, d = R @ (origin - box[:3]), dirs @ R.T  # [3], [M, 3]
-        half = box[3:6] / 2.0 + margin
+    boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 7)
+    for k in range(0, len(boxes), _BOX_BATCH):
+        b = boxes[k:k + _BOX_BATCH]  # [B, 7]
+        c, s, zero = np.cos(b[:, 6]), np.sin(b[:, 6]), np.zeros(len(b))
+        R = np.stack([np.stack([c, s, zero], -1), np.stack([-s, c, zero], -1),
+                      np.stack([zero, zero, zero + 1.0], -1)], -2)  # [B, 3, 3] ego -> box axes
+        o = (R @ (origin - b[:, :3])[:, :, None])[:, None, :, 0]  # [B, 1, 3]
+        d = dirs[None] @ np.swapaxes(R, 1, 2)  # [B, M, 3]
+        half = (b[:, 3:6] / 2.0 + margin)[:, None]  # [B, 1, 3]
         with np.errstate(divide="ignore", invalid="ignore"):
-            t1, t2 = (-half - o) / d, (half - o) / d  # [M, 3]
+            t1, t2 = (-half - o) / d, (half - o) / d  # [B, M, 3]
         inside_slab = np.abs(o) <= half  # a ray parallel to a slab stays in it only if its origin is in it
-        lo = np.where(d == 0, np.where(inside_slab, -np.inf, np.inf), np.minimum(t1, t2)).max(1)
-        hi = np.where(d == 0, np.where(inside_slab, np.inf, -np.inf), np.maximum(t1, t2)).min(1)
-        hit |= (hi >= np.maximum(lo, 0.0)) & (hi > 0)
+        lo = np.where(d == 0, np.where(inside_slab, -np.inf, np.inf), np.minimum(t1, t2)).max(-1)
+        hi = np.where(d == 0, np.where(inside_slab, np.inf, -np.inf), np.maximum(t1, t2)).min(-1)
+        hit |= ((hi >= np.maximum(lo, 0.0)) & (hi > 0)).any(0)
     return hit
 
 

@@ -6,6 +6,7 @@
 data:
   source: {format: nuscenes, root: data/synthetic/nusc, version: v1.0-trainval, train_split: train, val_split: val}
   target: {format: nuscenes, root: data/synthetic/lyft, version: v1.0-trainval, train_split: train, val_split: val}
+  reduced_decode: false    # full JPEG decodes: the synthetic result tables were made so (configs/tasks turn it on)
 loss:
   depth_weight: 0.0        # DT and Oracle add λ_d, DG and UDGA λ_ov + λ_p (configs/synthetic/methods/dg.yaml)
   overlap: {form: expected, residual: rel, edge_tolerance: 0.0}   # at 8x20 depth cells every cell is next to an "edge": the edge mask removed all of L_ov

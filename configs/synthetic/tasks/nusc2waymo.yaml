@@ -6,6 +6,7 @@
 data:
   source: {format: nuscenes, root: data/synthetic/nusc, version: v1.0-trainval, train_split: train, val_split: val}
   target: {format: nuscenes, root: data/synthetic/waymo, version: v1.0-trainval, train_split: train, val_split: val}
+  reduced_decode: false    # full JPEG decodes: the synthetic result tables were made so (configs/tasks turn it on)
 model:
   num_cameras: 0   # the synthetic waymo rig has 5 cameras, nusc/lyft 6
 loss:

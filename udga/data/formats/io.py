@@ -15,11 +15,13 @@ import numpy as np
 
 from udga.utils import get_logger
 
-__all__ = ["DataFileError", "LIDAR_DIMS", "load_image", "load_lidar_points", "undistort_image"]
+__all__ = ["DataFileError", "LIDAR_DIMS", "REDUCTIONS", "load_image", "decode_image", "load_lidar_points", "undistort_image"]
 
 _LOG = get_logger(__name__)
 
 LIDAR_DIMS = 5  # floats per point in a .pcd.bin / Lyft .bin file: x, y, z, intensity, ring
+# decoding at 1/r of the stored size (JPEG DCT scaling): r -> OpenCV's flag
+REDUCTIONS = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
 
 
 class DataFileError(OSError):
@@ -55,6 +57,46 @@ def undistort_image(img: np.ndarray, K: np.ndarray, distortion: np.ndarray) -> n
     return cv2.remap(img, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
 
+def decode_image(
+    path: str,
+    expected_hw: Optional[tuple[int, int]] = None,
+    K: Optional[np.ndarray] = None,
+    distortion: Optional[np.ndarray] = None,
+    reduce: int = 1,
+) -> np.ndarray:
+    """Decode an image file to **BGR** uint8 ``[H / reduce, W / reduce, 3]`` (OpenCV's channel order); undistort it
+    when ``distortion`` is given (full size only).
+
+    ``reduce`` (1, 2, 4 or 8): decode at that fraction of the stored size (JPEG DCT scaling: about the same as the
+    full decode resized by 1/reduce, pixel centres at the same places); ``expected_hw`` is the stored size, which
+    ``reduce`` must divide.
+
+    Raises:
+        DataFileError: the file is missing, cannot be decoded (corrupt JPEG) or has a size
+            different from ``expected_hw`` (height, width) of its calibration.
+    """
+    if reduce not in REDUCTIONS:
+        raise ValueError(f"decoding {path}: reduce must be one of {sorted(REDUCTIONS)}, got {reduce}")
+    if reduce > 1 and distortion is not None:
+        raise ValueError(f"decoding {path}: a reduced decode cannot be undistorted (its intrinsics are the stored image's)")
+    _require_file(path, "image")
+    buf = np.fromfile(path, dtype=np.uint8)
+    img = cv2.imdecode(buf, REDUCTIONS[reduce]) if buf.size else None
+    if img is None:
+        raise DataFileError(f"corrupt or unreadable image: {path}")
+    if expected_hw is not None:
+        want = (expected_hw[0] // reduce, expected_hw[1] // reduce)
+        if expected_hw[0] % reduce or expected_hw[1] % reduce or tuple(img.shape[:2]) != want:
+            stored = f"{img.shape[1] * reduce}x{img.shape[0] * reduce}" if reduce > 1 else f"{img.shape[1]}x{img.shape[0]}"
+            raise DataFileError(f"image {path} is {stored} (WxH) but its calibration says {expected_hw[1]}x{expected_hw[0]}"
+                                + (f" (decoded at 1/{reduce})" if reduce > 1 else ""))
+    if distortion is not None:
+        if K is None:
+            raise ValueError(f"undistorting {path} needs its intrinsics K")
+        img = undistort_image(img, K, distortion)
+    return img
+
+
 def load_image(
     path: str,
     expected_hw: Optional[tuple[int, int]] = None,
@@ -67,22 +109,7 @@ def load_image(
         DataFileError: the file is missing, cannot be decoded (corrupt JPEG) or has a size
             different from ``expected_hw`` (height, width) of its calibration.
     """
-    _require_file(path, "image")
-    buf = np.fromfile(path, dtype=np.uint8)
-    img = cv2.imdecode(buf, cv2.IMREAD_COLOR) if buf.size else None
-    if img is None:
-        raise DataFileError(f"corrupt or unreadable image: {path}")
-    if expected_hw is not None and tuple(img.shape[:2]) != tuple(expected_hw):
-        raise DataFileError(
-            f"image {path} is {img.shape[1]}x{img.shape[0]} (WxH) but its calibration says "
-            f"{expected_hw[1]}x{expected_hw[0]}"
-        )
-    img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
-    if distortion is not None:
-        if K is None:
-            raise ValueError(f"undistorting {path} needs its intrinsics K")
-        img = undistort_image(img, K, distortion)
-    return img
+    return cv2.cvtColor(decode_image(path, expected_hw, K, distortion), cv2.COLOR_BGR2RGB)
 
 
 def load_lidar_points(path: str, repair: bool = False, dims: int = LIDAR_DIMS) -> np.ndarray:

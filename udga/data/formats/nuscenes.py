@@ -64,7 +64,7 @@ def _intrinsics(value: Any, what: str) -> np.ndarray:
         raise ValueError(f"{what}: camera_intrinsic must be 3x3, got shape {K.shape}")
     if not (K[0, 0] > 0 and K[1, 1] > 0):
         raise ValueError(f"{what}: focal lengths must be positive, got fx={K[0, 0]}, fy={K[1, 1]}")
-    if not np.allclose(K[2], [0.0, 0.0, 1.0]):
+    if not all(abs(x - y) <= 1e-8 + 1e-5 * abs(y) for x, y in zip(K[2].tolist(), (0.0, 0.0, 1.0))):  # np.allclose, per value
         raise ValueError(f"{what}: the last row of camera_intrinsic must be (0, 0, 1), got {K[2].tolist()}")
     return K
 

@@ -118,17 +118,19 @@ def decode_reduction(img_hw: tuple[int, int], p: ImageAugParams, reductions: tup
 
 
 def warp_image(img: np.ndarray, img_hw_out: tuple[int, int], p: ImageAugParams,
-               stored_hw: Optional[tuple[int, int]] = None) -> np.ndarray:
+               stored_hw: Optional[tuple[int, int]] = None, fast: bool = False) -> np.ndarray:
     """Apply ``p`` to an image [H, W, 3] -> [outH, outW, 3] (same dtype), exactly per ``image_aug_matrix``.
 
     The resize uses ``cv2.resize`` (area filter when shrinking, no aliasing); crop, flip and
     rotation one ``cv2.warpAffine``; pixels from outside the image are 0. ``stored_hw``: the stored size when
     ``img`` was decoded smaller (:func:`decode_reduction`); the resize goes to the size ``p`` gives the stored
     image, so ``image_aug_matrix(stored_hw, ...)`` stays the map (both follow OpenCV's half-pixel convention).
+    ``fast`` (``data.reduced_decode``): a shrink by a factor of at least 1/2 is bilinear (several times faster than
+    the area filter, which it matches within about a level where the factor is that mild); smaller factors keep it.
     """
     nh, nw = _resized_hw(stored_hw or img.shape[:2], p.scale)
     shrink = p.scale < 1 if stored_hw is None else nw < img.shape[1]
-    interp = cv2.INTER_AREA if shrink else cv2.INTER_LINEAR
+    interp = cv2.INTER_AREA if shrink and not (fast and 2 * nw >= img.shape[1]) else cv2.INTER_LINEAR
     resized = cv2.resize(img, (nw, nh), interpolation=interp)
     oh, ow = img_hw_out
     M = _post_resize_matrix(img_hw_out, p)

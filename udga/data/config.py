@@ -78,8 +78,9 @@ class DataConfig:
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # training augmentation
     load_prev: bool = False  # also load the previous key frame (temporal pairs for the photometric loss)
     # decode JPEGs at 1/2, 1/4 or 1/8 of their size (OpenCV IMREAD_REDUCED_COLOR_*) where the resize still shrinks the
-    # decoded image: the same geometry (img_aug, intrinsics), pixels slightly different from full decode + resize, about
-    # twice the loading speed at 1600x900 -> 256x704. On in the real configs (configs/tasks), off in the synthetic ones
+    # decoded image, and shrink the rest bilinearly where the factor is >= 1/2 (area filter below): the same geometry
+    # (img_aug, intrinsics), pixels within about a level of full decode + area resize, faster loading (docs/benchmarks.md).
+    # On in the real configs (configs/tasks), off in the synthetic ones (their result tables were made without it)
     reduced_decode: bool = False
     few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split
     batch_size: int = 1  # samples per step per process

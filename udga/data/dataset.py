@@ -142,8 +142,9 @@ class DetectionDataset(Dataset):
         min_lidar_pts: training boxes with 0 <= num_lidar_pts < this are dropped.
         virtual_focal: camera channel -> network-input focal length of the evaluation's virtual camera.
         reduced_decode: decode JPEGs at 1/2, 1/4 or 1/8 of their size where the resize allows it
-            (:func:`udga.data.augment.decode_reduction`; ``data.reduced_decode``): the same geometry, pixels
-            slightly different from a full decode and resize.
+            (:func:`udga.data.augment.decode_reduction`; ``data.reduced_decode``) and shrink by factors of at
+            least 1/2 bilinearly (``warp_image(fast=True)``): the same geometry, pixels slightly different from a
+            full decode and area resize.
     """
 
     def __init__(
@@ -303,7 +304,7 @@ class DetectionDataset(Dataset):
             img = decode_image(cam.image_path, hw if known else None, cam.K, cam.distortion, reduce=r)  # BGR
             if r == 1 and tuple(img.shape[:2]) != tuple(hw):
                 raise ValueError(f"image {cam.image_path}: size {img.shape[:2]} differs from {hw}")
-            warped = warp_image(img, self.input_size, p, hw if r > 1 else None)  # [H, W, 3] BGR uint8
+            warped = warp_image(img, self.input_size, p, hw if r > 1 else None, fast=self.reduced_decode)  # BGR uint8
             for c in range(3):  # RGB channel c, normalised: (v / 255 - mean) / std through a table of the 256 values
                 imgs[n, c] = self._lut[c][warped[..., 2 - c]]
         if geometry is None:

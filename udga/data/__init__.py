@@ -2,7 +2,8 @@
 
 Entry points, imported from the module that defines them: ``formats.read_frames``,
 ``records.FrameRecord`` / ``CameraRecord``, ``dataset.DetectionDataset`` / ``collate``,
-``build.build_dataset`` / ``build_dataloader`` / ``read_domain_frames``,
+``formats.nuscenes_reader`` (one shared nuScenes-schema reader per dataset, its frame index cached on disk),
+``build.build_dataset`` / ``build_dataloader`` / ``read_domain_frames`` / ``prepare_frame_indexes``,
 ``splits.make_few_label_split`` / ``save_split`` / ``load_split`` / ``resolve_few_label_split``;
 the ``data`` config section is ``config.DataConfig``.
 

@@ -7,6 +7,10 @@ records), parses that piece as a list and hands it to ``convert``, which keeps w
 falls inside a string or a nested value leaves a piece that is not valid JSON (an unterminated string,
 an unclosed bracket), so a wrong cut can never pass silently: the table is then parsed whole instead,
 with the same result.
+
+A :data:`Selector` skips records before they are parsed (the sweeps of sample_data, the ego poses no key
+frame uses: most of nuScenes' bytes), from a byte scan of each piece: it may keep more than ``convert``
+needs, never less, and it runs only on pieces whose braces alternate (flat records, no brace in a string).
 """
 
 from __future__ import annotations

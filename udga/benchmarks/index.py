@@ -2,7 +2,7 @@
 
 :func:`benchmark_metadata_scale` writes a schema-valid nuScenes root (tables only) at ``fraction`` of v1.0-trainval's
 row counts (:func:`udga.benchmarks.reader.write_trainval_fraction`: sweeps of 6 cameras, LiDAR and 5 radars with
-their ego poses) and measures, each in a fresh process:
+their ego poses) and measures, each in a fresh interpreter (importing only this module):
 
 - ``cold``: ``read_frames`` of the official ``train`` and ``val`` splits with an empty index cache (the tables
   parsed, the index built and written);
@@ -17,12 +17,14 @@ warm <= 3 s and <= 1 GB per process.
 
 from __future__ import annotations
 
-import multiprocessing
+import json
 import os
 import resource
+import subprocess
+import sys
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any, Optional
 
 from udga.benchmarks.reader import write_trainval_fraction
@@ -68,9 +70,18 @@ def _measure(kind: str, root: str, cache: str) -> dict[str, float]:
     return {"s": time.perf_counter() - t0, "peak_mib": _peak_mib(), "base_mib": base, "frames": float(frames)}
 
 
+_CHILD = "import json, sys; from udga.benchmarks.index import _measure; print(json.dumps(_measure(*sys.argv[1:])))"
+
+
 def _isolated(kind: str, root: str, cache: str) -> dict[str, float]:
-    with ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn")) as pool:
-        return pool.submit(_measure, kind, root, cache).result()
+    """:func:`_measure` in a new interpreter that imports only this module (a spawned multiprocessing child would
+    import the caller's ``__main__`` too, e.g. tools/benchmark.py and torch, into its baseline)."""
+    repo = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH", "")) if p)}
+    done = subprocess.run([sys.executable, "-c", _CHILD, kind, root, cache], capture_output=True, text=True, env=env, check=False)
+    if done.returncode != 0:
+        raise RuntimeError(f"metadata-scale case {kind} failed: {done.stderr.strip()[-2000:]}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def _has_devkit() -> bool:

@@ -133,7 +133,7 @@ def reader_rows(args: BenchOptions) -> list:
 
 
 INDEX_KEYS = ["table_mib", "write_s"] + [f"{case}_{k}" for case in ("cold", "warm", "devkit")
-                                         for k in ("s", "peak_mib", "full_s", "full_mib")] + ["cold_meets_goal", "warm_meets_goal"]
+                                         for k in ("s", "peak_mib", "base_mib", "full_s", "full_mib")] + ["cold_meets_goal", "warm_meets_goal"]
 
 
 def index_rows(args: BenchOptions) -> list:

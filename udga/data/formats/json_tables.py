@@ -168,7 +168,7 @@ def token_in(tokens: Collection[str]) -> Selector:
             found = pattern.findall(piece)
         if len(found) != len(opens):
             return np.ones(len(opens), dtype=bool)
-        return np.fromiter((t in wanted for t in found), dtype=bool, count=len(found))
+        return np.fromiter(map(wanted.__contains__, found), dtype=bool, count=len(found))
     return select
 
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from operator import itemgetter
 from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
@@ -142,9 +143,8 @@ class NuScenesIndex:
 
 def _codes(values: Sequence[str]) -> tuple[np.ndarray, list[str]]:
     """Strings -> (codes [n] int64, the distinct strings in first-seen order)."""
-    vocab: dict[str, int] = {}
-    codes = np.fromiter((vocab.setdefault(v, len(vocab)) for v in values), dtype=np.int64, count=len(values))
-    return codes, list(vocab)
+    vocab = {v: i for i, v in enumerate(dict.fromkeys(values))}
+    return np.fromiter(map(vocab.__getitem__, values), dtype=np.int64, count=len(values)), list(vocab)
 
 
 def _whole(table_dir: Path, name: str) -> list[dict]:
@@ -188,17 +188,19 @@ def _annotation_parts(table_dir: Path, sample_row: dict[str, int], instance: dic
     def keep(rows: list[dict]) -> dict[str, Any]:
         if rows and not instance:
             raise FileNotFoundError(f"{table_dir / 'instance.json'} is missing or empty, but sample_annotation.json has rows")
-        own = {r["token"]: r["token"] for r in rows}  # a link to a row of this block shares its token's string
-        missing = next((r for r in rows if r["sample_token"] not in sample_row), None)
+        tokens, samples, insts = (list(map(itemgetter(k), rows)) for k in ("token", "sample_token", "instance_token"))
+        own = dict(zip(tokens, tokens))  # a link to a row of this block shares its token's string
+        missing = next((i for i, t in enumerate(samples) if t not in sample_row), None)
         if missing is not None:
-            raise KeyError(f"sample_annotation {missing['token']}: sample {missing['sample_token']} is not in {table_dir / 'sample.json'}")
-        inst = [instance[r["instance_token"]] for r in rows]
-        return {"token": list(own.values()) if len(own) == len(rows) else [r["token"] for r in rows],
-                "sample": np.asarray([sample_row[r["sample_token"]] for r in rows], dtype=np.int64),
+            raise KeyError(f"sample_annotation {tokens[missing]}: sample {samples[missing]} is not in {table_dir / 'sample.json'}")
+        inst = list(map(instance.__getitem__, insts))
+        prev = [r.get("prev") or "" for r in rows]
+        nxt = [r.get("next") or "" for r in rows]
+        return {"token": list(own) if len(own) == len(rows) else tokens,
+                "sample": np.fromiter(map(sample_row.__getitem__, samples), dtype=np.int64, count=len(rows)),
                 "instance": [i[0] for i in inst], "category": [i[1] for i in inst],
                 "attribute": [attribute[r["attribute_tokens"][0]] if r.get("attribute_tokens") else "" for r in rows],
-                "prev": [own.get(r.get("prev") or "", r.get("prev") or "") for r in rows],
-                "next": [own.get(r.get("next") or "", r.get("next") or "") for r in rows],
+                "prev": [own.get(t, t) for t in prev], "next": [own.get(t, t) for t in nxt],
                 "npts": np.asarray([int(r.get("num_lidar_pts", -1)) for r in rows], dtype=np.int64),
                 "size": np.asarray([r["size"] for r in rows], dtype=np.float64).reshape(-1, 3), "pose": poses(rows, "sample_annotation")}
     parts = read_table(path, keep) if path.is_file() else []
@@ -217,8 +219,9 @@ def _velocities(ann: dict[str, Any], ts: np.ndarray) -> np.ndarray:
     row = {t: i for i, t in enumerate(ann["token"])}
     n = len(ann["token"])
     ar = np.arange(n)
-    prev = np.asarray([row.get(t, -1) for t in ann["prev"]], dtype=np.int64)
-    nxt = np.asarray([row.get(t, -1) for t in ann["next"]], dtype=np.int64)
+    row[""] = -1  # no link (a token "" is no annotation)
+    prev = np.fromiter((row.get(t, -1) for t in ann["prev"]), dtype=np.int64, count=n)
+    nxt = np.fromiter((row.get(t, -1) for t in ann["next"]), dtype=np.int64, count=n)
     centres = ann["pose"][:, :3, 3]
     first = np.where(prev >= 0, prev, ar)
     last = np.where(nxt >= 0, nxt, ar)

@@ -77,7 +77,15 @@ class DataConfig:
     min_lidar_pts: int = 1  # drop training boxes with fewer LiDAR points (boxes with unknown count -1 are kept)
     augment: AugmentConfig = field(default_factory=AugmentConfig)  # training augmentation
     load_prev: bool = False  # also load the previous key frame (temporal pairs for the photometric loss)
+    # decode JPEGs at 1/2, 1/4 or 1/8 of their size (OpenCV IMREAD_REDUCED_COLOR_*) where the resize still shrinks the
+    # decoded image, and shrink the rest bilinearly where the factor is >= 1/2 (area filter below): the same geometry
+    # (img_aug, intrinsics), pixels within about a level of full decode + area resize, faster loading (docs/benchmarks.md).
+    # On in the real configs (configs/tasks), off in the synthetic ones (their result tables were made without it)
+    reduced_decode: bool = False
     few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split
     batch_size: int = 1  # samples per step per process
     num_workers: int = 2  # DataLoader worker processes
+    # folder of the nuScenes-schema readers' frame-index cache (udga/data/formats/index_cache.py): an entry per table
+    # folder, rebuilt when a table's size or mtime changes; "" = $UDGA_INDEX_CACHE, else ~/.cache/udga/index; "off" = none
+    index_cache: str = ""
     skip_missing: bool = False  # skip frames with missing/corrupt files (logged per process, dataset.skipped) instead of failing; evaluation drops them up front, never substitutes

@@ -53,26 +53,3 @@ def test_seed_worker_seeds_python_and_numpy_in_this_process():
 def test_a_sampler_orders_alone():
     with pytest.raises(ValueError, match="shuffle=True with a sampler"):
         build_dataloader(_Draws(), batch_size=1, shuffle=True, sampler=range(8))
-
-
-class _CvThreads(Dataset):
-    def __len__(self) -> int:
-        return 2
-
-    def __getitem__(self, i: int) -> int:
-        import cv2
-
-        return cv2.getNumThreads()
-
-
-def test_each_worker_runs_opencv_on_one_thread():
-    """N workers use N cores: each worker's OpenCV has one thread, whatever the parent process set."""
-    import cv2
-
-    before = cv2.getNumThreads()
-    cv2.setNumThreads(4)
-    try:
-        loader = build_dataloader(_CvThreads(), batch_size=1, num_workers=2, seed=0, collate_fn=lambda b: b[0])
-        assert list(loader) == [1, 1]
-    finally:
-        cv2.setNumThreads(before)

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from typing import Any, Callable, Optional, Sequence
 
-import cv2
 import torch
 from torch.utils.data import DataLoader, Dataset, Sampler
 
@@ -84,14 +83,6 @@ def dataset_from_frames(
     )
 
 
-def init_worker(worker_id: int) -> None:
-    """``worker_init_fn`` of every DataLoader: the worker's seeds (:func:`udga.utils.seed_worker`) and one OpenCV
-    thread, so that N workers decode and resize on N cores instead of each starting a thread per core (OpenCV's
-    results do not depend on its thread count)."""
-    seed_worker(worker_id)
-    cv2.setNumThreads(1)
-
-
 def build_dataloader(
     dataset: Dataset, batch_size: int, num_workers: int = 0, *, seed: int = 0, shuffle: bool = False,
     sampler: Optional[Sampler] = None, drop_last: bool = False,
@@ -112,5 +103,5 @@ def build_dataloader(
     gen = torch.Generator()
     gen.manual_seed(int(seed))
     return DataLoader(dataset, batch_size=batch_size, shuffle=shuffle, sampler=sampler, num_workers=num_workers,
-                      collate_fn=collate_fn, generator=gen, worker_init_fn=init_worker, drop_last=drop_last,
+                      collate_fn=collate_fn, generator=gen, worker_init_fn=seed_worker, drop_last=drop_last,
                       pin_memory=pin_memory, persistent_workers=persistent_workers)

@@ -6,10 +6,12 @@ Its order on each task:
 1. :func:`released_weight`: the released recipe's one free weight, λ_ov of the logits form, chosen on the **source**
    val split among :data:`RELSELECT` (first seed; ``relselect_<task>.json``);
 2. the rows of every seed: DT, Oracle, DG (paper text), DG with the robust L_ov, DG (released recipe) at the chosen
-   λ_ov, DT + focal depth (and with the scaled camera vector), the released recipe with each of its four levers
-   removed (:data:`RELEASED`);
+   λ_ov;
 3. :func:`source_choice` among :func:`dg_candidates` (source val NDS* over the seeds), then UDGA 5 % and
-   Adapter 5 % on the chosen base.
+   Adapter 5 % on the chosen base;
+4. the remaining rows of :data:`RELEASED` for every seed: DT + focal depth (and with the scaled camera vector), the
+   released recipe with each of its four levers removed. They come last because the goals (DG beats DT, UDGA's
+   Closed Gap) need only the rows before them.
 """
 
 from __future__ import annotations
@@ -118,15 +120,25 @@ def released_stage(plan: Plan) -> None:
                          f"(relselect_{task}); each 'without' row removes one lever. UDGA / Adapter 5 % adapt the DG recipe "
                          "with the best source-val NDS* over the seeds (named in the row). All rows of a seed trained on one "
                          "machine (paired intervals); depth ratios: per camera, median predicted / LiDAR depth.")
-        rows = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)
-        for folder, row, suffix, overrides in rows:
-            for seed in plan.seeds:
-                run = plan.work_of(task, seed) / (released_folder(folder, weight) if "ov" in overrides else folder)
-                s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
-                                        *_row_overrides(overrides, focal, weight), say=f"released {task} seed {seed}: {row}")
-                add_run(file, row, run, wall=wall(run), **meta)
-                meta = {}
+        rows = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED[:1])
+        meta = _train_rows(plan, task, file, rows, focal, weight, meta)
         _adapt_chosen(plan, task, file, focal, weight)
+        _train_rows(plan, task, file, RELEASED[1:], focal, weight, meta)
+
+
+def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str, str, tuple[str, ...]]],
+                focal: Sequence[str], weight: float, meta: dict) -> dict:
+    """Train (unless finished) and add to ``file`` every seed of ``rows`` (run folder, row, config suffix,
+    overrides as in :data:`RELEASED`); returns the table fields still to write (empty once one row is added)."""
+    s = plan.steps
+    for folder, row, suffix, overrides in rows:
+        for seed in plan.seeds:
+            run = plan.work_of(task, seed) / (released_folder(folder, weight) if "ov" in overrides else folder)
+            s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
+                                    *_row_overrides(overrides, focal, weight), say=f"released {task} seed {seed}: {row}")
+            add_run(file, row, run, wall=wall(run), **meta)
+            meta = {}
+    return meta
 
 
 def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from udga.results.claims import claim_cell, claims_markdown, gap_cell, verdict
+from udga.results.claims import claim_cell, claims_markdown, gap_cell, ratio_goal_rows, verdict
 
 DRAWS = 40
 
@@ -57,3 +57,21 @@ def test_the_section_renders_from_a_released_file_only() -> None:
     assert claims_markdown([{"table": "main_lyft2nusc", "rows": rows}]) == ""
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     assert "### lyft2nusc" in text and "indication: reversed: -0.020" in text and "| paper text |" in text
+
+
+def test_the_depth_ratio_goal_reads_target_over_source_per_camera() -> None:
+    """Two cameras; target / source ratios 1.05 and 1.2 (seed 0), 1.07 and 1.0 (seed 1): means 1.06 and 1.10, so
+    within 10 %; the DT row's second camera at 1.32 / 1.1 = 1.2 misses it. Rows outside RATIO_ROWS are not read."""
+    def with_ratios(rec: dict, src: list, tgt: list) -> dict:
+        rec["source"]["depth_median_ratio"], rec["target"]["depth_median_ratio"] = src, tgt
+        rec["source"]["cameras"] = rec["target"]["cameras"] = ["CAM_FRONT", "CAM_BACK"]
+        return rec
+    rows = [with_ratios(record("DT + focal", 0, 0.2), [1.0, 1.0], [1.05, 1.2]),
+            with_ratios(record("DT + focal", 1, 0.2), [1.0, 1.2], [1.07, 1.2]),
+            with_ratios(record("Direct Transfer", 0, 0.2), [1.0, 1.1], [0.95, 1.32]),
+            with_ratios(record("DG", 0, 0.2), [1.0, 1.0], [3.0, 3.0])]
+    got = {r[0]: r[1:] for r in ratio_goal_rows(rows)}
+    assert got == {"DT + focal": ["1.06 to 1.10", "indication: yes", "2"],
+                   "Direct Transfer": ["0.95 to 1.20", "indication: no", "1"]}
+    text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
+    assert "| DT + focal | 1.06 to 1.10 | indication: yes | 2 |" in text

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
-from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps, paired_difference
+from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps, depth_ratio_means, paired_difference
 from udga.utils.markdown import markdown_table
 
-__all__ = ["CLAIMS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "verdict"]
+__all__ = ["CLAIMS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "ratio_goal_rows", "verdict"]
 
 RECIPES = (  # column, the recipe's DG row in released_<task>.json
     ("paper text", "DG"), ("released code", "DG (released recipe)"), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
@@ -27,6 +27,8 @@ CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared wi
 )
 GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
 MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
+RATIO_GOAL = 0.10  # the released-recipe issue's depth goal: per camera, target / source median depth ratio within 10 % of 1
+RATIO_ROWS = (DT, "DT + focal", "DT + focal, scaled camera vector", "DG (released recipe)")  # rows the goal is read on
 
 
 def verdict(lo: float, hi: float, higher_is_better: bool, seeds: int) -> str:
@@ -77,6 +79,18 @@ def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
     return f"{word}: {gap:+.1f} % [{ci[0]:+.1f}, {ci[1]:+.1f}] ({n} seeds)"
 
 
+def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
+    """Per row of :data:`RATIO_ROWS` that has depth ratios: its cameras' range of the seed-mean target / source median
+    depth ratio, whether every camera is within :data:`RATIO_GOAL` of 1 (read at the two decimals shown), and its
+    seeds."""
+    out = []
+    for row, per_cam, n in depth_ratio_means(aggregate([r for r in rows if r["row"] in RATIO_ROWS])):
+        lo, hi = round(min(per_cam.values()), 2), round(max(per_cam.values()), 2)  # as shown, so the verdict agrees
+        met = "yes" if round(abs(lo - 1), 2) <= RATIO_GOAL and round(abs(hi - 1), 2) <= RATIO_GOAL else "no"
+        out.append([row, f"{lo:.2f} to {hi:.2f}", met if n >= MIN_SEEDS else f"indication: {met}", str(n)])
+    return out
+
+
 def _task_table(table: Mapping[str, Any]) -> str:
     rows = table["rows"]
     body: list[list[str]] = []
@@ -101,5 +115,10 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
     for t in released:
         parts.append(f"### {t.get('task', t['table'])}\n")
         parts.append(_task_table(t) + "\n")
+        ratios = ratio_goal_rows(t["rows"])
+        if ratios:
+            parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "
+                         f"{RATIO_GOAL:.0%} of 1):\n")
+            parts.append(markdown_table(["row", "cameras' range", f"within {RATIO_GOAL:.0%}", "seeds"], ratios) + "\n")
     return "\n".join(parts)
 

@@ -408,24 +408,33 @@ def _camera_ratios(domain: Mapping[str, Any]) -> dict[str, float]:
     return {n: v for n, v in zip(names, ratios) if v is not None}
 
 
-def depth_ratio_columns(groups: Sequence[Mapping[str, Any]]) -> Optional[tuple[list[str], list[list[str]]]]:
-    """Per row and camera, the target's median depth ratio (predicted / LiDAR) over the source's, the mean over
-    seeds: 1 when the depth scale carries over from the source rig to the target rig. None without such records."""
-    cams: list[str] = []
-    cells = []
+def depth_ratio_means(groups: Sequence[Mapping[str, Any]]) -> list[tuple[str, dict[str, float], int]]:
+    """Per row of :func:`aggregate`'s ``groups`` that has depth ratios: (row, camera -> the mean over seeds of the
+    target's median depth ratio (predicted / LiDAR) over the source's, seeds). 1 when the depth scale carries over
+    from the source rig to the target rig; cameras in the source rig's order."""
+    out = []
     for g in groups:
         per_cam: dict[str, list[float]] = {}
         for r in g["records"]:
             src, tgt = _camera_ratios(r.get("source", {})), _camera_ratios(r.get("target", {}))
             for name in (n for n in src if n in tgt):  # the source rig's camera order
                 per_cam.setdefault(name, []).append(tgt[name] / src[name])
-                cams += [] if name in cams else [name]
         if per_cam:
-            cells.append((g["row"], per_cam, len(g["records"])))
+            out.append((g["row"], {c: sum(v) / len(v) for c, v in per_cam.items()}, len(g["records"])))
+    return out
+
+
+def depth_ratio_columns(groups: Sequence[Mapping[str, Any]]) -> Optional[tuple[list[str], list[list[str]]]]:
+    """:func:`depth_ratio_means` as a table (header, rows): per row and camera the mean ratio. None without such
+    records."""
+    cells = depth_ratio_means(groups)
     if not cells:
         return None
+    cams: list[str] = []
+    for _, per, _ in cells:
+        cams += [c for c in per if c not in cams]
     head = ["Method", *(c.replace("CAM_", "") for c in cams), "seeds"]
-    rows = [[row, *(f"{sum(v) / len(v):.2f}" if (v := per.get(c)) else "-" for c in cams), str(n)] for row, per, n in cells]
+    rows = [[row, *(f"{per[c]:.2f}" if c in per else "-" for c in cams), str(n)] for row, per, n in cells]
     return head, rows
 
 

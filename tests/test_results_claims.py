@@ -49,7 +49,8 @@ def test_the_gap_row_against_the_goal() -> None:
     rows = [record(name, s, v) for s in range(3) for name, v in
             (("Direct Transfer", 0.2), ("Oracle", 0.4), ("UDGA 5% on DG", 0.35))]
     assert gap_cell(rows, "DG") == "reached: +75.0 % [+75.0, +75.0] (3 seeds)"
-    assert gap_cell(rows, "DG (released recipe)").startswith("not run")
+    assert gap_cell(rows, "DG (released recipe)") == "not run (the source val chose another base)"
+    assert gap_cell([r for r in rows if not r["row"].startswith("UDGA")], "DG") == "not run"  # nothing adapted yet
 
 
 def test_the_section_renders_from_a_released_file_only() -> None:

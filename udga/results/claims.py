@@ -38,6 +38,10 @@ def verdict(lo: float, hi: float, higher_is_better: bool, seeds: int) -> str:
     return word if seeds >= MIN_SEEDS else f"indication: {word}"
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed" if n == 1 else f"{n} seeds"
+
+
 def _common(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[dict[str, Any]]:
     """The :func:`aggregate` groups of ``names`` over the seeds all of them have (empty when one is missing)."""
     seeds = None
@@ -59,9 +63,9 @@ def claim_cell(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: st
     diff = paired_difference(pair[0], pair[1], domain, metric)
     n = len(pair[0]["seeds"])
     if diff is None:
-        return f"no paired draws ({n} seeds)"
+        return f"no paired draws ({_seeds(n)})"
     d, lo, hi = diff
-    return f"{verdict(lo, hi, higher_is_better, n)}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({n} seeds)"
+    return f"{verdict(lo, hi, higher_is_better, n)}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({_seeds(n)})"
 
 
 def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
@@ -69,14 +73,16 @@ def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
     udga = f"UDGA 5% on {base}"
     groups = _common(rows, (DT, "Oracle", udga))
     if not groups:
-        return "not run (the source val chose another base)" if not any(r["row"] == udga for r in rows) else "not run"
+        adapted = any(r["row"].startswith("UDGA 5% on ") for r in rows)
+        return "not run (the source val chose another base)" if adapted and not any(r["row"] == udga for r in rows) \
+            else "not run"
     gap, ci = closed_gaps(groups)[udga], closed_gap_intervals(groups)[udga]
     n = len(groups[2]["seeds"])
     if gap is None or ci is None:
-        return f"no paired draws ({n} seeds)"
+        return f"no paired draws ({_seeds(n)})"
     word = "reached" if ci[0] > GAP_GOAL else "not reached" if ci[1] < GAP_GOAL else "not resolved"
     word = word if n >= MIN_SEEDS else f"indication: {word}"
-    return f"{word}: {gap:+.1f} % [{ci[0]:+.1f}, {ci[1]:+.1f}] ({n} seeds)"
+    return f"{word}: {gap:+.1f} % [{ci[0]:+.1f}, {ci[1]:+.1f}] ({_seeds(n)})"
 
 
 def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
@@ -120,5 +126,5 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
             parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "
                          f"{RATIO_GOAL:.0%} of 1):\n")
             parts.append(markdown_table(["row", "cameras' range", f"within {RATIO_GOAL:.0%}", "seeds"], ratios) + "\n")
-    return "\n".join(parts)
+    return "\n".join(parts) + "\n"
 

@@ -119,7 +119,7 @@ def test_the_released_stage_chooses_the_dg_recipe_on_the_source_val_only(tmp_pat
 def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
     """released_weight: every λ_ov candidate is (re)used from its run folder and added to the selection table; the
     best source-val NDS* wins although the target says otherwise, and a tie goes to the released ssl_weight."""
-    from udga.experiments.released import RELSELECT, released_folder, released_weight
+    from udga.experiments.released import RELSELECT, chosen_weight, released_folder, released_weight
     from udga.results.store import read_results_file
 
     def fake_run(run: Path, source: float, target: float) -> None:
@@ -137,5 +137,37 @@ def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
         for weight, nds in zip(RELSELECT, source_nds):
             fake_run(plan.work_of("lyft2nusc", 1) / released_folder("dg_official", weight), nds, 0.9 - nds)
         assert released_weight(plan, "lyft2nusc") == expected
+        assert chosen_weight(plan, "lyft2nusc") == expected  # read back without training
         rows = read_results_file(out / "relselect_lyft2nusc.json")["rows"]
         assert [r["seed"] for r in rows] == [1, 1, 1] and rows[0]["row"] == "λ_ov 1 (released ssl_weight)"
+
+
+@pytest.mark.parametrize("dg_source, shipped", [(0.30, True), (0.50, False)])
+def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(tmp_path, dg_source, shipped) -> None:
+    """ship: lyft2nusc_dg_official is released from the chosen λ_ov's run when its source-val NDS* beats the paper
+    text's and the robust DG; a paper-text DG ahead on the source keeps it unshipped."""
+    import torch
+
+    from udga.engine.checkpoint import save_checkpoint
+    from udga.experiments.released import RELSELECT, released_folder
+    from udga.experiments.reproduce import ship_stage
+    from udga.results.release import read_manifest, verify_release
+
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0], works=tmp_path / "w", qs_work=tmp_path / "qs", out=tmp_path / "out")
+    work = plan.work_of("lyft2nusc", 0)
+    source = {released_folder("dg_official", w): nds for w, nds in zip(RELSELECT, (0.38, 0.40, 0.36))}
+    source.update(dg=dg_source, dg_ovrobust=0.33)
+    for folder, nds in source.items():
+        (work / folder).mkdir(parents=True)
+        (work / folder / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
+    chosen = work / released_folder("dg_official", RELSELECT[1])  # λ_ov 0.2: the best source NDS* of the three
+    (chosen / "status.json").write_text(json.dumps({"finished": True}))
+    (chosen / "env.json").write_text(json.dumps({"git_commit": "abc", "git_dirty": False}))
+    save_checkpoint({"model": {"w": torch.ones(2)}, "config": {"train": {"seed": 0}}, "step": 7}, chosen / "latest.pt")
+    ship_stage(plan)
+    release = plan.out / "checkpoints" / "lyft2nusc_dg_official.pt"
+    assert release.is_file() == shipped
+    if shipped:
+        entry = verify_release(release)
+        assert entry["run"] == str(chosen) and "loss.overlap_weight=0.2" in entry["command"] and entry["step"] == 7
+        assert list(read_manifest(plan.out / "checkpoints")["files"]) == ["lyft2nusc_dg_official"]  # dt/oracle/dg unfinished

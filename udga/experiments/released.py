@@ -25,8 +25,8 @@ from udga.experiments.plan import Plan
 from udga.experiments.steps import wall
 from udga.results.files import add_run
 
-__all__ = ["RELEASED", "RELSELECT", "dg_candidates", "released_folder", "released_weight", "source_choice",
-           "released_stage"]
+__all__ = ["RELEASED", "RELSELECT", "chosen_weight", "dg_candidates", "released_folder", "released_weight",
+           "source_choice", "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
 RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's focal constant; "ov": the chosen λ_ov,
@@ -67,6 +67,16 @@ def _focal_overrides(task: str) -> list[str]:
     from ``configs/synthetic/<task>_dg_official.yaml``."""
     c = load_config(f"configs/synthetic/{task}_dg_official.yaml", []).model.depth_focal_constant
     return ["model.depth_normalization=focal", f"model.depth_focal_constant={c:g}"]
+
+
+def chosen_weight(plan: Plan, task: str) -> float | None:
+    """The λ_ov that :func:`released_weight` chose on ``task``, from its finished runs of the first seed (None while a
+    candidate is missing); trains nothing."""
+    runs = {w: plan.work_of(task, plan.first) / released_folder("dg_official", w) for w in RELSELECT}
+    if not all((run / "metrics_source.json").is_file() for run in runs.values()):
+        return None
+    scores = {w: _source_nds(run) for w, run in runs.items()}
+    return max(scores, key=scores.get)
 
 
 def released_weight(plan: Plan, task: str) -> float:

@@ -21,6 +21,7 @@ from typing import Callable, Sequence
 
 from udga.experiments.plan import CMD, Plan
 from udga.experiments.quickstart import four_runs
+from udga.experiments.released import chosen_weight, released_folder, source_choice
 from udga.experiments.steps import RIGS_OF, finished, wall
 from udga.experiments.studies import STUDIES
 from udga.results.files import add_pending, add_run, render_results
@@ -161,16 +162,30 @@ def camnorm_stage(plan: Plan) -> None:
 
 
 def ship_stage(plan: Plan) -> None:
-    """Release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart."""
+    """Release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart, and the released recipe's DG
+    (``lyft2nusc_dg_official``) when the ``released`` stage's source-val choice picks it over the other DG recipes."""
     s, work = plan.steps, plan.work_of("lyft2nusc", plan.first)
     for name in ("dt", "oracle", "dg"):
         if not finished(work / name):
             s.say(f"ship: {work / name} is not a finished run (stage main makes it); not shipped")
             continue
-        cmd = (f"python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml train.seed={plan.first} "
-               f"(via SEEDS={plan.first} TASKS=lyft2nusc STAGES=main {CMD})")
-        entry = export_release(work / name, plan.out / "checkpoints", f"lyft2nusc_{name}", cmd)
-        s.say(f"released {plan.out / 'checkpoints' / entry['file']} ({entry['bytes'] / 1e6:.1f} MB, sha256 {entry['sha256']})")
+        _ship(plan, work / name, "lyft2nusc_" + name, f"python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml "
+              f"train.seed={plan.first} (via SEEDS={plan.first} TASKS=lyft2nusc STAGES=main {CMD})")
+    weight = chosen_weight(plan, "lyft2nusc")
+    released = None if weight is None else released_folder("dg_official", weight)
+    if released is None or not all((plan.work_of("lyft2nusc", seed) / released / "metrics_source.json").is_file()
+                                   for seed in plan.seeds):
+        s.say("ship: the released stage has not trained the released recipe's DG of every seed; not shipped")
+    elif source_choice(plan, "lyft2nusc", weight) != released:
+        s.say("ship: the source val chose another DG recipe than the released one; lyft2nusc_dg_official not shipped")
+    else:
+        _ship(plan, work / released, "lyft2nusc_dg_official", f"python tools/train.py configs/synthetic/lyft2nusc_dg_official.yaml "
+              f"train.seed={plan.first} loss.overlap_weight={weight:g} (via SEEDS={plan.first} TASKS=lyft2nusc STAGES=released {CMD})")
+
+
+def _ship(plan: Plan, run: Path, name: str, command: str) -> None:
+    entry = export_release(run, plan.out / "checkpoints", name, command)
+    plan.steps.say(f"released {plan.out / 'checkpoints' / entry['file']} ({entry['bytes'] / 1e6:.1f} MB, sha256 {entry['sha256']})")
 
 
 def render_stage(plan: Plan) -> None:

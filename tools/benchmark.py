@@ -19,6 +19,9 @@ checkpointing (only when asked for; on CUDA part of ``--only gpu``).
 --latency (the ``latency`` group, only when asked for): batch-1 latency of cpu_tiny and bevdepth_r50 (256x704),
 network / post-processing / total, median and p90 over --frames frames after 5 warm-up, PyTorch eager and
 ONNX Runtime on the CPU (udga.benchmarks.latency; ONNX Runtime is the deploy extra).
+--only step: the synthetic tables' CPU step, ``tools/train.py configs/synthetic/lyft2nusc_{dt,dg}.yaml
+train.max_iters=40`` on the demo world (--data-root, default data/synthetic) at 2 threads, with each speed lever on
+its own (udga.benchmarks.step; only when asked for: about a minute per row).
 """
 
 from __future__ import annotations
@@ -45,8 +48,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-append", action="store_true", help="print only; do not append to --out")
     parser.add_argument("--out", default=str(ROOT / "docs" / "benchmarks.md"), help="markdown file to append to")
     parser.add_argument("--only", default="", help="row groups, comma separated (training, dg_overhead, adapters, data, "
-                        "reader, voxel_pool, deform_attn, other, gpu; latency, memory, index and loader only when named); default: every group of the device")
-    parser.add_argument("--data-root", default=None, help="gpu and loader groups: a synthetic nusc root at 1600x900 (default: written to a temporary folder)")
+                        "reader, voxel_pool, deform_attn, other, gpu; latency, memory, index, loader and step only when named); default: every group of the device")
+    parser.add_argument("--data-root", default=None, help="gpu and loader groups: a synthetic nusc root at 1600x900 (default: written to a temporary folder); "
+                        "step group: the demo world holding lyft/ and nusc/ (default data/synthetic)")
     parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
     parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")
     parser.add_argument("--latency-backends", default="eager,eager_static,onnxruntime",

@@ -16,6 +16,7 @@ from udga.benchmarks.evaluation import benchmark_intervals, benchmark_vs_devkit
 from udga.benchmarks.generation import benchmark_generation, benchmark_stages
 from udga.benchmarks.index import benchmark_metadata_scale
 from udga.benchmarks.loader import loader_throughput_rows
+from udga.benchmarks.step import cpu_step_rows
 from udga.benchmarks.latency import build_case, latency_goal_rows, latency_rows
 from udga.benchmarks.losses import benchmark_dg_losses
 from udga.benchmarks.model import benchmark_train_step
@@ -151,6 +152,18 @@ def loader_rows(args: BenchOptions, tmp: str) -> list:
     return loader_throughput_rows(ROOT / PRESETS["bevdepth_r50"][0], root, samples=4 if args.quick else 24)
 
 
+def step_rows(args: BenchOptions) -> list:
+    """The synthetic tables' CPU training step (tools/train.py on the demo world, 2 threads) with each speed lever
+    on its own (udga.benchmarks.step); the demo world is ``--data-root`` (holding lyft/ and nusc/) or data/synthetic."""
+    root = Path(args.data_root) if args.data_root else ROOT / "data" / "synthetic"
+    missing = [rig for rig in ("lyft", "nusc") if not (root / rig).is_dir()]
+    if missing:
+        raise FileNotFoundError(f"the step group needs the demo world's {missing} under {root} "
+                                "(python tools/make_synthetic.py --out data/synthetic --preset demo --rigs nusc,lyft makes it, or pass --data-root)")
+    roots = [f"data.source.root={quote(str(root / 'lyft'))}", f"data.target.root={quote(str(root / 'nusc'))}"]
+    return cpu_step_rows(roots, iters=8 if args.quick else 40)
+
+
 def data_rows(args: BenchOptions, tmp: str) -> list:
     generate(tmp, ["lyft"], scenes=2, frames=4 if args.quick else 8, seed=0, width=352, height=198)
     cfg = load_config(ROOT / PRESETS["cpu_small"][0], [f"data.source.root={quote(f'{tmp}/lyft')}", "data.batch_size=2"])
@@ -265,6 +278,7 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "reader": lambda args, tmp, done: reader_rows(args),
     "index": lambda args, tmp, done: index_rows(args),
     "loader": lambda args, tmp, done: loader_rows(args, tmp),
+    "step": lambda args, tmp, done: step_rows(args),
     "voxel_pool": lambda args, tmp, done: voxel_pool_rows(args),
     "deform_attn": lambda args, tmp, done: deform_attn_rows(args),
     "other": lambda args, tmp, done: other_rows(args),
@@ -277,7 +291,7 @@ GROUPS = {  # name -> (args, temporary folder, rows so far) -> rows; in the orde
     "gpu_latency": gpu_latency_rows,
 }
 ALIASES = {"gpu": ("gpu_steps", "gpu_data", "gpu_compile", "gpu_goal", "gpu_latency", "memory")}  # --only gpu (memory: the CUDA rows of the checkpointing table)
-OPT_IN = ("latency", "memory", "index", "loader")  # run only when asked for (--latency, --only latency / memory / index / loader): minutes each on a CPU
+OPT_IN = ("latency", "memory", "index", "loader", "step")  # run only when asked for (--latency, --only latency / memory / index / loader / step): minutes each on a CPU
 
 
 def selected_groups(args: BenchOptions) -> list[str]:

@@ -1,0 +1,36 @@
+"""The CPU-step benchmark (udga.benchmarks.step): tools/train.py run for real in a fresh process, its speed read
+from the run's own log, and a failing lever reported as a row, never as numbers."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from udga.benchmarks.step import cpu_step_rows, train_speed
+from udga.config.errors import ConfigError
+from udga.data.synthetic import generate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def roots(tmp_path_factory) -> list[str]:
+    out = tmp_path_factory.mktemp("step_world")
+    generate(str(out), ["lyft", "nusc"], scenes=2, frames=3, seed=0, width=192, height=108)
+    return [f"data.source.root={out}/lyft", f"data.target.root={out}/nusc", "data.num_workers=0"]
+
+
+def test_train_speed_reads_the_runs_own_log(roots) -> None:
+    r = train_speed(ROOT / "configs/synthetic/lyft2nusc_dt.yaml", roots, iters=3, threads=1)
+    assert r["samples_per_s"] > 0 and r["step_ms"] > 0 and r["cpu_s_per_sample"] > 0
+    # batch 2 of the config: samples/s and ms per step of the last window agree to the logging's rounding
+    assert r["samples_per_s"] == pytest.approx(2 * 1000.0 / r["step_ms"], rel=0.3)
+
+
+def test_a_failing_lever_gives_an_error_row(roots) -> None:
+    rows = cpu_step_rows(roots, iters=2, threads=1, levers=(("bad key", ("train.no_such_key=1",)),))
+    assert [r[1] for r in rows] == ["error", "error"]  # DT and DG
+    assert all("bad key" in r[0] and "no_such_key" in r[2] for r in rows)
+    with pytest.raises(ConfigError, match="no_such_key"):  # before a process starts
+        train_speed(ROOT / "configs/synthetic/lyft2nusc_dt.yaml", [*roots, "train.no_such_key=1"], iters=2, threads=1)

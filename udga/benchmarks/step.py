@@ -1,0 +1,95 @@
+"""The CPU training step of the synthetic tables (issue 26, item 5): ``tools/train.py`` itself on the demo world.
+
+:func:`train_speed` runs ``python tools/train.py <config> train.max_iters=<iters>`` in a fresh process with
+``OMP_NUM_THREADS=<threads>`` and a temporary work dir (no evaluation), and reads from its ``log.jsonl``:
+
+- ``samples_per_s``: the trainer's own figure at the last step (what the issue's goal is stated in);
+- ``step_ms``: the wall time per step over the last logging window;
+- ``cpu_s_per_sample``: the process's and its DataLoader workers' CPU seconds over the whole run per sample
+  (``RUSAGE_CHILDREN``; start-up and the first steps included): much less sensitive than the wall time to other work
+  on the machine, so an A/B of a lever on a busy machine reads this column.
+
+:func:`cpu_step_rows` does so for DT and DG (temporal pairs on, the synthetic DG config) with each lever of
+:data:`LEVERS` on its own. Goals on the idle 2-core machine at 2 threads: >= 16 samples/s DT and >= 8 DG.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any, Sequence
+
+from udga.config.errors import ConfigError
+from udga.config.overrides import quote
+from udga.engine.schema import load_config
+
+__all__ = ["CASES", "GOALS", "LEVERS", "cpu_step_rows", "train_speed"]
+
+ROOT = Path(__file__).resolve().parents[2]
+CASES = (("DT", "configs/synthetic/lyft2nusc_dt.yaml"), ("DG", "configs/synthetic/lyft2nusc_dg.yaml"))
+GOALS = {"DT": 16.0, "DG": 8.0}  # samples/s on the idle 2-core machine, 2 threads (the issue's goal)
+LEVERS = (  # name, overrides: each against the defaults (the tables' numbers come from the defaults)
+    ("defaults", ()),
+    ("1 loader worker", ("data.num_workers=1",)),
+    ("channels_last", ("train.channels_last=true",)),
+    ("fused AdamW", ("optim.fused=true",)),
+    ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
+)
+
+
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
+def train_speed(config: str | os.PathLike, roots: Sequence[str], overrides: Sequence[str] = (), iters: int = 40,
+                threads: int = 2, timeout_s: float = 900.0) -> dict[str, float]:
+    """Speed of ``iters`` training steps of ``config`` (``roots``: the data root overrides) in a fresh process.
+
+    Raises:
+        ConfigError: an override the config does not have (checked here, before any process starts).
+        RuntimeError: the training process failed (its last output lines in the message).
+    """
+    batch = load_config(config, [*roots, *overrides]).data.batch_size
+    with tempfile.TemporaryDirectory(prefix="udga_step_") as work:
+        cmd = [sys.executable, str(ROOT / "tools" / "train.py"), str(config), *roots, *overrides,
+               f"train.max_iters={iters}", f"train.log_interval={max(iters // 4, 1)}", "train.eval_domains=[]",
+               f"train.work_dir={quote(work)}"]
+        env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+        cpu0 = _children_cpu_s()
+        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
+        cpu = _children_cpu_s() - cpu0
+        if proc.returncode != 0:
+            tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-8:])
+            raise RuntimeError(f"train_speed: {' '.join(cmd[1:])} exited with {proc.returncode}:\n{tail}")
+        records = [json.loads(line) for line in Path(work, "log.jsonl").read_text().splitlines() if line.strip()]
+    steps = [r for r in records if "samples_per_s" in r and "step" in r]
+    if len(steps) < 2:
+        raise RuntimeError(f"train_speed: {config} logged fewer than two steps (log.jsonl)")
+    last, before = steps[-1], steps[-2]
+    return {"samples_per_s": float(last["samples_per_s"]),
+            "step_ms": 1000.0 * (last["time"] - before["time"]) / (last["step"] - before["step"]),
+            "cpu_s_per_sample": cpu / (iters * batch), "threads": float(threads), "iters": float(iters)}
+
+
+def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
+                  levers: Sequence[tuple[str, Sequence[str]]] = LEVERS) -> list[tuple[str, str, Any]]:
+    """(name, metric, value) rows: :func:`train_speed` of every case of :data:`CASES` with each lever on its own;
+    a lever that fails (e.g. no C++ compiler for inductor) gives a row with its error instead of numbers."""
+    rows: list[tuple[str, str, Any]] = []
+    for case, config in CASES:
+        for lever, overrides in levers:
+            name = f"CPU step {case} ({config}, {threads} threads, {iters} steps): {lever}"
+            try:
+                r = train_speed(ROOT / config, roots, overrides, iters, threads)
+            except (RuntimeError, ConfigError) as err:
+                rows.append((name, "error", str(err).splitlines()[-1]))
+                continue
+            rows += [(name, k, round(r[k], 4)) for k in ("samples_per_s", "step_ms", "cpu_s_per_sample")]
+            rows.append((name, f"meets goal >= {GOALS[case]:g} samples/s", r["samples_per_s"] >= GOALS[case]))
+    return rows

@@ -161,7 +161,7 @@ def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(t
         (work / folder).mkdir(parents=True)
         (work / folder / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
     chosen = work / released_folder("dg_official", RELSELECT[1])  # λ_ov 0.2: the best source NDS* of the three
-    (chosen / "status.json").write_text(json.dumps({"finished": True}))
+    (chosen / "status.json").write_text(json.dumps({"finished": True, "step": 7}))
     (chosen / "env.json").write_text(json.dumps({"git_commit": "abc", "git_dirty": False}))
     save_checkpoint({"model": {"w": torch.ones(2)}, "config": {"train": {"seed": 0}}, "step": 7}, chosen / "latest.pt")
     ship_stage(plan)
@@ -171,3 +171,9 @@ def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(t
         entry = verify_release(release)
         assert entry["run"] == str(chosen) and "loss.overlap_weight=0.2" in entry["command"] and entry["step"] == 7
         assert list(read_manifest(plan.out / "checkpoints")["files"]) == ["lyft2nusc_dg_official"]  # dt/oracle/dg unfinished
+        before, stat = release.read_bytes(), release.stat()
+        ship_stage(plan)  # a second ship keeps the file as it is (an export would replace it: a new inode)
+        assert (release.stat().st_ino, release.stat().st_mtime_ns) == (stat.st_ino, stat.st_mtime_ns)
+        release.write_bytes(before[:-10])  # a damaged file is exported again
+        ship_stage(plan)
+        assert verify_release(release)["step"] == 7

@@ -9,12 +9,13 @@ target). Training, adaptation, evaluation, recalibration and the drawing tools b
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Mapping, Optional
 
 import torch
 from torch import nn
 from torch.utils.data import Dataset, Subset
 
+from udga.config.errors import ConfigError
 from udga.data.build import build_dataset, read_domain_frames
 from udga.data.splits import resolve_few_label_split
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
@@ -118,9 +119,49 @@ def build_model(cfg: Any, device: torch.device, init: bool = True) -> nn.Module:
     model = build_detector(cfg.model, cfg.data.input_size)
     if init and cfg.train.init_checkpoint:
         path = check_base(cfg.train.init_checkpoint, cfg.train.init_config)
-        load_model_state(model, load_checkpoint(path), str(path))
+        ckpt = load_checkpoint(path)
+        check_base_model(cfg.model, ckpt.get("config"), path)
+        load_model_state(model, ckpt, str(path))
         logger.info("initial weights from %s", path)
     return model.to(device)
+
+
+BASE_MODEL_KEYS = (  # model keys that change what a base's weights mean without changing their shapes
+    "depth_normalization", "depth_focal_constant", "depthnet.camera_frame", "depthnet.camera_norm")
+
+
+def _dotted(tree: Any, key: str, default: Any) -> Any:
+    for part in key.split("."):
+        if isinstance(tree, Mapping):
+            if part not in tree:
+                return default
+            tree = tree[part]
+        else:
+            tree = getattr(tree, part)
+    return tree
+
+
+def check_base_model(model_cfg: Any, base_config: Optional[Mapping[str, Any]], path: str | Path) -> None:
+    """The run's ``model`` agrees with the base checkpoint's on :data:`BASE_MODEL_KEYS` (a key the base's stored
+    config lacks reads as its default; a base without a stored config is not checked).
+
+    Raises:
+        ConfigError: a key differs (the weights would load and silently mean something else): it names each key,
+            the base's value and the overrides that make the run agree.
+    """
+    base_model = (base_config or {}).get("model")
+    if not isinstance(base_model, Mapping):
+        return
+    default = type(model_cfg)()
+    diff = {key: _dotted(base_model, key, _dotted(default, key, None)) for key in BASE_MODEL_KEYS}
+    diff = {key: have for key, have in diff.items() if have != _dotted(model_cfg, key, None)}
+    if diff.get("depth_normalization", model_cfg.depth_normalization) == "none" == model_cfg.depth_normalization:
+        diff.pop("depth_focal_constant", None)  # unused without focal normalisation
+    if diff:
+        told = ", ".join(f"model.{k} {v!r} (this run: {_dotted(model_cfg, k, None)!r})" for k, v in diff.items())
+        fix = " ".join(f"model.{k}={v}" for k, v in diff.items())
+        raise ConfigError(f"the base checkpoint {path} was trained with {told}: its weights would load and mean "
+                          f"something else; adapt it with the base's values ({fix}) or another base")
 
 
 def check_base(path: str | Path, config: Optional[str]) -> Path:

@@ -25,7 +25,9 @@ from udga.experiments.released import chosen_weight, released_folder, source_cho
 from udga.experiments.steps import RIGS_OF, finished, wall
 from udga.experiments.studies import STUDIES
 from udga.results.files import add_pending, add_run, render_results
-from udga.results.release import export_release
+from udga.engine.checkpoint import CheckpointError
+from udga.engine.workdir import read_status
+from udga.results.release import export_release, read_manifest, verify_release
 
 __all__ = ["DEFAULT_STAGES", "ALL_STAGES", "STAGES", "run_stages"]
 
@@ -184,7 +186,18 @@ def ship_stage(plan: Plan) -> None:
 
 
 def _ship(plan: Plan, run: Path, name: str, command: str) -> None:
-    entry = export_release(run, plan.out / "checkpoints", name, command)
+    """Release ``run`` as ``name`` unless the release folder holds it already (same run and step, file verified):
+    a re-export writes other bytes, so the shipped file, its SHA-256 and the golden test stay as they are."""
+    folder = plan.out / "checkpoints"
+    have = read_manifest(folder)["files"].get(name)
+    if have and have.get("run") == str(run) and have.get("step") == (read_status(run) or {}).get("step"):
+        try:
+            verify_release(folder / have["file"])
+            plan.steps.say(f"ship: {name} is released from {run} already (sha256 {have['sha256'][:12]}); kept")
+            return
+        except (FileNotFoundError, CheckpointError) as err:
+            plan.steps.say(f"ship: {name} is exported again ({err})")
+    entry = export_release(run, folder, name, command)
     plan.steps.say(f"released {plan.out / 'checkpoints' / entry['file']} ({entry['bytes'] / 1e6:.1f} MB, sha256 {entry['sha256']})")
 
 

@@ -76,3 +76,12 @@ def test_the_depth_ratio_goal_reads_target_over_source_per_camera() -> None:
                    "Direct Transfer": ["0.95 to 1.20", "indication: no", "1"]}
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     assert "| DT + focal | 1.06 to 1.10 | indication: yes | 2 |" in text
+
+
+def test_the_equal_steps_claim_is_read_for_the_released_recipe_only() -> None:
+    """The released recipe 0.25 against the long DT's 0.24 (+0.010, 1 seed); the other columns show '-'."""
+    rows = [record("Direct Transfer", 0, 0.20), record("DT, the released recipe's steps", 0, 0.24),
+            record("DG", 0, 0.18), record("DG (released recipe)", 0, 0.25)]
+    text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
+    line = next(x for x in text.splitlines() if x.startswith("| DG beats DT trained as many steps"))
+    assert line.split(" | ")[1:] == ["-", "indication: reproduced: +0.010 [+0.010, +0.010] (1 seed)", "- |"]

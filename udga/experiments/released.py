@@ -9,8 +9,8 @@ Its order on each task:
    λ_ov;
 3. :func:`source_choice` among :func:`dg_candidates` (source val NDS* over the seeds), then UDGA 5 % and
    Adapter 5 % on the chosen base;
-4. the remaining rows of :data:`RELEASED` for every seed: DT + focal depth (and with the scaled camera vector), the
-   released recipe with each of its four levers removed. They come last because the goals (DG beats DT, UDGA's
+4. the remaining rows of :data:`RELEASED` for every seed: DT at the released recipe's number of steps, DT + focal
+   depth (and with the scaled camera vector), the released recipe with each of its four levers removed. They come last because the goals (DG beats DT, UDGA's
    Closed Gap) need only the rows before them.
 """
 
@@ -32,6 +32,8 @@ RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the r
 RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's focal constant; "ov": the chosen λ_ov,
     # and the run folder gets the suffix _ov<λ>)
     ("dg_official", "DG (released recipe)", "dg_official", ("ov",)),
+    ("dt_long", "DT, the released recipe's steps", "dt", ("train.epochs=20",)),  # yaw copies double an epoch: DT at
+    # the released recipe's 1440 steps, so "DG beats DT" is not the longer training
     ("dt_focal", "DT + focal", "dt", ("focal",)),
     ("dt_focal_scaled", "DT + focal, scaled camera vector", "dt", ("focal", "model.depthnet.camera_norm=scaled")),
     ("dg_official_no_ld", "released recipe without L_d", "dg_official", ("ov", "loss.depth_weight=0.0")),

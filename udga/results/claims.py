@@ -20,10 +20,12 @@ __all__ = ["CLAIMS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "
 
 RECIPES = (  # column, the recipe's DG row in released_<task>.json
     ("paper text", "DG"), ("released code", "DG (released recipe)"), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
-CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with
-    ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT),
-    ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT),
-    ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT),
+DT_LONG = "DT, the released recipe's steps"  # DT trained as many steps as the released recipe (its yaw copies double an epoch)
+CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with, the recipe columns it applies to
+    ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT, None),
+    ("DG beats DT trained as many steps, on the target (NDS*)", "nds_star", "target", True, DT_LONG, ("released code",)),
+    ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT, None),
+    ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT, None),
 )
 GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
 MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
@@ -100,8 +102,9 @@ def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
 def _task_table(table: Mapping[str, Any]) -> str:
     rows = table["rows"]
     body: list[list[str]] = []
-    for claim, metric, domain, higher, ref in CLAIMS:
-        body.append([claim, *(claim_cell(rows, dg, ref, metric, domain, higher) for _, dg in RECIPES)])
+    for claim, metric, domain, higher, ref, columns in CLAIMS:
+        body.append([claim, *(claim_cell(rows, dg, ref, metric, domain, higher) if columns is None or col in columns
+                              else "-" for col, dg in RECIPES)])
     body.append([f"UDGA 5 % on that DG closes >= {GAP_GOAL:g} % of the gap (Closed Gap)",
                  *(gap_cell(rows, dg) for _, dg in RECIPES)])
     return markdown_table(["claim", *(c for c, _ in RECIPES)], body)
@@ -114,7 +117,8 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
         return ""
     parts = ["## The paper's claims in three recipes: paper text, released code, ours\n",
              "Made from the `released` stage's files (`python tools/reproduce.py released --seeds 0 1 2`). Each cell: "
-             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer) and its paired 95 % "
+             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer, or minus DT trained as "
+             "many steps as the released recipe, whose yaw copies double an epoch) and its paired 95 % "
              "scene-bootstrap interval, over the seeds both rows have. Reproduced: the interval excludes the reverse "
              f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The adaptation row reads the Closed Gap "
              "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]

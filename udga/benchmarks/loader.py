@@ -29,13 +29,14 @@ from udga.data.build import build_dataloader
 from udga.engine.build import train_dataset
 from udga.engine.schema import load_config
 
-__all__ = ["worker_throughput", "loader_throughput_rows", "GOAL_SAMPLES_PER_WORKER", "CASES"]
+__all__ = ["children_cpu_s", "worker_throughput", "loader_throughput_rows", "GOAL_SAMPLES_PER_WORKER", "CASES"]
 
 GOAL_SAMPLES_PER_WORKER = 4.0  # with temporal pairs: 13 workers x 4 > 50 samples/s
 CASES = ((False, False), (True, False), (False, True), (True, True))  # (load_prev, reduced_decode)
 
 
-def _children_cpu_s() -> float:
+def children_cpu_s() -> float:
+    """CPU seconds (user + system) of this process's reaped children so far."""
     r = resource.getrusage(resource.RUSAGE_CHILDREN)
     return r.ru_utime + r.ru_stime
 
@@ -50,7 +51,7 @@ def worker_throughput(cfg: Any, samples: int = 24, seed: int = 0) -> dict[str, f
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # inherited by the forked worker
     try:
-        cpu0 = _children_cpu_s()
+        cpu0 = children_cpu_s()
         loader = build_dataloader(dataset, 1, 1, seed=seed, sampler=sampler)
         it = iter(loader)
         next(it)  # start-up and the first sample
@@ -58,7 +59,7 @@ def worker_throughput(cfg: Any, samples: int = 24, seed: int = 0) -> dict[str, f
         n = sum(1 for _ in it)
         wall = time.perf_counter() - t0
         del it, loader  # the worker exits and is reaped: its CPU time is in RUSAGE_CHILDREN
-        cpu = _children_cpu_s() - cpu0
+        cpu = children_cpu_s() - cpu0
     finally:
         cv2.setNumThreads(threads)
     frames = getattr(dataset, "frames", None) or getattr(getattr(dataset, "dataset", None), "frames", [])

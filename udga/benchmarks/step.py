@@ -17,13 +17,13 @@ from __future__ import annotations
 
 import json
 import os
-import resource
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
 from typing import Any, Sequence
 
+from udga.benchmarks.loader import children_cpu_s
 from udga.config.errors import ConfigError
 from udga.config.overrides import quote
 from udga.engine.schema import load_config
@@ -42,11 +42,6 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
 )
 
 
-def _children_cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return r.ru_utime + r.ru_stime
-
-
 def train_speed(config: str | os.PathLike, roots: Sequence[str], overrides: Sequence[str] = (), iters: int = 40,
                 threads: int = 2, timeout_s: float = 900.0) -> dict[str, float]:
     """Speed of ``iters`` training steps of ``config`` (``roots``: the data root overrides) in a fresh process.
@@ -61,9 +56,9 @@ def train_speed(config: str | os.PathLike, roots: Sequence[str], overrides: Sequ
                f"train.max_iters={iters}", f"train.log_interval={max(iters // 4, 1)}", "train.eval_domains=[]",
                f"train.work_dir={quote(work)}"]
         env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
-        cpu0 = _children_cpu_s()
+        cpu0 = children_cpu_s()
         proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
-        cpu = _children_cpu_s() - cpu0
+        cpu = children_cpu_s() - cpu0
         if proc.returncode != 0:
             tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-8:])
             raise RuntimeError(f"train_speed: {' '.join(cmd[1:])} exited with {proc.returncode}:\n{tail}")

@@ -102,7 +102,7 @@ def released_weight(plan: Plan, task: str) -> float:
         meta = {}
         scores[weight] = _source_nds(run)
     s.say(f"relselect {task}: source val NDS* per λ_ov {scores}")
-    return max(scores, key=scores.get)
+    return chosen_weight(plan, task)
 
 
 def source_choice(plan: Plan, task: str, weight: float) -> str:

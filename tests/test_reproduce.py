@@ -122,24 +122,58 @@ def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
     from udga.experiments.released import RELSELECT, chosen_weight, released_folder, released_weight
     from udga.results.store import read_results_file
 
-    def fake_run(run: Path, source: float, target: float) -> None:
-        run.mkdir(parents=True)
-        (run / "status.json").write_text(json.dumps({"finished": True}))
-        (run / "env.json").write_text(json.dumps({"argv": ["tools/train.py", "configs/synthetic/lyft2nusc_dg_official.yaml"]}))
-        (run / "config.yaml").write_text("train: {seed: 1}\n")
-        for domain, nds in (("source", source), ("target", target)):
-            (run / f"metrics_{domain}.json").write_text(json.dumps({"nds_star": nds, **dict.fromkeys(("mAP", "mATE", "mASE", "mAOE"), 0.5),
-                                                                     "num_frames": 4}))
-
     for source_nds, expected in (((0.30, 0.33, 0.31), RELSELECT[1]), ((0.33, 0.33, 0.30), RELSELECT[0])):
         out = tmp_path / f"out{expected:g}"
         plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / f"w{expected:g}", qs_work=tmp_path / "qs", out=out)
         for weight, nds in zip(RELSELECT, source_nds):
-            fake_run(plan.work_of("lyft2nusc", 1) / released_folder("dg_official", weight), nds, 0.9 - nds)
+            _fake_finished_run(plan.work_of("lyft2nusc", 1) / released_folder("dg_official", weight), nds, 0.9 - nds, 1)
         assert released_weight(plan, "lyft2nusc") == expected
         assert chosen_weight(plan, "lyft2nusc") == expected  # read back without training
         rows = read_results_file(out / "relselect_lyft2nusc.json")["rows"]
         assert [r["seed"] for r in rows] == [1, 1, 1] and rows[0]["row"] == "λ_ov 1 (released ssl_weight)"
+        fresh = Plan(Steps(ROOT, tmp_path), seeds=[3], works=tmp_path / f"fresh{expected:g}", qs_work=tmp_path / "qs", out=out)
+        assert chosen_weight(fresh, "lyft2nusc") == expected  # a fresh clone: read from the committed selection rows
+    assert chosen_weight(Plan(Steps(ROOT, tmp_path), works=tmp_path / "none", out=tmp_path / "none"), "lyft2nusc") is None
+
+
+def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_path) -> None:
+    """--rows on the released stage: only the named later rows are trained and added, for every seed, at the λ_ov
+    of the committed selection (no selection run exists); an unknown name is refused before anything runs."""
+    from udga.experiments.released import released_folder, released_stage
+    from udga.experiments.steps import StepError
+    from udga.results.files import add_run
+    from udga.results.store import read_results_file
+
+    out, works = tmp_path / "out", tmp_path / "w"
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], tasks=["lyft2nusc"], works=works, qs_work=tmp_path / "qs", out=out,
+                rows="dg_official_no_yaw")
+    with pytest.raises(StepError, match="λ_ov has not been chosen"):
+        released_stage(plan)
+    sel = tmp_path / "sel"
+    for weight, nds in ((1.0, 0.30), (0.2, 0.31), (5.0, 0.29)):  # the committed selection chose 0.2
+        _fake_finished_run(sel / f"{weight:g}", nds, 0.9 - nds)
+        add_run(out / "relselect_lyft2nusc.json", f"λ_ov {weight:g}" + (" (released ssl_weight)" if weight == 1 else ""),
+                sel / f"{weight:g}", kind="selection", task="lyft2nusc")
+    for seed in plan.seeds:  # finished, so the stage reuses them instead of training
+        _fake_finished_run(plan.work_of("lyft2nusc", seed) / released_folder("dg_official_no_yaw", 0.2), 0.4, 0.2, seed)
+    released_stage(plan)
+    rows = read_results_file(out / "released_lyft2nusc.json")["rows"]
+    assert [(r["row"], r["seed"]) for r in rows] == [("released recipe without yaw copies", 1), ("released recipe without yaw copies", 2)]
+    assert not (works / "lyft2nusc_seed1" / "dt_focal").exists()
+    plan.rows = "dt_focal,dt_foca"
+    with pytest.raises(StepError, match=r"no row of the stage: \['dt_foca'\]"):
+        released_stage(plan)
+
+
+def _fake_finished_run(run: Path, source: float, target: float, seed: int = 0) -> None:
+    """A finished, evaluated run folder that add_run reads (no training)."""
+    run.mkdir(parents=True)
+    (run / "status.json").write_text(json.dumps({"finished": True}))
+    (run / "env.json").write_text(json.dumps({"argv": ["tools/train.py", "configs/synthetic/lyft2nusc_dg_official.yaml"]}))
+    (run / "config.yaml").write_text(f"train: {{seed: {seed}}}\n")
+    for domain, nds in (("source", source), ("target", target)):
+        (run / f"metrics_{domain}.json").write_text(json.dumps({"nds_star": nds, **dict.fromkeys(("mAP", "mATE", "mASE", "mAOE"), 0.5),
+                                                                 "num_frames": 4}))
 
 
 @pytest.mark.parametrize("dg_source, shipped", [(0.30, True), (0.50, False)])

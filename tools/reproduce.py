@@ -39,7 +39,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--extra", default="", help="config overrides for every run, space separated")
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds (the first: the single-seed rows)")
     p.add_argument("--tasks", nargs="+", default=["lyft2nusc", "nusc2nusc_height"], help="main tables' tasks")
-    p.add_argument("--rows", default="all", help="main rows: all, headline, or headline plus a comma list ('Full FT 5%%,UDGA 10%%')")
+    p.add_argument("--rows", default="all", help="main rows: all, headline, or headline plus a comma list ('Full FT 5%%,UDGA 10%%'); "
+                   "released: a comma list of its later rows' run folders (dt_focal,dg_official_no_ld) trains only those")
     p.add_argument("--out", default="results/synthetic", help="results JSON folder")
     p.add_argument("--md", default="docs/results.md", help="rendered markdown")
     p.add_argument("--img", default="docs/img", help="figures folder")

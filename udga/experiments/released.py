@@ -22,8 +22,9 @@ from typing import Sequence
 
 from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
-from udga.experiments.steps import wall
+from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
+from udga.results.store import read_results_file
 
 __all__ = ["RELEASED", "RELSELECT", "chosen_weight", "dg_candidates", "released_folder", "released_weight",
            "source_choice", "released_stage"]
@@ -71,13 +72,26 @@ def _focal_overrides(task: str) -> list[str]:
     return ["model.depth_normalization=focal", f"model.depth_focal_constant={c:g}"]
 
 
+def _selection_row(weight: float) -> str:
+    """The row of ``relselect_<task>.json`` that holds the candidate λ_ov ``weight``."""
+    return f"λ_ov {weight:g}" + (" (released ssl_weight)" if weight == RELSELECT[0] else "")
+
+
 def chosen_weight(plan: Plan, task: str) -> float | None:
-    """The λ_ov that :func:`released_weight` chose on ``task``, from its finished runs of the first seed (None while a
-    candidate is missing); trains nothing."""
+    """The λ_ov that :func:`released_weight` chose on ``task`` (the highest source-val NDS* of the first seed; ties go
+    to the earlier of :data:`RELSELECT`), read from its finished runs or, where those are absent (a fresh clone, or
+    ``--seeds`` without the selection's seed), from the selection's rows in ``relselect_<task>.json``; None while a candidate is missing from both. Trains nothing."""
     runs = {w: plan.work_of(task, plan.first) / released_folder("dg_official", w) for w in RELSELECT}
-    if not all((run / "metrics_source.json").is_file() for run in runs.values()):
-        return None
-    scores = {w: _source_nds(run) for w, run in runs.items()}
+    if all((run / "metrics_source.json").is_file() for run in runs.values()):
+        scores = {w: _source_nds(run) for w, run in runs.items()}
+    else:
+        file = plan.out / f"relselect_{task}.json"
+        rows = read_results_file(file)["rows"] if file.is_file() else []
+        seed = min((r["seed"] for r in rows), default=None)  # the seed the selection ran on (the first of its stage)
+        found = {r["row"]: float(r["source"]["nds_star"]) for r in rows if r["seed"] == seed}
+        if not all(_selection_row(w) in found for w in RELSELECT):
+            return None
+        scores = {w: found[_selection_row(w)] for w in RELSELECT}
     return max(scores, key=scores.get)
 
 
@@ -97,7 +111,7 @@ def released_weight(plan: Plan, task: str) -> float:
         run = plan.work_of(task, seed) / released_folder("dg_official", weight)
         s.train_unless_finished(run, f"configs/synthetic/{task}_dg_official.yaml", *s.roots(task), f"train.seed={seed}",
                                 f"loss.overlap_weight={weight:g}", say=f"relselect {task}: λ_ov {weight:g}")
-        add_run(file, f"λ_ov {weight:g}" + (" (released ssl_weight)" if weight == RELSELECT[0] else ""), run,
+        add_run(file, _selection_row(weight), run,
                 wall=wall(run), **meta)
         meta = {}
         scores[weight] = _source_nds(run)
@@ -123,6 +137,8 @@ def released_stage(plan: Plan) -> None:
     """The module's stage: on every task λ_ov chosen on the source val, the rows of every seed, then UDGA 5 % and
     Adapter 5 % on the DG recipe the source val chooses."""
     s = plan.steps
+    if plan.rows != "all":
+        return _wanted_rows(plan)
     for task in plan.tasks:
         file, focal, weight = plan.out / f"released_{task}.json", _focal_overrides(task), released_weight(plan, task)
         meta = dict(kind="main", task=task, title=f"The released recipe beside the paper's text: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
@@ -136,6 +152,24 @@ def released_stage(plan: Plan) -> None:
         meta = _train_rows(plan, task, file, rows, focal, weight, meta)
         _adapt_chosen(plan, task, file, focal, weight)
         _train_rows(plan, task, file, RELEASED[1:], focal, weight, meta)
+
+
+def _wanted_rows(plan: Plan) -> None:
+    """``--rows`` given as a comma list of run folders of :data:`RELEASED` after the first (``dt_focal,dg_official_no_ld``):
+    only those rows, for every seed and task, at the λ_ov that :func:`chosen_weight` reads (from the selection's runs or
+    its committed rows). Nothing else is trained, so a fresh clone adds a row without retraining the table; a name
+    that is not one of them is refused."""
+    folders = [r[0] for r in RELEASED[1:]]
+    unknown = [f for f in plan.rows.split(",") if f not in folders]
+    if unknown:
+        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {folders})", 2)
+    for task in plan.tasks:
+        weight = chosen_weight(plan, task)
+        if weight is None:
+            raise StepError(f"released {task}: λ_ov has not been chosen (neither the first seed's selection runs nor "
+                            f"{plan.out / f'relselect_{task}.json'} hold every candidate); run the stage without --rows", 2)
+        wanted = [r for r in RELEASED[1:] if plan.want(r[0])]
+        _train_rows(plan, task, plan.out / f"released_{task}.json", wanted, _focal_overrides(task), weight, {})
 
 
 def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str, str, tuple[str, ...]]],

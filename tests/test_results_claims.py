@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from udga.results.claims import claim_cell, claims_markdown, gap_cell, ratio_goal_rows, verdict
+from udga.results.claims import LEVERS, claim_cell, claims_markdown, gap_cell, lever_rows, ratio_goal_rows, verdict
 
 DRAWS = 40
 
@@ -85,3 +85,23 @@ def test_the_equal_steps_claim_is_read_for_the_released_recipe_only() -> None:
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     line = next(x for x in text.splitlines() if x.startswith("| DG beats DT trained as many steps"))
     assert line.split(" | ")[1:] == ["-", "indication: reproduced: +0.010 [+0.010, +0.010] (1 seed)", "- |"]
+
+
+def test_a_lever_is_the_row_with_it_minus_the_row_without_it() -> None:
+    """The released recipe 0.25 against 0.22 without yaw copies (+0.030: the lever helps) and its AbsRel 0.2 against
+    0.1 (the lever hurts depth: reversed); levers whose rows are missing are left out."""
+    rows = [record("DG (released recipe)", s, 0.25) for s in range(3)]
+    rows += [record("released recipe without yaw copies", s, 0.22, abs_rel=0.1) for s in range(3)]
+    got = lever_rows(rows)
+    assert got == [["yaw copies", "reproduced: +0.030 [+0.030, +0.030] (3 seeds)",
+                    "not resolved: +0.000 [+0.000, +0.000] (3 seeds)", "reversed: +0.100 [+0.100, +0.100] (3 seeds)"]]
+    text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
+    assert "| yaw copies | reproduced: +0.030" in text
+
+
+def test_the_levers_name_the_released_stages_rows() -> None:
+    from udga.experiments.released import PAPER_TEXT_ROWS, RELEASED
+    from udga.results.report import DT
+
+    rows = {r[1] for r in RELEASED} | {r[1] for r in PAPER_TEXT_ROWS} | {DT}
+    assert {name for _, with_, without in LEVERS for name in (with_, without)} <= rows

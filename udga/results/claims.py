@@ -16,7 +16,8 @@ from typing import Any, Mapping, Sequence
 from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps, depth_ratio_means, paired_difference
 from udga.utils.markdown import markdown_table
 
-__all__ = ["CLAIMS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "ratio_goal_rows", "verdict"]
+__all__ = ["CLAIMS", "LEVERS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "lever_rows",
+           "ratio_goal_rows", "verdict"]
 
 RECIPES = (  # column, the recipe's DG row in released_<task>.json
     ("paper text", "DG"), ("released code", "DG (released recipe)"), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
@@ -31,6 +32,18 @@ GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goa
 MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
 RATIO_GOAL = 0.10  # the released-recipe issue's depth goal: per camera, target / source median depth ratio within 10 % of 1
 RATIO_ROWS = (DT, "DT + focal", "DT + focal, scaled camera vector", "DG (released recipe)")  # rows the goal is read on
+RELEASED_DG = "DG (released recipe)"
+LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
+    ("LiDAR depth L_d", RELEASED_DG, "released recipe without L_d"),
+    ("focal normalisation", RELEASED_DG, "released recipe without focal normalisation"),
+    ("the logits form of L_ov (against the paper text's)", RELEASED_DG,
+     "released recipe with the paper text's L_ov form for the logits form"),
+    ("yaw copies", RELEASED_DG, "released recipe without yaw copies"),
+    ("focal normalisation, in DT", "DT + focal", DT),
+    ("the scaled camera vector, in DT + focal", "DT + focal, scaled camera vector", "DT + focal"),
+)
+LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
+                 ("target depth AbsRel", "depth_abs_rel", "target", False))
 
 
 def verdict(lo: float, hi: float, higher_is_better: bool, seeds: int) -> str:
@@ -99,6 +112,14 @@ def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
     return out
 
 
+def lever_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
+    """Per lever of :data:`LEVERS` whose without-row has a record: the paired cells of (with − without) per
+    :data:`LEVER_METRICS` ("reproduced": the lever helps, its interval excludes the reverse)."""
+    present = {r["row"] for r in rows}
+    return [[lever, *(claim_cell(rows, with_, without, metric, domain, higher) for _, metric, domain, higher in LEVER_METRICS)]
+            for lever, with_, without in LEVERS if without in present and with_ in present]
+
+
 def _task_table(table: Mapping[str, Any]) -> str:
     rows = table["rows"]
     body: list[list[str]] = []
@@ -130,5 +151,10 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
             parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "
                          f"{RATIO_GOAL:.0%} of 1):\n")
             parts.append(markdown_table(["row", "cameras' range", f"within {RATIO_GOAL:.0%}", "seeds"], ratios) + "\n")
+        levers = lever_rows(t["rows"])
+        if levers:
+            parts.append("Each lever on its own (the row with it minus the row without it, paired over the seeds both "
+                         "have; reproduced: the lever helps):\n")
+            parts.append(markdown_table(["lever", *(name for name, *_ in LEVER_METRICS)], levers) + "\n")
     return "\n".join(parts) + "\n"
 

@@ -137,8 +137,9 @@ def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
 
 
 def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_path) -> None:
-    """--rows on the released stage: only the named later rows are trained and added, for every seed, at the λ_ov
-    of the committed selection (no selection run exists); an unknown name is refused before anything runs."""
+    """--rows on the released stage: only the named rows are trained and added, for every seed, at the λ_ov of the
+    committed selection (no selection run exists), into the tagged file with --tag; an unknown name is refused before
+    anything runs."""
     from udga.experiments.released import released_folder, released_stage
     from udga.experiments.steps import StepError
     from udga.results.files import add_run
@@ -160,6 +161,13 @@ def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_pa
     rows = read_results_file(out / "released_lyft2nusc.json")["rows"]
     assert [(r["row"], r["seed"]) for r in rows] == [("released recipe without yaw copies", 1), ("released recipe without yaw copies", 2)]
     assert not (works / "lyft2nusc_seed1" / "dt_focal").exists()
+    plan.rows, plan.tag = "dt", "m2"  # a second machine's reference rows go to their own file
+    for seed in plan.seeds:
+        _fake_finished_run(plan.work_of("lyft2nusc", seed) / "dt", 0.3, 0.1, seed)
+    released_stage(plan)
+    tagged = read_results_file(out / "released_lyft2nusc_m2.json")
+    assert [(r["row"], r["seed"]) for r in tagged["rows"]] == [("Direct Transfer", 1), ("Direct Transfer", 2)]
+    assert "second machine (m2)" in tagged["title"] and len(read_results_file(out / "released_lyft2nusc.json")["rows"]) == 2
     plan.rows = "dt_focal,dt_foca"
     with pytest.raises(StepError, match=r"no row of the stage: \['dt_foca'\]"):
         released_stage(plan)

@@ -40,8 +40,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds (the first: the single-seed rows)")
     p.add_argument("--tasks", nargs="+", default=["lyft2nusc", "nusc2nusc_height"], help="main tables' tasks")
     p.add_argument("--rows", default="all", help="main rows: all, headline, or headline plus a comma list ('Full FT 5%%,UDGA 10%%'); "
-                   "released: a comma list of its later rows' run folders (dt_focal,dg_official_no_ld) trains only those")
+                   "released: a comma list of its rows' run folders (dt_focal,dg_official_no_ld) trains only those")
     p.add_argument("--out", default="results/synthetic", help="results JSON folder")
+    p.add_argument("--tag", default="", help="released: write released_<task>_<tag>.json (rows trained on another machine, "
+                   "whose seeds pair only with each other; with --rows, name the reference rows dt,dg_official too)")
     p.add_argument("--md", default="docs/results.md", help="rendered markdown")
     p.add_argument("--img", default="docs/img", help="figures folder")
     p.add_argument("--works", default="work_dirs/synthetic", help="runs' folder")
@@ -90,7 +92,7 @@ def main(argv=None) -> int:
                   "quickstart" if stages == ["quickstart"] else "reproduce")
     work, releases = (here(args.work) if args.work else None), here(args.releases)
     plan = Plan(steps, args.seeds, args.tasks, args.rows, here(args.out), here(args.md), here(args.img), here(args.works),
-                here(args.qs_work), args.recal_frames, args.budgets, args.budget_runs, args.train_scenes)
+                here(args.qs_work), args.recal_frames, args.budgets, args.budget_runs, args.train_scenes, args.tag)
     os.chdir(ROOT)  # as the scripts do: every relative path is the repository's (here() resolved the caller's)
     try:
         if stages == ["quickstart"]:

@@ -18,7 +18,7 @@ class Plan:
     or a comma list of the other main-table rows; ``works``: the runs' folder (``<task>_seed<s>/``),
     except lyft2nusc seed 0, which lives in ``qs_work`` (the quickstart makes the same four);
     ``budgets``: training-frame multiples; ``budget_runs``: which of dt, dg, dg_ov;
-    ``train_scenes``: the preset's train scenes (a budget of m adds (m - 1) x this many)."""
+    ``train_scenes``: the preset's train scenes (a budget of m adds (m - 1) x this many); ``tag``: see the field."""
 
     steps: Steps
     seeds: list[int] = field(default_factory=lambda: [0, 1])
@@ -33,6 +33,7 @@ class Plan:
     budgets: list[int] = field(default_factory=lambda: [1, 2, 4])
     budget_runs: list[str] = field(default_factory=lambda: ["dt", "dg", "dg_ov"])
     train_scenes: int = 18
+    tag: str = ""  # the released stage's files get "_<tag>" (a second machine's rows, which pair only among themselves)
 
     @property
     def first(self) -> int:

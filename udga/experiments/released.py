@@ -80,12 +80,14 @@ def _selection_row(weight: float) -> str:
 def chosen_weight(plan: Plan, task: str) -> float | None:
     """The λ_ov that :func:`released_weight` chose on ``task`` (the highest source-val NDS* of the first seed; ties go
     to the earlier of :data:`RELSELECT`), read from its finished runs or, where those are absent (a fresh clone, or
-    ``--seeds`` without the selection's seed), from the selection's rows in ``relselect_<task>.json``; None while a candidate is missing from both. Trains nothing."""
+    ``--seeds`` without the selection's seed), from the selection's rows in ``relselect_<task>[_<tag>].json`` (the
+    untagged file when a tag has none); None while a candidate is missing from both. Trains nothing."""
     runs = {w: plan.work_of(task, plan.first) / released_folder("dg_official", w) for w in RELSELECT}
     if all((run / "metrics_source.json").is_file() for run in runs.values()):
         scores = {w: _source_nds(run) for w, run in runs.items()}
     else:
-        file = plan.out / f"relselect_{task}.json"
+        file = _file(plan, "relselect", task)
+        file = file if file.is_file() else plan.out / f"relselect_{task}.json"  # a tag without its own selection
         rows = read_results_file(file)["rows"] if file.is_file() else []
         seed = min((r["seed"] for r in rows), default=None)  # the seed the selection ran on (the first of its stage)
         found = {r["row"]: float(r["source"]["nds_star"]) for r in rows if r["seed"] == seed}
@@ -100,7 +102,7 @@ def released_weight(plan: Plan, task: str) -> float:
     ``<work>/dg_official_ov<λ>`` (the seed's "DG (released recipe)" run when chosen) and added to
     ``relselect_<task>.json``; the highest source-val NDS* wins. The target val is never read."""
     s, seed = plan.steps, plan.first
-    file = plan.out / f"relselect_{task}.json"
+    file = _file(plan, "relselect", task)
     meta = dict(kind="selection", task=task,
                 title=f"The released recipe's λ_ov: synthetic {task.replace('2', ' -> ', 1)}, chosen on the source val split",
                 note="Candidates are ranked by the source columns (val split of the training rig); the target columns "
@@ -133,43 +135,55 @@ def _row_overrides(overrides: Sequence[str], focal: Sequence[str], weight: float
     return out + (list(focal) if "focal" in overrides else []) + ([f"loss.overlap_weight={weight:g}"] if "ov" in overrides else [])
 
 
+def _file(plan: Plan, stem: str, task: str) -> Path:
+    """The stage's results file ``<stem>_<task>[_<tag>].json`` in ``plan.out``."""
+    return plan.out / f"{stem}_{task}{'_' + plan.tag if plan.tag else ''}.json"
+
+
+def _meta(plan: Plan, task: str, weight: float) -> dict:
+    """The table fields of ``released_<task>[_<tag>].json``."""
+    machine = f", a second machine ({plan.tag}): its seeds pair only with its own rows" if plan.tag else ""
+    return dict(kind="main", task=task,
+                title=f"The released recipe beside the paper's text: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU{machine})",
+                note="DG is the paper text (L_ov + L_p + ext aug, no LiDAR depth); 'DG (released recipe)' is "
+                     f"configs/synthetic/{task}_dg_official.yaml (L_d + the logits L_ov, λ_p 0, focal depth, yaw copies, "
+                     f"the augmented camera frame; docs/differences.md) at λ_ov {weight:g}, chosen on the source val split "
+                     f"(relselect_{task}); each 'without' row removes one lever. UDGA / Adapter 5 % adapt the DG recipe "
+                     "with the best source-val NDS* over the seeds (named in the row). All rows of a seed trained on one "
+                     "machine (paired intervals); depth ratios: per camera, median predicted / LiDAR depth.")
+
+
 def released_stage(plan: Plan) -> None:
     """The module's stage: on every task λ_ov chosen on the source val, the rows of every seed, then UDGA 5 % and
-    Adapter 5 % on the DG recipe the source val chooses."""
-    s = plan.steps
+    Adapter 5 % on the DG recipe the source val chooses (``plan.rows`` given: :func:`_wanted_rows` only)."""
     if plan.rows != "all":
         return _wanted_rows(plan)
     for task in plan.tasks:
-        file, focal, weight = plan.out / f"released_{task}.json", _focal_overrides(task), released_weight(plan, task)
-        meta = dict(kind="main", task=task, title=f"The released recipe beside the paper's text: synthetic {task.replace('2', ' -> ', 1)} (cpu_tiny, CPU)",
-                    note="DG is the paper text (L_ov + L_p + ext aug, no LiDAR depth); 'DG (released recipe)' is "
-                         f"configs/synthetic/{task}_dg_official.yaml (L_d + the logits L_ov, λ_p 0, focal depth, yaw copies, "
-                         f"the augmented camera frame; docs/differences.md) at λ_ov {weight:g}, chosen on the source val split "
-                         f"(relselect_{task}); each 'without' row removes one lever. UDGA / Adapter 5 % adapt the DG recipe "
-                         "with the best source-val NDS* over the seeds (named in the row). All rows of a seed trained on one "
-                         "machine (paired intervals); depth ratios: per camera, median predicted / LiDAR depth.")
+        file, focal, weight = _file(plan, "released", task), _focal_overrides(task), released_weight(plan, task)
         rows = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED[:1])
-        meta = _train_rows(plan, task, file, rows, focal, weight, meta)
+        meta = _train_rows(plan, task, file, rows, focal, weight, _meta(plan, task, weight))
         _adapt_chosen(plan, task, file, focal, weight)
         _train_rows(plan, task, file, RELEASED[1:], focal, weight, meta)
 
 
 def _wanted_rows(plan: Plan) -> None:
-    """``--rows`` given as a comma list of run folders of :data:`RELEASED` after the first (``dt_focal,dg_official_no_ld``):
-    only those rows, for every seed and task, at the λ_ov that :func:`chosen_weight` reads (from the selection's runs or
-    its committed rows). Nothing else is trained, so a fresh clone adds a row without retraining the table; a name
-    that is not one of them is refused."""
-    folders = [r[0] for r in RELEASED[1:]]
-    unknown = [f for f in plan.rows.split(",") if f not in folders]
+    """``--rows`` given as a comma list of run folders of :data:`PAPER_TEXT_ROWS` and :data:`RELEASED`
+    (``dt,dg_official,dt_focal``): only those rows, in the order given, for every seed and task, at the λ_ov that
+    :func:`chosen_weight` reads (from the selection's runs or its committed rows). Nothing else is trained, so a
+    fresh clone (or a second machine, with ``plan.tag``) adds rows without retraining the table; a name that is not
+    one of them is refused."""
+    known = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)
+    unknown = [f for f in plan.rows.split(",") if f not in [r[0] for r in known]]
     if unknown:
-        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {folders})", 2)
+        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {[r[0] for r in known]})", 2)
     for task in plan.tasks:
         weight = chosen_weight(plan, task)
         if weight is None:
             raise StepError(f"released {task}: λ_ov has not been chosen (neither the first seed's selection runs nor "
                             f"{plan.out / f'relselect_{task}.json'} hold every candidate); run the stage without --rows", 2)
-        wanted = [r for r in RELEASED[1:] if plan.want(r[0])]
-        _train_rows(plan, task, plan.out / f"released_{task}.json", wanted, _focal_overrides(task), weight, {})
+        wanted = [next(r for r in known if r[0] == f) for f in plan.rows.split(",")]  # in the order given
+        file = _file(plan, "released", task)
+        _train_rows(plan, task, file, wanted, _focal_overrides(task), weight, {} if file.is_file() else _meta(plan, task, weight))
 
 
 def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str, str, tuple[str, ...]]],

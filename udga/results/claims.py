@@ -144,7 +144,9 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
              f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The adaptation row reads the Closed Gap "
              "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]
     for t in released:
-        parts.append(f"### {t.get('task', t['table'])}\n")
+        task = t.get("task", t["table"])
+        tag = t["table"].removeprefix(f"released_{task}").lstrip("_")
+        parts.append(f"### {task}" + (f" (the second machine's rows, {tag}: they pair only with each other)" if tag else "") + "\n")
         parts.append(_task_table(t) + "\n")
         ratios = ratio_goal_rows(t["rows"])
         if ratios:

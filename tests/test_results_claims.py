@@ -79,12 +79,14 @@ def test_the_depth_ratio_goal_reads_target_over_source_per_camera() -> None:
 
 
 def test_the_equal_steps_claim_is_read_for_the_released_recipe_only() -> None:
-    """The released recipe 0.25 against the long DT's 0.24 (+0.010, 1 seed); the other columns show '-'."""
+    """The released recipe 0.25 against the long DT's 0.24 (+0.010, 1 seed); the paper text's column shows '-', and
+    the recipe the file has no DG row of (ours) gets no column."""
     rows = [record("Direct Transfer", 0, 0.20), record("DT, the released recipe's steps", 0, 0.24),
             record("DG", 0, 0.18), record("DG (released recipe)", 0, 0.25)]
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     line = next(x for x in text.splitlines() if x.startswith("| DG beats DT trained as many steps"))
-    assert line.split(" | ")[1:] == ["-", "indication: reproduced: +0.010 [+0.010, +0.010] (1 seed)", "- |"]
+    assert line.split(" | ")[1:] == ["-", "indication: reproduced: +0.010 [+0.010, +0.010] (1 seed) |"]
+    assert "| claim | paper text | released code |\n" in text
 
 
 def test_a_lever_is_the_row_with_it_minus_the_row_without_it() -> None:

@@ -122,13 +122,15 @@ def lever_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
 
 def _task_table(table: Mapping[str, Any]) -> str:
     rows = table["rows"]
+    present = {r["row"] for r in rows}
+    recipes = [(col, dg) for col, dg in RECIPES if dg in present] or list(RECIPES)  # the recipes the file trained
     body: list[list[str]] = []
     for claim, metric, domain, higher, ref, columns in CLAIMS:
         body.append([claim, *(claim_cell(rows, dg, ref, metric, domain, higher) if columns is None or col in columns
-                              else "-" for col, dg in RECIPES)])
+                              else "-" for col, dg in recipes)])
     body.append([f"UDGA 5 % on that DG closes >= {GAP_GOAL:g} % of the gap (Closed Gap)",
-                 *(gap_cell(rows, dg) for _, dg in RECIPES)])
-    return markdown_table(["claim", *(c for c, _ in RECIPES)], body)
+                 *(gap_cell(rows, dg) for _, dg in recipes)])
+    return markdown_table(["claim", *(c for c, _ in recipes)], body)
 
 
 def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:

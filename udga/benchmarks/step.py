@@ -10,7 +10,7 @@
   on the machine, so an A/B of a lever on a busy machine reads this column.
 
 :func:`cpu_step_rows` does so for DT and DG (temporal pairs on, the synthetic DG config) with each lever of
-:data:`LEVERS` on its own. Goals on the idle 2-core machine at 2 threads: >= 16 samples/s DT and >= 8 DG.
+:data:`LEVERS` on its own, then all of them together (the issue's goal is stated with the fastest options on). Goals on the idle 2-core machine at 2 threads: >= 16 samples/s DT and >= 8 DG.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
     ("channels_last", ("train.channels_last=true",)),
     ("fused AdamW", ("optim.fused=true",)),
     ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
+    ("all of them (the fastest options on)", ("train.channels_last=true", "optim.fused=true",
+                                              "train.compile_backbone=inductor")),
 )
 
 

@@ -87,6 +87,8 @@ def test_the_equal_steps_claim_is_read_for_the_released_recipe_only() -> None:
     line = next(x for x in text.splitlines() if x.startswith("| DG beats DT trained as many steps"))
     assert line.split(" | ")[1:] == ["-", "indication: reproduced: +0.010 [+0.010, +0.010] (1 seed) |"]
     assert "| claim | paper text | released code |\n" in text
+    line = next(x for x in text.splitlines() if x.startswith("| DG beats DT + focal with the scaled camera vector"))
+    assert line.split(" | ")[1:] == ["-", "not run |"]  # no such DT row yet
 
 
 def test_a_lever_is_the_row_with_it_minus_the_row_without_it() -> None:

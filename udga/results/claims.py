@@ -25,6 +25,8 @@ DT_LONG = "DT, the released recipe's steps"  # DT trained as many steps as the r
 CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with, the recipe columns it applies to
     ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT, None),
     ("DG beats DT trained as many steps, on the target (NDS*)", "nds_star", "target", True, DT_LONG, ("released code",)),
+    ("DG beats DT + focal with the scaled camera vector, on the target (NDS*)", "nds_star", "target", True,
+     "DT + focal, scaled camera vector", ("released code",)),  # the strongest DT of the released stage
     ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT, None),
     ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT, None),
 )
@@ -140,8 +142,9 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
         return ""
     parts = ["## The paper's claims in three recipes: paper text, released code, ours\n",
              "Made from the `released` stage's files (`python tools/reproduce.py released --seeds 0 1 2`). Each cell: "
-             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer, or minus DT trained as "
-             "many steps as the released recipe, whose yaw copies double an epoch) and its paired 95 % "
+             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer, minus DT trained as "
+             "many steps as the released recipe, whose yaw copies double an epoch, or minus DT + focal with the scaled "
+             "camera vector, the strongest DT of the stage) and its paired 95 % "
              "scene-bootstrap interval, over the seeds both rows have. Reproduced: the interval excludes the reverse "
              f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The adaptation row reads the Closed Gap "
              "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]

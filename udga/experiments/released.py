@@ -49,6 +49,10 @@ PAPER_TEXT_ROWS = (  # run folder, row, config suffix: the main tables' runs (tr
     ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust"))
 
 
+ROWS = {r[0]: r for r in [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)}  # run folder -> the row as
+# RELEASED spells it (run folder, row, config suffix, overrides): the paper text's rows, then the released ones
+
+
 def released_folder(folder: str, weight: float) -> str:
     """The run folder of a released-recipe row trained at λ_ov ``weight`` (``dg_official`` -> ``dg_official_ov1``)."""
     return f"{folder}_ov{weight:g}"
@@ -160,7 +164,7 @@ def released_stage(plan: Plan) -> None:
         return _wanted_rows(plan)
     for task in plan.tasks:
         file, focal, weight = _file(plan, "released", task), _focal_overrides(task), released_weight(plan, task)
-        rows = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED[:1])
+        rows = [ROWS[f] for f, _, _ in PAPER_TEXT_ROWS] + list(RELEASED[:1])
         meta = _train_rows(plan, task, file, rows, focal, weight, _meta(plan, task, weight))
         _adapt_chosen(plan, task, file, focal, weight)
         _train_rows(plan, task, file, RELEASED[1:], focal, weight, meta)
@@ -172,16 +176,15 @@ def _wanted_rows(plan: Plan) -> None:
     :func:`chosen_weight` reads (from the selection's runs or its committed rows). Nothing else is trained, so a
     fresh clone (or a second machine, with ``plan.tag``) adds rows without retraining the table; a name that is not
     one of them is refused."""
-    known = [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)
-    unknown = [f for f in plan.rows.split(",") if f not in [r[0] for r in known]]
+    unknown = [f for f in plan.rows.split(",") if f not in ROWS]
     if unknown:
-        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {[r[0] for r in known]})", 2)
+        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {list(ROWS)})", 2)
     for task in plan.tasks:
         weight = chosen_weight(plan, task)
         if weight is None:
             raise StepError(f"released {task}: λ_ov has not been chosen (neither the first seed's selection runs nor "
                             f"{plan.out / f'relselect_{task}.json'} hold every candidate); run the stage without --rows", 2)
-        wanted = [next(r for r in known if r[0] == f) for f in plan.rows.split(",")]  # in the order given
+        wanted = [ROWS[f] for f in plan.rows.split(",")]  # in the order given
         file = _file(plan, "released", task)
         _train_rows(plan, task, file, wanted, _focal_overrides(task), weight, {} if file.is_file() else _meta(plan, task, weight))
 

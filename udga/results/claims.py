@@ -19,8 +19,9 @@ from udga.utils.markdown import markdown_table
 __all__ = ["CLAIMS", "LEVERS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "lever_rows",
            "ratio_goal_rows", "verdict"]
 
+RELEASED_DG = "DG (released recipe)"
 RECIPES = (  # column, the recipe's DG row in released_<task>.json
-    ("paper text", "DG"), ("released code", "DG (released recipe)"), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
+    ("paper text", "DG"), ("released code", RELEASED_DG), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
 DT_LONG = "DT, the released recipe's steps"  # DT trained as many steps as the released recipe (its yaw copies double an epoch)
 CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with, the recipe columns it applies to
     ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT, None),
@@ -33,8 +34,7 @@ CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared wi
 GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
 MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
 RATIO_GOAL = 0.10  # the released-recipe issue's depth goal: per camera, target / source median depth ratio within 10 % of 1
-RATIO_ROWS = (DT, "DT + focal", "DT + focal, scaled camera vector", "DG (released recipe)")  # rows the goal is read on
-RELEASED_DG = "DG (released recipe)"
+RATIO_ROWS = (DT, "DT + focal", "DT + focal, scaled camera vector", RELEASED_DG)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
     ("LiDAR depth L_d", RELEASED_DG, "released recipe without L_d"),
     ("focal normalisation", RELEASED_DG, "released recipe without focal normalisation"),

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from udga.benchmarks.step import cpu_step_rows, train_speed
+from udga.benchmarks.step import LEVERS, cpu_step_rows, select_levers, train_speed
 from udga.config.errors import ConfigError
 from udga.data.synthetic import generate
 
@@ -34,3 +34,19 @@ def test_a_failing_lever_gives_an_error_row(roots) -> None:
     assert all("bad key" in r[0] and "no_such_key" in r[2] for r in rows)
     with pytest.raises(ConfigError, match="no_such_key"):  # before a process starts
         train_speed(ROOT / "configs/synthetic/lyft2nusc_dt.yaml", [*roots, "train.no_such_key=1"], iters=2, threads=1)
+
+
+def test_repeats_report_medians_and_the_spread(roots) -> None:
+    rows = cpu_step_rows(roots, iters=2, threads=1, levers=select_levers("defaults"), repeats=2)
+    by = {(r[0].split(":")[0][9:11], r[1]): r[2] for r in rows}  # ("DT" | "DG", metric) -> value
+    assert all("median of 2 runs" in r[0] for r in rows)
+    for case in ("DT", "DG"):
+        lo, hi = (float(v) for v in by[(case, "step_ms min / max")].split(" / "))
+        assert lo <= by[(case, "step_ms")] <= hi
+
+
+def test_select_levers_by_name_in_order_and_refuses_unknown_names() -> None:
+    assert select_levers("") == LEVERS
+    assert [n for n, _ in select_levers("AMP bf16 (changes numbers),defaults")] == ["defaults", "AMP bf16 (changes numbers)"]
+    with pytest.raises(ValueError, match="no such lever"):
+        select_levers("defaults,no such lever")

@@ -4,6 +4,7 @@ accumulation, schedules, atomic and incompatible checkpoints."""
 from __future__ import annotations
 
 import json
+import logging
 import math
 import subprocess
 import sys
@@ -241,9 +242,33 @@ def test_amp_on_cuda_trains_and_resumes_the_scaler(tmp_path, amp):
     assert ckpt["scaler"] == trainer.scaler.state_dict() or amp == "bf16"
 
 
-def test_amp_request_on_cpu_is_ignored(tmp_path):
-    trainer = make_trainer(tmp_path, max_iters=1, amp="bf16")
+def test_amp_fp16_request_on_cpu_is_ignored_with_a_warning(tmp_path, caplog):
+    with caplog.at_level(logging.WARNING, logger="udga.engine.trainer"):
+        trainer = make_trainer(tmp_path, max_iters=1, amp="fp16")
     assert trainer.amp_dtype is None
+    assert "train.amp=fp16 ignored" in caplog.text
+
+
+def test_amp_bf16_on_cpu_runs_the_step_under_bf16_autocast_close_to_fp32(tmp_path):
+    seen = []
+
+    def recording(model, batch):
+        pred = model(batch)
+        seen.append(pred.dtype)  # nn.Linear under CPU autocast gives bf16
+        return {"loss_mse": ((pred.float() - batch["y"]) ** 2).mean()}
+
+    runs = {}
+    for amp in ("off", "bf16"):
+        seen.clear()
+        trainer = make_trainer(tmp_path / amp, loss_fn=recording, max_iters=24, amp=amp, dropout=0.0)
+        assert trainer.amp_dtype is (torch.bfloat16 if amp == "bf16" else None) and not trainer.scaler.is_enabled()
+        trainer.fit()
+        assert set(seen) == {torch.bfloat16 if amp == "bf16" else torch.float32} and len(seen) == 24
+        assert all(p.dtype is torch.float32 for p in trainer.model.parameters())  # master weights stay fp32
+        runs[amp] = [r["loss"] for r in read_log(tmp_path / amp)]
+    assert all(math.isfinite(v) for v in runs["bf16"])
+    assert runs["bf16"] != runs["off"]  # autocast changed the arithmetic ...
+    torch.testing.assert_close(torch.tensor(runs["bf16"]), torch.tensor(runs["off"]), rtol=0.05, atol=0.02)  # ... a little
 
 
 def test_sigint_stops_at_the_step_boundary_with_a_consistent_checkpoint(tmp_path):

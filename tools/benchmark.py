@@ -21,7 +21,8 @@ network / post-processing / total, median and p90 over --frames frames after 5 w
 ONNX Runtime on the CPU (udga.benchmarks.latency; ONNX Runtime is the deploy extra).
 --only step: the synthetic tables' CPU step, ``tools/train.py configs/synthetic/lyft2nusc_{dt,dg}.yaml
 train.max_iters=40`` on the demo world (--data-root, default data/synthetic) at 2 threads, with each speed lever on
-its own (udga.benchmarks.step; only when asked for: about a minute per row).
+its own (udga.benchmarks.step; only when asked for: about a minute per row). --step-levers picks levers by name
+(comma separated), --step-repeats N runs each row N times round robin and reports medians.
 """
 
 from __future__ import annotations
@@ -58,11 +59,14 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=50, help="latency: timed frames per backend (>= 50 for the protocol)")
     parser.add_argument("--threads", type=int, default=None, help="latency: PyTorch and ONNX Runtime threads (default torch's)")
     parser.add_argument("--meta-fraction", type=float, default=0.25, help="index group: fraction of nuScenes trainval's metadata")
+    parser.add_argument("--step-levers", default="", help="step group: lever names, comma separated (default: every lever)")
+    parser.add_argument("--step-repeats", type=int, default=1, help="step group: runs per row, round robin; medians reported")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
     from udga.benchmarks.training import benchmark_markdown, machine_description
     from udga.benchmarks.rows import PRESETS, BenchOptions, collect_rows, selected_groups
+    from udga.benchmarks.step import select_levers
     from udga.engine.distributed import resolve_device
     from udga.utils.files import write_json
 
@@ -79,10 +83,19 @@ def main(argv=None) -> int:
     only = tuple(g for g in args.only.split(",") if g) + (("latency",) if args.latency else ())
     opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size, only, args.data_root,
                         tuple(args.latency_presets.split(",")), args.frames, args.threads,
-                        tuple(args.latency_backends.split(",")), meta_fraction=args.meta_fraction)
+                        tuple(args.latency_backends.split(",")), meta_fraction=args.meta_fraction,
+                        step_levers=args.step_levers, step_repeats=args.step_repeats)
     selected_groups(opts)  # an unknown group is an error before anything runs
+    try:
+        select_levers(opts.step_levers)  # and so is an unknown step lever
+    except ValueError as err:
+        parser.error(str(err))
+    if args.step_repeats < 1:
+        parser.error("--step-repeats must be >= 1")
     machine = machine_description(args.device)
     title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "") \
+        + (f" --step-levers '{args.step_levers}'" if args.step_levers else "") \
+        + (f" --step-repeats {args.step_repeats}" if args.step_repeats > 1 else "") \
         + (f" --latency --threads {args.threads or 'default'} --frames {args.frames}" if args.latency else "")
 
     def save_rows(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows

@@ -16,7 +16,7 @@ from udga.benchmarks.evaluation import benchmark_intervals, benchmark_vs_devkit
 from udga.benchmarks.generation import benchmark_generation, benchmark_stages
 from udga.benchmarks.index import benchmark_metadata_scale
 from udga.benchmarks.loader import loader_throughput_rows
-from udga.benchmarks.step import cpu_step_rows
+from udga.benchmarks.step import cpu_step_rows, select_levers
 from udga.benchmarks.latency import build_case, latency_goal_rows, latency_rows
 from udga.benchmarks.losses import benchmark_dg_losses
 from udga.benchmarks.model import benchmark_train_step
@@ -47,6 +47,8 @@ class BenchOptions:
     threads: Optional[int] = None  # latency groups: PyTorch and ONNX Runtime intra-op threads (None: torch's count)
     latency_backends: tuple[str, ...] = ("eager", "eager_static", "onnxruntime")  # latency groups (udga.benchmarks.latency.BACKENDS)
     meta_fraction: float = 0.25  # index group: the fraction of nuScenes v1.0-trainval's metadata rows (quick: 1/64)
+    step_levers: str = ""  # step group: lever names of udga.benchmarks.step.LEVERS, comma separated ("" = all)
+    step_repeats: int = 1  # step group: runs per row (round robin), medians reported
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -161,7 +163,7 @@ def step_rows(args: BenchOptions) -> list:
         raise FileNotFoundError(f"the step group needs the demo world's {missing} under {root} "
                                 "(python tools/make_synthetic.py --out data/synthetic --preset demo --rigs nusc,lyft makes it, or pass --data-root)")
     roots = [f"data.source.root={quote(str(root / 'lyft'))}", f"data.target.root={quote(str(root / 'nusc'))}"]
-    return cpu_step_rows(roots, iters=8 if args.quick else 40)
+    return cpu_step_rows(roots, iters=8 if args.quick else 40, levers=select_levers(args.step_levers), repeats=args.step_repeats)
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:

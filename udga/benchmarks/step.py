@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -28,7 +29,7 @@ from udga.config.errors import ConfigError
 from udga.config.overrides import quote
 from udga.engine.schema import load_config
 
-__all__ = ["CASES", "GOALS", "LEVERS", "cpu_step_rows", "train_speed"]
+__all__ = ["CASES", "GOALS", "LEVERS", "cpu_step_rows", "select_levers", "train_speed"]
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = (("DT", "configs/synthetic/lyft2nusc_dt.yaml"), ("DG", "configs/synthetic/lyft2nusc_dg.yaml"))
@@ -39,8 +40,10 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
     ("channels_last", ("train.channels_last=true",)),
     ("fused AdamW", ("optim.fused=true",)),
     ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
+    ("AMP bf16 (changes numbers)", ("train.amp=bf16",)),
     ("all of them (the fastest options on)", ("train.channels_last=true", "optim.fused=true",
-                                              "train.compile_backbone=inductor")),
+                                              "train.compile_backbone=inductor", "train.amp=bf16")),
+    ("all but inductor", ("train.channels_last=true", "optim.fused=true", "train.amp=bf16")),
 )
 
 
@@ -74,19 +77,57 @@ def train_speed(config: str | os.PathLike, roots: Sequence[str], overrides: Sequ
             "cpu_s_per_sample": cpu / (iters * batch), "threads": float(threads), "iters": float(iters)}
 
 
+def select_levers(names: str) -> tuple[tuple[str, Sequence[str]], ...]:
+    """The levers of :data:`LEVERS` named in ``names`` (comma separated, in :data:`LEVERS`' order); "" is all.
+
+    Raises:
+        ValueError: a name that is not a lever (the known names listed).
+    """
+    if not names.strip():
+        return LEVERS
+    wanted = [n.strip() for n in names.split(",") if n.strip()]
+    known = [name for name, _ in LEVERS]
+    unknown = [n for n in wanted if n not in known]
+    if unknown:
+        raise ValueError(f"unknown step lever(s) {unknown}; the levers are {known}")
+    return tuple(lever for lever in LEVERS if lever[0] in wanted)
+
+
 def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
-                  levers: Sequence[tuple[str, Sequence[str]]] = LEVERS) -> list[tuple[str, str, Any]]:
+                  levers: Sequence[tuple[str, Sequence[str]]] = LEVERS, repeats: int = 1) -> list[tuple[str, str, Any]]:
     """(name, metric, value) rows: :func:`train_speed` of every case of :data:`CASES` with each lever on its own;
-    a lever that fails (e.g. no C++ compiler for inductor) gives a row with its error instead of numbers."""
+    a lever that fails (e.g. no C++ compiler for inductor) gives a row with its error instead of numbers.
+
+    ``repeats`` > 1 runs every row that many times, round robin over the rows (so a drift of the machine's load spreads
+    over all of them), and reports each metric's median with the spread of ``step_ms`` (min, max)."""
+    if repeats < 1:
+        raise ValueError(f"repeats must be >= 1, got {repeats}")
+    runs: dict[tuple[str, str], list[dict[str, float]]] = {}
+    errors: dict[tuple[str, str], str] = {}
+    for _ in range(repeats):
+        for case, config in CASES:
+            for lever, overrides in levers:
+                if (case, lever) in errors:
+                    continue
+                try:
+                    runs.setdefault((case, lever), []).append(train_speed(ROOT / config, roots, overrides, iters, threads))
+                except (RuntimeError, ConfigError) as err:
+                    errors[(case, lever)] = str(err).splitlines()[-1]
     rows: list[tuple[str, str, Any]] = []
     for case, config in CASES:
-        for lever, overrides in levers:
-            name = f"CPU step {case} ({config}, {threads} threads, {iters} steps): {lever}"
-            try:
-                r = train_speed(ROOT / config, roots, overrides, iters, threads)
-            except (RuntimeError, ConfigError) as err:
-                rows.append((name, "error", str(err).splitlines()[-1]))
+        for lever, _ in levers:
+            name = f"CPU step {case} ({config}, {threads} threads, {iters} steps{_runs(repeats)}): {lever}"
+            if (case, lever) in errors:
+                rows.append((name, "error", errors[(case, lever)]))
                 continue
-            rows += [(name, k, round(r[k], 4)) for k in ("samples_per_s", "step_ms", "cpu_s_per_sample")]
-            rows.append((name, f"meets goal >= {GOALS[case]:g} samples/s", r["samples_per_s"] >= GOALS[case]))
+            got = runs[(case, lever)]
+            med = {k: float(statistics.median(r[k] for r in got)) for k in ("samples_per_s", "step_ms", "cpu_s_per_sample")}
+            rows += [(name, k, round(v, 4)) for k, v in med.items()]
+            if repeats > 1:
+                rows.append((name, "step_ms min / max", f"{min(r['step_ms'] for r in got):.0f} / {max(r['step_ms'] for r in got):.0f}"))
+            rows.append((name, f"meets goal >= {GOALS[case]:g} samples/s", med["samples_per_s"] >= GOALS[case]))
     return rows
+
+
+def _runs(repeats: int) -> str:
+    return f", median of {repeats} runs" if repeats > 1 else ""

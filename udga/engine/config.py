@@ -33,7 +33,7 @@ class TrainConfig:
     seed: int = 0  # global seed
     deterministic: bool = False  # ask PyTorch for deterministic algorithms (slower)
     device: str = "auto"  # auto, cpu, cuda or cuda:N (under torchrun each rank uses cuda:LOCAL_RANK)
-    amp: Literal["off", "fp16", "bf16"] = "off"  # mixed precision (CUDA only; ignored with a warning on CPU)
+    amp: Literal["off", "fp16", "bf16"] = "off"  # mixed precision: fp16 / bf16 on CUDA, bf16 on the CPU (fp16 there: ignored with a warning)
     accumulate_steps: int = 1  # micro-batches per optimizer step (gradient accumulation)
     ema_decay: float = 0.0  # exponential moving average of the weights (0 disables; e.g. 0.999)
     log_interval: int = 50  # iterations between log.jsonl records / log lines

@@ -1,7 +1,7 @@
 """The training loop: one plain loop, readable in one sitting.
 
 Per optimizer step: ``accumulate_steps`` micro-batches, each ``forward -> loss terms ->
-NaN guard -> backward`` (under autocast on CUDA when ``train.amp`` asks), then unscale,
+NaN guard -> backward`` (under autocast when ``train.amp`` asks: CUDA, or bf16 on the CPU), then unscale,
 clip, AdamW step, schedule step, EMA update. Rank 0 logs every term, checkpoints every
 ``checkpoint_interval`` steps (atomically) and at the end, and calls the evaluation.
 """
@@ -183,18 +183,22 @@ class Trainer:
                                                    find_unused_parameters=self.cfg.find_unused_parameters)
 
     def _amp_dtype(self) -> Optional[torch.dtype]:
+        """The autocast dtype: fp16 or bf16 on CUDA, bf16 on the CPU (oneDNN's bf16 kernels, fast where
+        the CPU has AVX-512 BF16 or AMX); None when off. fp16 on the CPU is ignored with a warning."""
         if self.cfg.amp == "off":
             return None
-        if self.ctx.device.type != "cuda":
-            logger.warning("train.amp=%s ignored: mixed precision runs on CUDA only (this run is on %s)",
-                           self.cfg.amp, self.ctx.device)
-            return None
-        return torch.bfloat16 if self.cfg.amp == "bf16" else torch.float16
+        if self.ctx.device.type == "cuda":
+            return torch.bfloat16 if self.cfg.amp == "bf16" else torch.float16
+        if self.cfg.amp == "bf16":
+            return torch.bfloat16
+        logger.warning("train.amp=fp16 ignored: fp16 autocast runs on CUDA only (this run is on %s; "
+                       "train.amp=bf16 runs on the CPU)", self.ctx.device)
+        return None
 
     def _autocast(self):
         if self.amp_dtype is None:
             return contextlib.nullcontext()
-        return torch.autocast(device_type="cuda", dtype=self.amp_dtype)
+        return torch.autocast(device_type=self.ctx.device.type, dtype=self.amp_dtype)
 
     # ------------------------------------------------------------------ checkpoints
 

@@ -173,6 +173,42 @@ def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_pa
         released_stage(plan)
 
 
+def test_released_rows_adapt_the_committed_choice_into_the_tagged_file(tmp_path) -> None:
+    """--rows udga_5pct,adapter_5pct: UDGA / Adapter 5 % of every seed on the DG recipe that the full stage's source
+    val chose (read from the untagged file's adaptation rows), added to the tagged file; without such a row, refused."""
+    from udga.experiments.released import committed_choice, released_folder, released_stage
+    from udga.experiments.steps import StepError
+    from udga.results.files import add_run
+    from udga.results.store import read_results_file
+
+    out, works = tmp_path / "out", tmp_path / "w"
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], tasks=["lyft2nusc"], works=works, qs_work=tmp_path / "qs", out=out,
+                rows="udga_5pct,adapter_5pct", tag="m2")
+    for weight, nds in ((1.0, 0.30), (0.2, 0.31), (5.0, 0.29)):  # the committed selection chose 0.2
+        _fake_finished_run(tmp_path / "sel" / f"{weight:g}", nds, 0.9 - nds)
+        add_run(out / "relselect_lyft2nusc.json", f"λ_ov {weight:g}" + (" (released ssl_weight)" if weight == 1 else ""),
+                tmp_path / "sel" / f"{weight:g}", kind="selection", task="lyft2nusc")
+    with pytest.raises(StepError, match="no DG recipe that the source val chose"):
+        released_stage(plan)
+    _fake_finished_run(tmp_path / "first" / "dt", 0.3, 0.1)
+    add_run(out / "released_lyft2nusc.json", "Direct Transfer", tmp_path / "first" / "dt", kind="main", task="lyft2nusc")
+    with pytest.raises(StepError, match="no DG recipe"):  # a table without adaptation rows names no choice
+        committed_choice(plan, "lyft2nusc", 0.2)
+    _fake_finished_run(tmp_path / "first" / "udga", 0.2, 0.3)
+    add_run(out / "released_lyft2nusc.json", "UDGA 5% on DG (released recipe)", tmp_path / "first" / "udga")
+    chosen = released_folder("dg_official", 0.2)
+    assert committed_choice(plan, "lyft2nusc", 0.2) == chosen
+    for seed in plan.seeds:  # finished (no adapter.pt: no adapter-free evaluation), so the stage reuses them
+        for method in ("udga", "adapter"):
+            _fake_finished_run(plan.work_of("lyft2nusc", seed) / f"{method}_5pct_on_{chosen}", 0.2, 0.3, seed)
+    released_stage(plan)
+    tagged = read_results_file(out / "released_lyft2nusc_m2.json")
+    assert [(r["row"], r["seed"]) for r in tagged["rows"]] == [
+        ("UDGA 5% on DG (released recipe)", 1), ("UDGA 5% on DG (released recipe)", 2),
+        ("Adapter 5% on DG (released recipe)", 1), ("Adapter 5% on DG (released recipe)", 2)]
+    assert "second machine (m2)" in tagged["title"]
+
+
 def _fake_finished_run(run: Path, source: float, target: float, seed: int = 0) -> None:
     """A finished, evaluated run folder that add_run reads (no training)."""
     run.mkdir(parents=True)

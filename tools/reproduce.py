@@ -40,7 +40,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seeds", nargs="+", type=int, default=[0, 1], help="training seeds (the first: the single-seed rows)")
     p.add_argument("--tasks", nargs="+", default=["lyft2nusc", "nusc2nusc_height"], help="main tables' tasks")
     p.add_argument("--rows", default="all", help="main rows: all, headline, or headline plus a comma list ('Full FT 5%%,UDGA 10%%'); "
-                   "released: a comma list of its rows' run folders (dt_focal,dg_official_no_ld) trains only those")
+                   "released: a comma list of its rows' run folders (dt_focal,dg_official_no_ld; udga_5pct,adapter_5pct adapt the "
+                   "committed source-val choice) trains only those")
     p.add_argument("--out", default="results/synthetic", help="results JSON folder")
     p.add_argument("--tag", default="", help="released: write released_<task>_<tag>.json (rows trained on another machine, "
                    "whose seeds pair only with each other; with --rows, name the reference rows dt,dg_official too)")

@@ -26,7 +26,7 @@ from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
 from udga.results.store import read_results_file
 
-__all__ = ["RELEASED", "RELSELECT", "chosen_weight", "dg_candidates", "released_folder", "released_weight",
+__all__ = ["ADAPT_ROWS", "RELEASED", "RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_folder", "released_weight",
            "source_choice", "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
@@ -49,6 +49,8 @@ PAPER_TEXT_ROWS = (  # run folder, row, config suffix: the main tables' runs (tr
     ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust"))
 
 
+ADAPT_ROWS = {"udga_5pct": ("udga", "UDGA 5%"), "adapter_5pct": ("adapter", "Adapter 5%")}  # --rows name ->
+# (method of configs/synthetic/<task>_<method>.yaml, row prefix): few-label adaptation of the source val's DG choice
 ROWS = {r[0]: r for r in [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)}  # run folder -> the row as
 # RELEASED spells it (run folder, row, config suffix, overrides): the paper text's rows, then the released ones
 
@@ -172,21 +174,47 @@ def released_stage(plan: Plan) -> None:
 
 def _wanted_rows(plan: Plan) -> None:
     """``--rows`` given as a comma list of run folders of :data:`PAPER_TEXT_ROWS` and :data:`RELEASED`
-    (``dt,dg_official,dt_focal``): only those rows, in the order given, for every seed and task, at the λ_ov that
-    :func:`chosen_weight` reads (from the selection's runs or its committed rows). Nothing else is trained, so a
-    fresh clone (or a second machine, with ``plan.tag``) adds rows without retraining the table; a name that is not
-    one of them is refused."""
-    unknown = [f for f in plan.rows.split(",") if f not in ROWS]
+    (``dt,dg_official,dt_focal``) and of :data:`ADAPT_ROWS` (``udga_5pct``, ``adapter_5pct``): only those rows, in
+    the order given, for every seed and task, at the λ_ov that :func:`chosen_weight` reads (from the selection's runs
+    or its committed rows). Nothing else is trained, so a fresh clone (or a second machine, with ``plan.tag``) adds
+    rows without retraining the table; a name that is not one of them is refused. The adaptation rows adapt the base
+    that :func:`committed_choice` reads (the source val's choice of the full stage), whose run must be there."""
+    names = plan.rows.split(",")
+    unknown = [f for f in names if f not in ROWS and f not in ADAPT_ROWS]
     if unknown:
-        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: {list(ROWS)})", 2)
+        raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: "
+                        f"{[*ROWS, *ADAPT_ROWS]})", 2)
     for task in plan.tasks:
         weight = chosen_weight(plan, task)
         if weight is None:
             raise StepError(f"released {task}: λ_ov has not been chosen (neither the first seed's selection runs nor "
                             f"{plan.out / f'relselect_{task}.json'} hold every candidate); run the stage without --rows", 2)
-        wanted = [ROWS[f] for f in plan.rows.split(",")]  # in the order given
-        file = _file(plan, "released", task)
-        _train_rows(plan, task, file, wanted, _focal_overrides(task), weight, {} if file.is_file() else _meta(plan, task, weight))
+        file, focal = _file(plan, "released", task), _focal_overrides(task)
+        meta = {} if file.is_file() else _meta(plan, task, weight)
+        for name in names:  # in the order given
+            if name in ADAPT_ROWS:
+                _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), meta)
+                meta = {}
+            else:
+                meta = _train_rows(plan, task, file, [ROWS[name]], focal, weight, meta)
+
+
+def committed_choice(plan: Plan, task: str, weight: float) -> str:
+    """The run folder of the DG recipe that the full stage's source val chose for the adaptation rows, read from the
+    adaptation rows of ``released_<task>.json`` (``UDGA 5% on <row>``; the untagged file: a second machine that
+    trained only some candidates cannot repeat the choice).
+
+    Raises:
+        StepError: the file holds no adaptation row (run the full stage first).
+    """
+    file = plan.out / f"released_{task}.json"
+    rows = read_results_file(file)["rows"] if file.is_file() else []
+    labels = {r["row"].split(" on ", 1)[1] for r in rows if r["row"].startswith(("UDGA 5% on ", "Adapter 5% on "))}
+    folders = [folder for folder, label in dg_candidates(weight) if label in labels]
+    if len(folders) != 1:
+        raise StepError(f"released {task}: {file} names {'no' if not folders else 'more than one'} DG recipe that the "
+                        "source val chose for UDGA / Adapter 5 %; run the stage without --rows first", 2)
+    return folders[0]
 
 
 def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str, str, tuple[str, ...]]],
@@ -205,15 +233,23 @@ def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str
 
 
 def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float) -> None:
-    """UDGA 5 % and Adapter 5 % of every seed on the DG recipe of :func:`source_choice` (the adaptation configs with
-    the chosen base's model: the released recipe's focal depth and camera frame)."""
-    s, chosen = plan.steps, source_choice(plan, task, weight)
+    """UDGA 5 % and Adapter 5 % of every seed on the DG recipe of :func:`source_choice`."""
+    _adapt_rows(plan, task, file, focal, weight, source_choice(plan, task, weight), tuple(ADAPT_ROWS.values()), {})
+
+
+def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float, chosen: str,
+                methods: Sequence[tuple[str, str]], meta: dict) -> None:
+    """``methods`` ((method, row prefix) of :data:`ADAPT_ROWS`) of every seed on the DG recipe in run folder ``chosen``
+    (the adaptation configs with the chosen base's model: the released recipe's focal depth and camera frame)."""
+    s = plan.steps
     label = dict(dg_candidates(weight))[chosen]
     model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith("dg_official") else []
     for seed in plan.seeds:
         work = plan.work_of(task, seed)
-        for method, row in (("udga", f"UDGA 5% on {label}"), ("adapter", f"Adapter 5% on {label}")):
+        for method, prefix in methods:
+            row = f"{prefix} on {label}"
             run = work / f"{method}_5pct_on_{chosen}"
             noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{method}.yaml", "5pct", work / chosen / "latest.pt",
                                            *s.roots(task), *s.extra, *model, f"train.seed={seed}", say=f"released {task} seed {seed}: {row}")
-            add_run(file, row, run, wall=wall(run), no_adapters=noad)
+            add_run(file, row, run, wall=wall(run), no_adapters=noad, **meta)
+            meta = {}

@@ -109,3 +109,23 @@ def test_the_levers_name_the_released_stages_rows() -> None:
 
     rows = {r[1] for r in RELEASED} | {r[1] for r in PAPER_TEXT_ROWS} | {DT}
     assert {name for _, with_, without in LEVERS for name in (with_, without)} <= rows
+
+
+def test_a_verdict_that_a_seed_contradicts_says_how_many_seeds_agree() -> None:
+    """DG - DT per seed: +0.10, -0.01, -0.01. The pooled draws (no spread) give +0.027 [+0.027, +0.027], which
+    excludes 0: reproduced by the protocol, but only one seed agrees, and the cell says so. All seeds agreeing adds
+    nothing; a reversed interval is read the same way."""
+    rows = [record("Direct Transfer", s, 0.20) for s in range(3)]
+    rows += [record("DG", 0, 0.30), record("DG", 1, 0.19), record("DG", 2, 0.19)]
+    assert claim_cell(rows, "DG", "Direct Transfer", "nds_star", "target", True) == \
+        "reproduced: +0.027 [+0.027, +0.027] (3 seeds, 1 of 3 agree)"
+    assert claim_cell(rows, "Direct Transfer", "DG", "nds_star", "target", True) == \
+        "reversed: -0.027 [-0.027, -0.027] (3 seeds, 1 of 3 agree)"  # only seed 0 is reversed
+    assert claim_cell(rows, "DG", "Direct Transfer", "nds_star", "target", False) == \
+        "reversed: +0.027 [+0.027, +0.027] (3 seeds, 1 of 3 agree)"  # lower is better: DG's +0.027 is the reverse
+    agreeing = [record("Direct Transfer", s, 0.20) for s in range(3)] + [record("DG", s, 0.21 + 0.01 * s) for s in range(3)]
+    assert claim_cell(agreeing, "DG", "Direct Transfer", "nds_star", "target", True) == \
+        "reproduced: +0.020 [+0.020, +0.020] (3 seeds)"
+    two = [r for r in rows if r["seed"] in (0, 1)]
+    assert claim_cell(two, "DG", "Direct Transfer", "nds_star", "target", True) == \
+        "indication: reproduced: +0.045 [+0.045, +0.045] (2 seeds, 1 of 2 agree)"

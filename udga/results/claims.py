@@ -6,7 +6,8 @@ A claim compares two rows of one file on one metric and domain, over the seeds b
 scene-bootstrap interval of the difference of their seed means (:func:`udga.results.report.paired_difference`).
 Its verdict follows the protocol of docs/results.md: **reproduced** when the interval excludes the reverse ordering,
 **reversed** when it excludes the claimed one, **not resolved** otherwise; with fewer than 3 seeds a verdict is an
-**indication** only. The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
+**indication** only. The scene bootstrap pools the seeds' scenes, so its interval does not hold the seed-to-seed
+spread: a verdict that some seed's own difference contradicts names how many seeds agree with it ("2 of 3 agree"). The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps
 from udga.utils.markdown import markdown_table
 
 __all__ = ["CLAIMS", "LEVERS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "lever_rows",
-           "ratio_goal_rows", "verdict"]
+           "ratio_goal_rows", "seed_differences", "verdict"]
 
 RELEASED_DG = "DG (released recipe)"
 RECIPES = (  # column, the recipe's DG row in released_<task>.json
@@ -73,7 +74,11 @@ def _common(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[dic
 
 def claim_cell(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str,
                higher_is_better: bool) -> str:
-    """One cell: the verdict, the difference of seed means and its interval, the seeds (or why there is none)."""
+    """One cell: the verdict, the difference of seed means and its interval, the seeds (or why there is none).
+
+    A "reproduced" or "reversed" cell that some seed's own difference contradicts says how many seeds agree with
+    its direction ("3 seeds, 2 of 3 agree"): the scene bootstrap pools the seeds' scenes, so its interval does not
+    hold the seed-to-seed spread."""
     pair = _common(rows, (row, ref))
     if not pair:
         return "not run"
@@ -82,7 +87,20 @@ def claim_cell(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: st
     if diff is None:
         return f"no paired draws ({_seeds(n)})"
     d, lo, hi = diff
-    return f"{verdict(lo, hi, higher_is_better, n)}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({_seeds(n)})"
+    word = verdict(lo, hi, higher_is_better, n)
+    seeds = _seeds(n)
+    if word.endswith(("reproduced", "reversed")):
+        sign = 1.0 if word.endswith("reproduced") == higher_is_better else -1.0  # the verdict's direction of row - ref
+        agree = sum(sign * v > 0 for v in seed_differences(rows, row, ref, metric, domain, pair[0]["seeds"]))
+        seeds += f", {agree} of {n} agree" if agree < n else ""
+    return f"{word}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({seeds})"
+
+
+def seed_differences(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str,
+                     seeds: Sequence[int]) -> list[float]:
+    """Per seed of ``seeds`` (each held by both rows), ``row``'s ``domain`` ``metric`` minus ``ref``'s."""
+    value = {(r["row"], r.get("seed")): float(r[domain][metric]) for r in rows if r["row"] in (row, ref)}
+    return [value[(row, s)] - value[(ref, s)] for s in seeds]
 
 
 def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
@@ -146,7 +164,9 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
              "many steps as the released recipe, whose yaw copies double an epoch, or minus DT + focal with the scaled "
              "camera vector, the strongest DT of the stage) and its paired 95 % "
              "scene-bootstrap interval, over the seeds both rows have. Reproduced: the interval excludes the reverse "
-             f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The adaptation row reads the Closed Gap "
+             f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The interval pools the seeds' scenes and "
+             "does not hold the seed-to-seed spread, so a verdict that some seed's own difference contradicts says how "
+             "many seeds agree with it (\"2 of 3 agree\"). The adaptation row reads the Closed Gap "
              "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]
     for t in released:
         task = t.get("task", t["table"])

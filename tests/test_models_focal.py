@@ -98,7 +98,7 @@ def test_focal_training_step_keeps_depth_in_metres():
     k = float(preds["depth_scale"][0, 0])
     assert k == pytest.approx(20.0 * math.sqrt(2) / (size[1] / 2), rel=1e-5)
     centres = depth_bin_centres(mcfg.depth_bins)
-    assert float(preds["depth"].max()) <= float(centres[-1]) / k + 1e-3 and float(preds["depth"].min()) >= float(centres[0]) / k - 1e-3
+    assert float(preds["depth"].detach().max()) <= float(centres[-1]) / k + 1e-3 and float(preds["depth"].detach().min()) >= float(centres[0]) / k - 1e-3
     losses = model.loss(preds, batch)
     assert torch.isfinite(losses["loss_depth"])
     losses["loss_depth"].backward()

@@ -26,8 +26,8 @@ from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
 from udga.results.store import read_results_file
 
-__all__ = ["ADAPT_ROWS", "RELEASED", "RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_folder", "released_weight",
-           "source_choice", "released_stage"]
+__all__ = ["ADAPT_ROWS", "RELEASED", "RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_folder",
+           "released_weight", "source_choice", "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
 RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's focal constant; "ov": the chosen λ_ov,

@@ -193,8 +193,7 @@ def _wanted_rows(plan: Plan) -> None:
         meta = {} if file.is_file() else _meta(plan, task, weight)
         for name in names:  # in the order given
             if name in ADAPT_ROWS:
-                _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), meta)
-                meta = {}
+                meta = _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), meta)
             else:
                 meta = _train_rows(plan, task, file, [ROWS[name]], focal, weight, meta)
 
@@ -209,7 +208,8 @@ def committed_choice(plan: Plan, task: str, weight: float) -> str:
     """
     file = plan.out / f"released_{task}.json"
     rows = read_results_file(file)["rows"] if file.is_file() else []
-    labels = {r["row"].split(" on ", 1)[1] for r in rows if r["row"].startswith(("UDGA 5% on ", "Adapter 5% on "))}
+    prefixes = tuple(f"{prefix} on " for _, prefix in ADAPT_ROWS.values())
+    labels = {r["row"].split(" on ", 1)[1] for r in rows if r["row"].startswith(prefixes)}
     folders = [folder for folder, label in dg_candidates(weight) if label in labels]
     if len(folders) != 1:
         raise StepError(f"released {task}: {file} names {'no' if not folders else 'more than one'} DG recipe that the "
@@ -238,9 +238,10 @@ def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str], weigh
 
 
 def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float, chosen: str,
-                methods: Sequence[tuple[str, str]], meta: dict) -> None:
+                methods: Sequence[tuple[str, str]], meta: dict) -> dict:
     """``methods`` ((method, row prefix) of :data:`ADAPT_ROWS`) of every seed on the DG recipe in run folder ``chosen``
-    (the adaptation configs with the chosen base's model: the released recipe's focal depth and camera frame)."""
+    (the adaptation configs with the chosen base's model: the released recipe's focal depth and camera frame), added
+    to ``file``; returns the table fields still to write, as :func:`_train_rows`."""
     s = plan.steps
     label = dict(dg_candidates(weight))[chosen]
     model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith("dg_official") else []
@@ -253,3 +254,4 @@ def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight:
                                            *s.roots(task), *s.extra, *model, f"train.seed={seed}", say=f"released {task} seed {seed}: {row}")
             add_run(file, row, run, wall=wall(run), no_adapters=noad, **meta)
             meta = {}
+    return meta

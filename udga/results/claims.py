@@ -7,7 +7,8 @@ scene-bootstrap interval of the difference of their seed means (:func:`udga.resu
 Its verdict follows the protocol of docs/results.md: **reproduced** when the interval excludes the reverse ordering,
 **reversed** when it excludes the claimed one, **not resolved** otherwise; with fewer than 3 seeds a verdict is an
 **indication** only. The scene bootstrap pools the seeds' scenes, so its interval does not hold the seed-to-seed
-spread: a verdict that some seed's own difference contradicts names how many seeds agree with it ("2 of 3 agree"). The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
+spread: a verdict that some seed's own difference contradicts names how many seeds agree with it ("2 of 3 agree").
+The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
 """
 
 from __future__ import annotations

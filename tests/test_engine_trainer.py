@@ -395,3 +395,38 @@ def test_depth_collapse_warns_at_the_epoch_end(tmp_path, caplog, entropy, warned
     with caplog.at_level("WARNING"):
         make_trainer(tmp_path, loss_fn=terms, max_iters=13, grad_share_module="").fit()  # one epoch is 12 steps
     assert ("depth collapse: in epoch 0" in caplog.text) == warned
+
+
+class FakeClock:
+    """A clock the data and the loss advance by known amounts (seconds)."""
+
+    def __init__(self) -> None:
+        self.now = 0.0
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def test_samples_per_s_is_the_logging_window_with_its_data_waits(tmp_path):
+    clock = FakeClock()
+
+    class SlowData(Regression):
+        def __getitem__(self, i: int) -> dict:
+            clock.now += 0.25  # each sample costs 0.25 s to load (num_workers=0: in this process)
+            return super().__getitem__(i)
+
+    def slow_loss(model: nn.Module, batch: dict) -> dict:
+        clock.now += 0.5  # each step's compute
+        return mse_terms(model, batch)
+
+    torch.manual_seed(0)
+    tcfg = TrainConfig(work_dir=str(tmp_path), max_iters=6, log_interval=3, progress="lines", checkpoint_interval=100)
+    trainer = Trainer(Net(), slow_loss, SlowData(), None, tmp_path, tcfg, OptimConfig(warmup_iters=1), DistContext(),
+                      batch_size=2)
+    trainer.throughput = type(trainer.throughput)(clock=clock)
+    trainer.fit()
+    rows = [r for r in read_log(tmp_path) if "samples_per_s" in r]
+    assert [r["step"] for r in rows] == [3, 6]
+    # a window of 3 steps: 3 x 0.5 s compute + the 2 batch fetches after its first step (2 x 2 x 0.25 s) = 2.5 s
+    # for 6 samples; one step alone would read 2 / 0.5 = 4 samples/s
+    assert [r["samples_per_s"] for r in rows] == pytest.approx([6 / 2.5, 6 / 2.5])

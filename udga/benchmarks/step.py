@@ -3,7 +3,10 @@
 :func:`train_speed` runs ``python tools/train.py <config> train.max_iters=<iters>`` in a fresh process with
 ``OMP_NUM_THREADS=<threads>`` and a temporary work dir (no evaluation), and reads from its ``log.jsonl``:
 
-- ``samples_per_s``: the trainer's own figure at the last step (what the issue's goal is stated in);
+- ``samples_per_s``: the trainer's own figure at the last record (what the issue's goal is stated in), over the
+  record's logging window (``udga.engine.runlog.Throughput``: its data waits and the log step's ``grad_share_*``
+  diagnostic included). Before docs/benchmarks.md's 2026-12-24 22:50 rows it was the log step alone, which that
+  diagnostic's extra backward passes slow by about 30 % on DG;
 - ``step_ms``: the wall time per step over the last logging window;
 - ``cpu_s_per_sample``: the process's and its DataLoader workers' CPU seconds over the whole run per sample
   (``RUSAGE_CHILDREN``; start-up and the first steps included): much less sensitive than the wall time to other work
@@ -34,6 +37,7 @@ __all__ = ["CASES", "GOALS", "LEVERS", "cpu_step_rows", "select_levers", "train_
 ROOT = Path(__file__).resolve().parents[2]
 CASES = (("DT", "configs/synthetic/lyft2nusc_dt.yaml"), ("DG", "configs/synthetic/lyft2nusc_dg.yaml"))
 GOALS = {"DT": 16.0, "DG": 8.0}  # samples/s on the idle 2-core machine, 2 threads (the issue's goal)
+NO_GRAD_SHARES = "train.grad_share_module="  # the log steps' grad_share_* diagnostic off: logging only, the run's numbers stay
 LEVERS = (  # name, overrides: each against the defaults (the tables' numbers come from the defaults)
     ("defaults", ()),
     ("1 loader worker", ("data.num_workers=1",)),
@@ -41,9 +45,10 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
     ("fused AdamW", ("optim.fused=true",)),
     ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
     ("AMP bf16 (changes numbers)", ("train.amp=bf16",)),
+    ("grad-share diagnostic off", (NO_GRAD_SHARES,)),
     ("all of them (the fastest options on)", ("train.channels_last=true", "optim.fused=true",
-                                              "train.compile_backbone=inductor", "train.amp=bf16")),
-    ("all but inductor", ("train.channels_last=true", "optim.fused=true", "train.amp=bf16")),
+                                              "train.compile_backbone=inductor", "train.amp=bf16", NO_GRAD_SHARES)),
+    ("all but inductor", ("train.channels_last=true", "optim.fused=true", "train.amp=bf16", NO_GRAD_SHARES)),
 )
 
 

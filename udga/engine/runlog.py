@@ -12,7 +12,7 @@ import os
 import sys
 import time
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
@@ -21,12 +21,51 @@ from udga.utils.files import write_json
 
 logger = get_logger(__name__)
 
-__all__ = ["RunLogger", "log_steps"]
+__all__ = ["RunLogger", "Throughput", "log_steps"]
 
 
 def log_steps(step: int, total: int, interval: int) -> bool:
     """Whether optimizer step ``step`` (1-based) of ``total`` gets a log record."""
     return step % max(1, interval) == 0 or step == total
+
+
+class Throughput:
+    """Samples per second over a logging window: from the start of the window's first step to the end of its
+    last, so the data loader's waits between its steps and the log-step diagnostics (``grad_share_*``) count,
+    as they do in a run's wall time. The trainer resets it after each record and at each epoch's start, so
+    evaluation, checkpoints and epoch ends are not in it.
+
+    Args:
+        clock: seconds, monotonic (``time.perf_counter``; a test passes its own).
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.perf_counter) -> None:
+        self._clock = clock
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new window (at the next :meth:`start_step`)."""
+        self._t0: Optional[float] = None
+        self._samples = 0
+
+    def start_step(self) -> None:
+        """A step begins (after its batch was fetched); the first one starts the window."""
+        if self._t0 is None:
+            self._t0 = self._clock()
+
+    def end_step(self, samples: int) -> None:
+        """A step of ``samples`` samples (all ranks) ended."""
+        self._samples += samples
+
+    def rate(self) -> float:
+        """Samples per second since the window started.
+
+        Raises:
+            RuntimeError: no step started in this window.
+        """
+        if self._t0 is None:
+            raise RuntimeError("Throughput.rate: no step in this window")
+        return self._samples / max(self._clock() - self._t0, 1e-9)
 
 
 class RunLogger:
@@ -69,7 +108,8 @@ class RunLogger:
         return log_steps(step, self.total, self.log_interval)
 
     def log_step(self, step: int, epoch: int, record: Mapping[str, float]) -> None:
-        """Advance progress; at log steps write the record (step, epoch, lr, samples/s, loss terms)."""
+        """Advance progress; at log steps write the record (step, epoch, lr, samples/s over the window
+        since the previous record (:class:`Throughput`), loss terms)."""
         if not self.enabled:
             return
         if self._bar is not None:

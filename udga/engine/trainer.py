@@ -12,7 +12,6 @@ import contextlib
 import itertools
 import signal
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping, Optional
@@ -31,7 +30,7 @@ from udga.engine.ema import ModelEMA
 from udga.engine.levers import apply_model_levers, loader_options
 from udga.engine.losses import grad_shares
 from udga.engine.optim import build_optimizer, build_scheduler
-from udga.engine.runlog import RunLogger, log_steps
+from udga.engine.runlog import RunLogger, Throughput, log_steps
 from udga.engine.sampler import EpochSeededDataset, ResumableSampler
 from udga.utils import get_logger
 from udga.utils.files import write_json
@@ -140,6 +139,7 @@ class Trainer:
                              f"(batch {batch_size} x accumulate {self.accum} x {ctx.world_size} processes)")
         self.total_iters = train_cfg.max_iters or train_cfg.epochs * self.iters_per_epoch
         self.samples_per_step = batch_size * self.accum * ctx.world_size
+        self.throughput = Throughput()  # samples_per_s of each record: over its logging window
         self.model = self._wrap_ddp(apply_model_levers(model, train_cfg))  # channels_last, compile_backbone
         self.lr_effective = optim_cfg.lr * lr_scale  # peak lr of the schedule
         self.optimizer = build_optimizer(unwrap_model(self.model), self.lr_effective, optim_cfg.weight_decay, optim_cfg.betas,
@@ -300,22 +300,28 @@ class Trainer:
         left = self.iters_per_epoch * self.accum - st.batches_in_epoch  # micro-batches left in this epoch
         batches = iter(itertools.islice(self.loader, max(0, left)))
         metrics: dict[str, Any] = {}
+        self.throughput.reset()  # the workers' start and the previous epoch's end are not in a window
         while st.step < self.total_iters:
             group = list(itertools.islice(batches, self.accum))
             if len(group) < self.accum:
                 break
-            t0 = time.perf_counter()
+            self.throughput.start_step()
             record = self.optimizer_step(group)
             st.step += 1
             st.batches_in_epoch += self.accum
-            record["samples_per_s"] = self.samples_per_step / max(time.perf_counter() - t0, 1e-9)
-            if self.ctx.distributed and log_steps(st.step, self.total_iters, self.cfg.log_interval):
-                record = mean_over_ranks(record)
+            self.throughput.end_step(self.samples_per_step)
+            logged = log_steps(st.step, self.total_iters, self.cfg.log_interval)
+            if logged:
+                record["samples_per_s"] = self.throughput.rate()  # over the steps since the previous record
+                if self.ctx.distributed:
+                    record = mean_over_ranks(record)
             log.log_step(st.step, st.epoch, record)
             if "depth_entropy_frac" in record:
                 self._entropy.append(record["depth_entropy_frac"])
             self._check_stop()
             metrics = self._after_step(log) or metrics
+            if logged:
+                self.throughput.reset()  # the next window starts at the next step: no checkpoint or evaluation in it
         if st.batches_in_epoch >= self.iters_per_epoch * self.accum:
             self._check_depth_collapse()
             st.epoch, st.batches_in_epoch = st.epoch + 1, 0

@@ -22,7 +22,9 @@ ONNX Runtime on the CPU (udga.benchmarks.latency; ONNX Runtime is the deploy ext
 --only step: the synthetic tables' CPU step, ``tools/train.py configs/synthetic/lyft2nusc_{dt,dg}.yaml
 train.max_iters=40`` on the demo world (--data-root, default data/synthetic) at 2 threads, with each speed lever on
 its own (udga.benchmarks.step; only when asked for: about a minute per row). --step-levers picks levers by name
-(comma separated), --step-repeats N runs each row N times round robin and reports medians.
+(comma separated), --step-repeats N runs each row N times round robin and reports medians; --step-processes P
+runs P copies side by side (their samples/s summed: what the machine trains when the tables run P at a time)
+with --step-threads T threads each (default 1 x 2).
 """
 
 from __future__ import annotations
@@ -61,6 +63,8 @@ def main(argv=None) -> int:
     parser.add_argument("--meta-fraction", type=float, default=0.25, help="index group: fraction of nuScenes trainval's metadata")
     parser.add_argument("--step-levers", default="", help="step group: lever names, comma separated (default: every lever)")
     parser.add_argument("--step-repeats", type=int, default=1, help="step group: runs per row, round robin; medians reported")
+    parser.add_argument("--step-processes", type=int, default=1, help="step group: identical runs side by side per row; their samples/s summed")
+    parser.add_argument("--step-threads", type=int, default=2, help="step group: OMP threads of each run")
     parser.add_argument("--json", default=None, help="also write the machine and the rows to this JSON file")
     args = parser.parse_args(argv)
     setup_logging()
@@ -84,18 +88,21 @@ def main(argv=None) -> int:
     opts = BenchOptions(args.device, args.quick, tuple(args.presets.split(",")), args.batch_size, only, args.data_root,
                         tuple(args.latency_presets.split(",")), args.frames, args.threads,
                         tuple(args.latency_backends.split(",")), meta_fraction=args.meta_fraction,
-                        step_levers=args.step_levers, step_repeats=args.step_repeats)
+                        step_levers=args.step_levers, step_repeats=args.step_repeats,
+                        step_processes=args.step_processes, step_threads=args.step_threads)
     selected_groups(opts)  # an unknown group is an error before anything runs
     try:
         select_levers(opts.step_levers)  # and so is an unknown step lever
     except ValueError as err:
         parser.error(str(err))
-    if args.step_repeats < 1:
-        parser.error("--step-repeats must be >= 1")
+    if min(args.step_repeats, args.step_processes, args.step_threads) < 1:
+        parser.error("--step-repeats, --step-processes and --step-threads must be >= 1")
     machine = machine_description(args.device)
     title = f"tools/benchmark.py --device {args.device}" + (" --quick" if args.quick else "") + (f" --only {args.only}" if args.only else "") \
         + (f" --step-levers '{args.step_levers}'" if args.step_levers else "") \
         + (f" --step-repeats {args.step_repeats}" if args.step_repeats > 1 else "") \
+        + (f" --step-processes {args.step_processes}" if args.step_processes > 1 else "") \
+        + (f" --step-threads {args.step_threads}" if args.step_threads != 2 else "") \
         + (f" --latency --threads {args.threads or 'default'} --frames {args.frames}" if args.latency else "")
 
     def save_rows(rows: list) -> None:  # after every group: a run stopped by a time limit keeps its rows

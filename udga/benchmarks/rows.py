@@ -49,6 +49,8 @@ class BenchOptions:
     meta_fraction: float = 0.25  # index group: the fraction of nuScenes v1.0-trainval's metadata rows (quick: 1/64)
     step_levers: str = ""  # step group: lever names of udga.benchmarks.step.LEVERS, comma separated ("" = all)
     step_repeats: int = 1  # step group: runs per row (round robin), medians reported
+    step_processes: int = 1  # step group: runs side by side per row (their samples/s summed)
+    step_threads: int = 2  # step group: OMP threads of each run
 
 
 ROOT = Path(__file__).resolve().parents[2]  # the repository (configs/ live there)
@@ -155,7 +157,8 @@ def loader_rows(args: BenchOptions, tmp: str) -> list:
 
 
 def step_rows(args: BenchOptions) -> list:
-    """The synthetic tables' CPU training step (tools/train.py on the demo world, 2 threads) with each speed lever
+    """The synthetic tables' CPU training step (tools/train.py on the demo world, 2 threads or ``--step-threads``,
+    ``--step-processes`` runs side by side) with each speed lever
     on its own (udga.benchmarks.step); the demo world is ``--data-root`` (holding lyft/ and nusc/) or data/synthetic."""
     root = Path(args.data_root) if args.data_root else ROOT / "data" / "synthetic"
     missing = [rig for rig in ("lyft", "nusc") if not (root / rig).is_dir()]
@@ -163,7 +166,8 @@ def step_rows(args: BenchOptions) -> list:
         raise FileNotFoundError(f"the step group needs the demo world's {missing} under {root} "
                                 "(python tools/make_synthetic.py --out data/synthetic --preset demo --rigs nusc,lyft makes it, or pass --data-root)")
     roots = [f"data.source.root={quote(str(root / 'lyft'))}", f"data.target.root={quote(str(root / 'nusc'))}"]
-    return cpu_step_rows(roots, iters=8 if args.quick else 40, levers=select_levers(args.step_levers), repeats=args.step_repeats)
+    return cpu_step_rows(roots, iters=8 if args.quick else 40, threads=args.step_threads, levers=select_levers(args.step_levers),
+                         repeats=args.step_repeats, processes=args.step_processes)
 
 
 def data_rows(args: BenchOptions, tmp: str) -> list:

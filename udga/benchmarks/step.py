@@ -18,6 +18,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -53,33 +54,60 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
 
 
 def train_speed(config: str | os.PathLike, roots: Sequence[str], overrides: Sequence[str] = (), iters: int = 40,
-                threads: int = 2, timeout_s: float = 900.0) -> dict[str, float]:
-    """Speed of ``iters`` training steps of ``config`` (``roots``: the data root overrides) in a fresh process.
+                threads: int = 2, timeout_s: float = 900.0, processes: int = 1) -> dict[str, Any]:
+    """Speed of ``iters`` training steps of ``config`` (``roots``: the data root overrides) in a fresh process, or in
+    ``processes`` identical ones side by side (each with ``threads`` threads and its own work dir), as the synthetic
+    tables' runs share the machine (``tools/reproduce.py`` runs two at a time with one thread each).
+
+    Returns ``samples_per_s`` (summed over the processes: what the machine trains), ``per_process`` (each one's
+    samples/s), ``step_ms`` (the median process's), ``cpu_s_per_sample``, ``threads``, ``iters`` and ``processes``.
 
     Raises:
         ConfigError: an override the config does not have (checked here, before any process starts).
-        RuntimeError: the training process failed (its last output lines in the message).
+        ValueError: ``processes`` < 1.
+        RuntimeError: a training process failed (its last output lines in the message).
     """
+    if processes < 1:
+        raise ValueError(f"processes must be >= 1, got {processes}")
     batch = load_config(config, [*roots, *overrides]).data.batch_size
-    with tempfile.TemporaryDirectory(prefix="udga_step_") as work:
-        cmd = [sys.executable, str(ROOT / "tools" / "train.py"), str(config), *roots, *overrides,
-               f"train.max_iters={iters}", f"train.log_interval={max(iters // 4, 1)}", "train.eval_domains=[]",
-               f"train.work_dir={quote(work)}"]
-        env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+    with contextlib.ExitStack() as stack:
+        works = [Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="udga_step_"))) for _ in range(processes)]
+        cmds = [[sys.executable, str(ROOT / "tools" / "train.py"), str(config), *roots, *overrides,
+                 f"train.max_iters={iters}", f"train.log_interval={max(iters // 4, 1)}", "train.eval_domains=[]",
+                 f"train.work_dir={quote(str(work / 'run'))}"] for work in works]
         cpu0 = children_cpu_s()
-        proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout_s)
+        outs = [stack.enter_context(open(work / "output.txt", "w+", encoding="utf-8")) for work in works]  # files, not pipes: no process blocks on a full pipe
+        procs = [subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=out, stderr=subprocess.STDOUT) for cmd, out in zip(cmds, outs)]
+        try:
+            for proc in procs:
+                proc.wait(timeout=timeout_s)
+        finally:
+            for proc in procs:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
         cpu = children_cpu_s() - cpu0
-        if proc.returncode != 0:
-            tail = "\n".join((proc.stdout + proc.stderr).splitlines()[-8:])
-            raise RuntimeError(f"train_speed: {' '.join(cmd[1:])} exited with {proc.returncode}:\n{tail}")
-        records = [json.loads(line) for line in Path(work, "log.jsonl").read_text().splitlines() if line.strip()]
+        for proc, cmd, work in zip(procs, cmds, works):
+            if proc.returncode != 0:
+                tail = "\n".join((work / "output.txt").read_text(encoding="utf-8").splitlines()[-8:])
+                raise RuntimeError(f"train_speed: {' '.join(cmd[1:])} exited with {proc.returncode}:\n{tail}")
+        speeds = [_logged_speed(work / "run" / "log.jsonl", config) for work in works]
+    return {"samples_per_s": sum(r["samples_per_s"] for r in speeds), "per_process": [r["samples_per_s"] for r in speeds],
+            "step_ms": float(statistics.median(r["step_ms"] for r in speeds)),
+            "cpu_s_per_sample": cpu / (processes * iters * batch), "threads": float(threads), "iters": float(iters),
+            "processes": float(processes)}
+
+
+def _logged_speed(log: Path, config: str | os.PathLike) -> dict[str, float]:
+    """``samples_per_s`` of a run's last record and its ``step_ms`` over the last logging window (log.jsonl)."""
+    records = [json.loads(line) for line in log.read_text(encoding="utf-8").splitlines() if line.strip()]
     steps = [r for r in records if "samples_per_s" in r and "step" in r]
     if len(steps) < 2:
-        raise RuntimeError(f"train_speed: {config} logged fewer than two steps (log.jsonl)")
+        raise RuntimeError(f"train_speed: {config} logged fewer than two steps ({log})")
     last, before = steps[-1], steps[-2]
     return {"samples_per_s": float(last["samples_per_s"]),
-            "step_ms": 1000.0 * (last["time"] - before["time"]) / (last["step"] - before["step"]),
-            "cpu_s_per_sample": cpu / (iters * batch), "threads": float(threads), "iters": float(iters)}
+            "step_ms": 1000.0 * (last["time"] - before["time"]) / (last["step"] - before["step"])}
 
 
 def select_levers(names: str) -> tuple[tuple[str, Sequence[str]], ...]:
@@ -99,12 +127,15 @@ def select_levers(names: str) -> tuple[tuple[str, Sequence[str]], ...]:
 
 
 def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
-                  levers: Sequence[tuple[str, Sequence[str]]] = LEVERS, repeats: int = 1) -> list[tuple[str, str, Any]]:
+                  levers: Sequence[tuple[str, Sequence[str]]] = LEVERS, repeats: int = 1,
+                  processes: int = 1) -> list[tuple[str, str, Any]]:
     """(name, metric, value) rows: :func:`train_speed` of every case of :data:`CASES` with each lever on its own;
     a lever that fails (e.g. no C++ compiler for inductor) gives a row with its error instead of numbers.
 
     ``repeats`` > 1 runs every row that many times, round robin over the rows (so a drift of the machine's load spreads
-    over all of them), and reports each metric's median with the spread of ``step_ms`` (min, max)."""
+    over all of them), and reports each metric's median with the spread of ``step_ms`` (min, max). ``processes`` > 1
+    runs that many copies side by side (:func:`train_speed`): ``samples_per_s`` is then their sum, and the goal row says
+    so (the issue's goal is one process's figure)."""
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
     runs: dict[tuple[str, str], list[dict[str, float]]] = {}
@@ -115,13 +146,15 @@ def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
                 if (case, lever) in errors:
                     continue
                 try:
-                    runs.setdefault((case, lever), []).append(train_speed(ROOT / config, roots, overrides, iters, threads))
+                    runs.setdefault((case, lever), []).append(train_speed(ROOT / config, roots, overrides, iters, threads,
+                                                                         processes=processes))
                 except (RuntimeError, ConfigError) as err:
                     errors[(case, lever)] = str(err).splitlines()[-1]
     rows: list[tuple[str, str, Any]] = []
     for case, config in CASES:
         for lever, _ in levers:
-            name = f"CPU step {case} ({config}, {threads} threads, {iters} steps{_runs(repeats)}): {lever}"
+            layout = f"{threads} threads" if processes == 1 else f"{processes} runs side by side x {threads} threads, summed"
+            name = f"CPU step {case} ({config}, {layout}, {iters} steps{_runs(repeats)}): {lever}"
             if (case, lever) in errors:
                 rows.append((name, "error", errors[(case, lever)]))
                 continue
@@ -130,7 +163,8 @@ def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
             rows += [(name, k, round(v, 4)) for k, v in med.items()]
             if repeats > 1:
                 rows.append((name, "step_ms min / max", f"{min(r['step_ms'] for r in got):.0f} / {max(r['step_ms'] for r in got):.0f}"))
-            rows.append((name, f"meets goal >= {GOALS[case]:g} samples/s", med["samples_per_s"] >= GOALS[case]))
+            goal = f"meets goal >= {GOALS[case]:g} samples/s" if processes == 1 else f"sum meets goal >= {GOALS[case]:g} samples/s"
+            rows.append((name, goal, med["samples_per_s"] >= GOALS[case]))
     return rows
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from udga.benchmarks.step import LEVERS, cpu_step_rows, select_levers, train_speed
+from udga.benchmarks.step import COMPILE_LOSSES, LEVERS, case_overrides, cpu_step_rows, select_levers, train_speed
 from udga.config.errors import ConfigError
 from udga.data.synthetic import generate
 
@@ -61,3 +61,12 @@ def test_select_levers_by_name_in_order_and_refuses_unknown_names() -> None:
     assert [n for n, _ in select_levers("AMP bf16 (changes numbers),defaults")] == ["defaults", "AMP bf16 (changes numbers)"]
     with pytest.raises(ValueError, match="no such lever"):
         select_levers("defaults,no such lever")
+
+
+def test_dt_runs_leave_out_the_dg_losses_compile_and_skip_a_lever_made_of_it_alone() -> None:
+    levers = dict(LEVERS)
+    every = levers["all of them (the fastest options on)"]
+    assert COMPILE_LOSSES in every and case_overrides("DG", every) == tuple(every)
+    assert case_overrides("DT", every) == tuple(o for o in every if o != COMPILE_LOSSES)
+    assert case_overrides("DT", levers["compile_losses inductor (DG)"]) is None
+    assert case_overrides("DT", levers["defaults"]) == ()

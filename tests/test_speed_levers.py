@@ -18,7 +18,7 @@ from udga.config import ConfigError
 from udga.benchmarks.rows import DG
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, cleanup_distributed, init_distributed
-from udga.engine.levers import apply_model_levers, loader_options
+from udga.engine.levers import apply_loss_levers, apply_model_levers, loader_options
 from udga.engine.optim import build_optimizer
 from udga.engine.schema import load_config
 from udga.engine.trainer import Trainer
@@ -47,8 +47,8 @@ def outputs(model: nn.Module, batch: dict) -> dict[str, torch.Tensor]:
 
 def test_levers_are_strict_config_fields_off_by_default():
     cfg = load_config(TINY)
-    assert (cfg.train.channels_last, cfg.train.compile_backbone, cfg.train.pin_memory, cfg.train.persistent_workers,
-            cfg.optim.fused) == (False, "off", "auto", False, False)
+    assert (cfg.train.channels_last, cfg.train.compile_backbone, cfg.train.compile_losses, cfg.train.pin_memory,
+            cfg.train.persistent_workers, cfg.optim.fused) == (False, "off", "off", "auto", False, False)
     on = load_config(TINY, ["train.channels_last=true", "train.compile_backbone=inductor", "train.pin_memory=off",
                             "train.persistent_workers=true", "optim.fused=true"])
     assert (on.train.channels_last, on.train.compile_backbone, on.train.pin_memory, on.optim.fused) == (True, "inductor", "off", True)
@@ -85,6 +85,32 @@ def test_compile_backbone_compiles_the_image_encoder_in_place():
         torch.testing.assert_close(got[key], want[key], msg=key)
     with pytest.raises(ValueError, match="compile_backbone=eager: Sequential has no 'image_encoder'"):
         apply_model_levers(nn.Sequential(nn.Linear(2, 2)), TrainConfig(compile_backbone="eager"))
+
+
+def test_compile_losses_traces_the_dg_losses_to_the_same_terms_and_refuses_a_config_without_them():
+    from udga.losses.dg import build_dg_losses
+
+    model, cfg = tiny_detector()
+    batch = random_batch(cfg.model, cfg.data.input_size, 1)
+    preds = model.train()(batch)
+    images = (batch["imgs"] - batch["imgs"].amin()) / (batch["imgs"].amax() - batch["imgs"].amin())  # in [0, 1]
+
+    def terms(compiled: bool) -> tuple[dict, torch.Tensor]:
+        dg = build_dg_losses(cfg.loss, tuple(cfg.model.depth_bins))
+        apply_loss_levers(dg, TrainConfig(compile_losses="eager" if compiled else "off"))  # eager: dynamo without a compiler
+        assert ("_compute" in vars(dg)) is compiled  # the compiled wrapper shadows the method
+        out = dg.forward_batch(batch, preds["depth"], images=images, depth_logits=preds.get("depth_logits"))
+        grad, = torch.autograd.grad(out["loss_ov"] + out["loss_p"], preds["depth"], retain_graph=True)
+        return out, grad
+
+    (eager, eager_grad), (traced, traced_grad) = terms(False), terms(True)
+    assert float(eager["loss_ov"].detach()) > 0 and float(eager["loss_p"].detach()) > 0
+    for name in ("loss_ov", "loss_p", "ov_valid_frac", "p_valid_frac"):
+        torch.testing.assert_close(traced[name], eager[name], rtol=0, atol=0, msg=name)
+    torch.testing.assert_close(traced_grad, eager_grad, rtol=0, atol=0)
+    none = build_dg_losses(load_config(TINY).loss, tuple(cfg.model.depth_bins))  # λ_ov = λ_p = 0
+    with pytest.raises(ValueError, match="train.compile_losses=inductor: this config has no DG loss to compile"):
+        apply_loss_levers(none, TrainConfig(compile_losses="inductor"))
 
 
 def test_fused_adamw_takes_the_same_steps_and_refuses_params_it_has_no_kernel_for():

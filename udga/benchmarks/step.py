@@ -26,19 +26,20 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Optional, Sequence
 
 from udga.benchmarks.loader import children_cpu_s
 from udga.config.errors import ConfigError
 from udga.config.overrides import quote
 from udga.engine.schema import load_config
 
-__all__ = ["CASES", "GOALS", "LEVERS", "cpu_step_rows", "select_levers", "train_speed"]
+__all__ = ["CASES", "GOALS", "LEVERS", "case_overrides", "cpu_step_rows", "select_levers", "train_speed"]
 
 ROOT = Path(__file__).resolve().parents[2]
 CASES = (("DT", "configs/synthetic/lyft2nusc_dt.yaml"), ("DG", "configs/synthetic/lyft2nusc_dg.yaml"))
 GOALS = {"DT": 16.0, "DG": 8.0}  # samples/s on the idle 2-core machine, 2 threads (the issue's goal)
 NO_GRAD_SHARES = "train.grad_share_module="  # the log steps' grad_share_* diagnostic off: logging only, the run's numbers stay
+COMPILE_LOSSES = "train.compile_losses=inductor"  # the DG losses compiled; DT has none to compile (its rows leave it out)
 LEVERS = (  # name, overrides: each against the defaults (the tables' numbers come from the defaults)
     ("defaults", ()),
     ("1 loader worker", ("data.num_workers=1",)),
@@ -47,8 +48,10 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
     ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
     ("AMP bf16 (changes numbers)", ("train.amp=bf16",)),
     ("grad-share diagnostic off", (NO_GRAD_SHARES,)),
+    ("compile_losses inductor (DG)", ("train.compile_losses=inductor",)),
     ("all of them (the fastest options on)", ("train.channels_last=true", "optim.fused=true",
-                                              "train.compile_backbone=inductor", "train.amp=bf16", NO_GRAD_SHARES)),
+                                              "train.compile_backbone=inductor", "train.amp=bf16", NO_GRAD_SHARES,
+                                              COMPILE_LOSSES)),
     ("all but inductor", ("train.channels_last=true", "optim.fused=true", "train.amp=bf16", NO_GRAD_SHARES)),
 )
 
@@ -126,6 +129,15 @@ def select_levers(names: str) -> tuple[tuple[str, Sequence[str]], ...]:
     return tuple(lever for lever in LEVERS if lever[0] in wanted)
 
 
+def case_overrides(case: str, overrides: Sequence[str]) -> Optional[tuple[str, ...]]:
+    """A lever's overrides for ``case``: DT has no DG loss, so ``train.compile_losses`` is left out of its runs
+    (``train.compile_losses`` without a DG loss is an error); None when nothing of the lever is left (no DT row)."""
+    if case == "DG" or COMPILE_LOSSES not in overrides:
+        return tuple(overrides)
+    rest = tuple(o for o in overrides if o != COMPILE_LOSSES)
+    return rest or None
+
+
 def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
                   levers: Sequence[tuple[str, Sequence[str]]] = LEVERS, repeats: int = 1,
                   processes: int = 1) -> list[tuple[str, str, Any]]:
@@ -143,16 +155,19 @@ def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
     for _ in range(repeats):
         for case, config in CASES:
             for lever, overrides in levers:
-                if (case, lever) in errors:
+                todo = case_overrides(case, overrides)
+                if (case, lever) in errors or todo is None:
                     continue
                 try:
-                    runs.setdefault((case, lever), []).append(train_speed(ROOT / config, roots, overrides, iters, threads,
+                    runs.setdefault((case, lever), []).append(train_speed(ROOT / config, roots, todo, iters, threads,
                                                                          processes=processes))
                 except (RuntimeError, ConfigError) as err:
                     errors[(case, lever)] = str(err).splitlines()[-1]
     rows: list[tuple[str, str, Any]] = []
     for case, config in CASES:
-        for lever, _ in levers:
+        for lever, overrides in levers:
+            if case_overrides(case, overrides) is None:
+                continue
             layout = f"{threads} threads" if processes == 1 else f"{processes} runs side by side x {threads} threads, summed"
             name = f"CPU step {case} ({config}, {layout}, {iters} steps{_runs(repeats)}): {lever}"
             if (case, lever) in errors:

@@ -55,5 +55,6 @@ class TrainConfig:
     # GPU throughput levers (docs/training.md, "Speed levers"); the defaults leave the run as it was
     channels_last: bool = False  # the model's 4-D weights (and so its conv activations) in channels-last memory format
     compile_backbone: Literal["off", "inductor", "aot_eager", "eager"] = "off"  # torch.compile the image backbone (model.image_encoder) with this backend; off keeps it eager
+    compile_losses: Literal["off", "inductor", "aot_eager", "eager"] = "off"  # torch.compile the DG losses' body (L_ov, L_p: udga.losses.dg.DGLosses.compile) with this backend; changes the last bits
     pin_memory: Literal["auto", "on", "off"] = "auto"  # training DataLoader pinned host memory (auto: on when the device is CUDA; on without CUDA is an error)
     persistent_workers: bool = False  # keep the training DataLoader's workers alive between epochs (needs data.num_workers > 0)

@@ -7,6 +7,8 @@ leaves a run as it was.
   Only conv weights are converted, never a buffer (the frustum must stay contiguous).
 - ``train.compile_backbone``: ``nn.Module.compile`` of ``model.image_encoder`` in place, so the
   parameter names (and the checkpoints) do not change.
+- ``train.compile_losses``: :func:`apply_loss_levers`, ``torch.compile`` of the DG losses' fp32 body
+  (``udga.losses.dg.DGLosses.compile``); inductor's fused kernels change the last bits of L_ov / L_p.
 - ``optim.fused``: :func:`udga.engine.optim.build_optimizer`'s fused AdamW.
 - ``train.pin_memory`` / ``train.persistent_workers``: :func:`loader_options`.
 - ``train.amp``: the trainer's autocast. The voxel pooling accumulates in fp32 whatever the
@@ -28,7 +30,7 @@ from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
-__all__ = ["apply_model_levers", "loader_options", "BACKBONE"]
+__all__ = ["apply_model_levers", "apply_loss_levers", "loader_options", "BACKBONE"]
 
 BACKBONE = "image_encoder"  # the detector's image backbone (ResNet + SECOND-FPN), what compile_backbone compiles
 _CONVS = (nn.Conv2d, nn.ConvTranspose2d)
@@ -56,6 +58,22 @@ def apply_model_levers(model: nn.Module, train_cfg: Any) -> nn.Module:
     if done:
         logger.info("speed levers: %s", ", ".join(done))
     return model
+
+
+def apply_loss_levers(dg_losses: Any, train_cfg: Any) -> None:
+    """``train.compile_losses`` applied to ``dg_losses`` (a ``udga.losses.dg.DGLosses``) in place.
+
+    Raises:
+        ValueError: ``compile_losses`` on without any DG loss on (λ_ov = λ_p = 0): nothing would be compiled.
+    """
+    backend = train_cfg.compile_losses
+    if backend == "off":
+        return
+    if not dg_losses.active:
+        raise ValueError(f"train.compile_losses={backend}: this config has no DG loss to compile (loss.overlap_weight "
+                         "and loss.photometric_weight are 0); set train.compile_losses=off")
+    dg_losses.compile(backend)
+    logger.info("speed levers: torch.compile of the DG losses (%s)", backend)
 
 
 def loader_options(train_cfg: Any, device: torch.device, num_workers: int) -> dict[str, bool]:

@@ -36,6 +36,7 @@ from udga.engine.trainer import Trainer, move_to_device
 from udga.engine.workdir import (
     default_work_dir, lock_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )
+from udga.engine.levers import apply_loss_levers
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights
 from udga.utils import get_logger, seed_everything
@@ -83,6 +84,7 @@ def build_trainer(cfg: Any, ctx: DistContext, work_dir: Path, model: nn.Module, 
 
     weights = loss_weights(cfg.loss)
     dg = build_dg_losses(cfg.loss, depth_bins=tuple(cfg.model.depth_bins))
+    apply_loss_levers(dg, cfg.train)  # train.compile_losses
     loss_fn = make_detector_loss_fn(dg, weights, cfg.data.img_mean, cfg.data.img_std)
     dataset = train_dataset(cfg, work_dir, few_label_split)
     unknown = [d for d in cfg.train.eval_domains if d not in ("source", "target")]

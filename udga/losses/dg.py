@@ -79,6 +79,12 @@ class DGLosses:
         self._batches_without_pairs = 0  # consecutive batches without one (before any was seen)
         self._warned_batch = False  # the one log line of a batch whose augmentation left no pair
 
+    def compile(self, backend: str) -> None:
+        """``torch.compile`` the fp32 body of every call (the pair search, L_ov, L_p) with ``backend``
+        (``train.compile_losses``): inductor fuses the warps' and the SSIM's elementwise work. The first
+        batches pay the compilation (and a recompilation when the number of pairs changes)."""
+        self._compute = torch.compile(self._compute, backend=backend)  # type: ignore[method-assign]
+
     @property
     def active(self) -> bool:
         """Whether any term is on."""

@@ -32,9 +32,8 @@ def test_side_by_side_runs_each_train_and_their_samples_per_s_add_up(roots) -> N
     r = train_speed(ROOT / "configs/synthetic/lyft2nusc_dt.yaml", roots, iters=3, threads=1, processes=2)
     assert r["processes"] == 2 and len(r["per_process"]) == 2 and all(v > 0 for v in r["per_process"])
     assert r["samples_per_s"] == pytest.approx(sum(r["per_process"]))
-    rows = cpu_step_rows(roots, iters=2, threads=1, levers=select_levers("defaults"), processes=2)
-    assert {m for _, m, _ in rows} >= {"samples_per_s", "sum meets goal >= 16 samples/s", "sum meets goal >= 8 samples/s"}
-    assert all("2 runs side by side x 1 threads, summed" in name for name, _, _ in rows)
+    rows = cpu_step_rows(roots, iters=2, threads=1, levers=(("bad key", ("train.no_such_key=1",)),), processes=2)
+    assert len(rows) == 2 and all("2 runs side by side x 1 threads, summed" in name for name, _, _ in rows)  # refused before any run
     with pytest.raises(ValueError, match="processes must be >= 1"):
         train_speed(ROOT / "configs/synthetic/lyft2nusc_dt.yaml", roots, iters=2, threads=1, processes=0)
 

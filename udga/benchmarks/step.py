@@ -5,7 +5,7 @@
 
 - ``samples_per_s``: the trainer's own figure at the last record (what the issue's goal is stated in), over the
   record's logging window (``udga.engine.runlog.Throughput``: its data waits and the log step's ``grad_share_*``
-  diagnostic included). Before docs/benchmarks.md's 2026-12-24 22:50 rows it was the log step alone, which that
+  diagnostic included). Before commit 882503b it was the log step alone, which that
   diagnostic's extra backward passes slow by about 30 % on DG;
 - ``step_ms``: the wall time per step over the last logging window;
 - ``cpu_s_per_sample``: the process's and its DataLoader workers' CPU seconds over the whole run per sample

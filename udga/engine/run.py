@@ -28,6 +28,7 @@ from udga.engine.build import build_model, check_base, check_consistency, check_
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, unwrap_model
 from udga.engine.distributed import DistContext, barrier, cleanup_distributed, init_distributed
 from udga.engine.evaluate import build_eval_sets, make_evaluate_fn
+from udga.engine.levers import apply_loss_levers
 from udga.engine.losses import make_detector_loss_fn
 from udga.engine.recalibrate import recalibrate_on_target
 from udga.engine.rig_bank import rig_fingerprint
@@ -36,7 +37,6 @@ from udga.engine.trainer import Trainer, move_to_device
 from udga.engine.workdir import (
     default_work_dir, lock_work_dir, prepare_work_dir, read_status, record_environment, resolve_work_dir, write_resolved_config,
 )
-from udga.engine.levers import apply_loss_levers
 from udga.losses.dg import build_dg_losses
 from udga.losses.objective import loss_weights
 from udga.utils import get_logger, seed_everything

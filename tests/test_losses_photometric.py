@@ -7,7 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from test_losses_scene import geometry, make_losses, render_frame
-from udga.losses.photometric import SSIM_C1, SSIM_C2, ssim_dissimilarity, upsample_depth
+from udga.losses.photometric import SSIM_C1, SSIM_C2, photometric_error, photometric_error_reference, ssim_dissimilarity, upsample_depth
 
 
 @pytest.mark.parametrize("scale", [0.25, 0.5])
@@ -41,6 +41,21 @@ def test_photometric_error_weights_ssim_and_l1():
     l1 = float(make_losses(overlap=False, ph={"ssim_weight": 0.0})(f["depth"] * 0.8, **geometry(f), images=f["images"])["p_raw"])
     mix = float(make_losses(overlap=False)(f["depth"] * 0.8, **geometry(f), images=f["images"])["p_raw"])
     assert l1 > 0 and mix > 0 and mix != pytest.approx(l1)
+
+
+@pytest.mark.parametrize("chunk_elements", [1, 3 * 8 * 10 * 3, 1 << 19])
+def test_chunked_photometric_error_equals_the_one_pass_reference_to_the_bit(chunk_elements):
+    """Output and gradient of the chunked error (1 image, 3 images and all at once per chunk) are the reference's."""
+    g = torch.Generator().manual_seed(0)
+    x, y0 = torch.rand(2, 5, 3, 8, 10, generator=g), torch.rand(2, 5, 3, 8, 10, generator=g)
+    got_y, ref_y = y0.clone().requires_grad_(True), y0.clone().requires_grad_(True)
+    got = photometric_error(x, got_y, 0.85, chunk_elements=chunk_elements)
+    ref = photometric_error_reference(x, ref_y, 0.85)
+    assert got.shape == ref.shape == (2, 5, 8, 10)
+    weights = torch.rand(ref.shape, generator=g)
+    (got * weights).sum().backward()
+    (ref * weights).sum().backward()
+    assert torch.equal(got, ref) and torch.equal(got_y.grad, ref_y.grad)
 
 
 def test_upsampled_depth_is_exact_on_a_plane_and_masks_invalid_cells():

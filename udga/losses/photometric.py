@@ -25,11 +25,13 @@ from torch import Tensor
 
 from udga.losses.warp import cell_centres, inside, reproject, sample_at
 
-__all__ = ["SSIM_C1", "SSIM_C2", "ssim_dissimilarity", "resize_images", "resize_masks", "upsample_depth", "photometric_error",
+__all__ = ["SSIM_C1", "SSIM_C2", "PE_CHUNK_ELEMENTS", "ssim_dissimilarity", "resize_images", "resize_masks", "upsample_depth",
+           "photometric_error", "photometric_error_reference",
            "photometric_residuals", "identity_residuals", "pair_identity_residuals", "auto_mask"]
 
 SSIM_C1 = 0.01**2
 SSIM_C2 = 0.03**2
+PE_CHUNK_ELEMENTS = 1 << 19  # photometric_error's chunk (fp32: 2 MiB per map, the L2 of one core of the benchmark's machine)
 
 
 def _box3(z: Tensor) -> Tensor:
@@ -73,8 +75,26 @@ def resize_masks(masks: Tensor, out_hw: tuple[int, int]) -> Tensor:
     return (frac > 1 - 1e-4).reshape(B, V, *out_hw)
 
 
-def photometric_error(x: Tensor, y: Tensor, alpha: float) -> Tensor:
-    """alpha (1 - SSIM) / 2 + (1 - alpha) L1, averaged over channels: [..., 3, h, w] x2 -> [..., h, w]."""
+def photometric_error(x: Tensor, y: Tensor, alpha: float, chunk_elements: int = PE_CHUNK_ELEMENTS) -> Tensor:
+    """alpha (1 - SSIM) / 2 + (1 - alpha) L1, averaged over channels: [..., 3, h, w] x2 -> [..., h, w].
+
+    The images (the leading dims flattened) go through :func:`photometric_error_reference` in chunks of about
+    ``chunk_elements`` elements, so that its two dozen elementwise passes stay in the cache: every output pixel
+    and every gradient is the same to the bit as one pass (the arithmetic is per pixel), only faster
+    (-20 % forward + backward on the synthetic DG step's 48 pair maps of 3 x 64 x 160, docs/benchmarks.md).
+    """
+    per = x.shape[-3] * x.shape[-2] * x.shape[-1]
+    n = x.numel() // max(per, 1)
+    step = max(1, chunk_elements // max(per, 1))
+    if x.shape != y.shape or n <= step:
+        return photometric_error_reference(x, y, alpha)
+    xs, ys = x.reshape(n, *x.shape[-3:]), y.reshape(n, *y.shape[-3:])
+    out = torch.cat([photometric_error_reference(xs[i:i + step], ys[i:i + step], alpha) for i in range(0, n, step)])
+    return out.reshape(*x.shape[:-3], *x.shape[-2:])
+
+
+def photometric_error_reference(x: Tensor, y: Tensor, alpha: float) -> Tensor:
+    """:func:`photometric_error` in one pass over all images (the reference it is tested against)."""
     return alpha * ssim_dissimilarity(x, y).mean(-3) + (1 - alpha) * (x - y).abs().mean(-3)
 
 

@@ -77,3 +77,10 @@ def test_photometric_needs_images():
     f = render_frame()
     with pytest.raises(ValueError, match="images"):
         make_losses(overlap=False)(f["depth"], **geometry(f), input_hw=(128, 352))
+
+
+def test_the_photometric_error_benchmark_times_both_and_finds_them_identical():
+    from udga.benchmarks.losses import benchmark_photometric_error
+
+    r = benchmark_photometric_error(shape=(1, 20, 3, 64, 160), repeats=1)  # 20 images of 3 x 64 x 160: two chunks of 17 and 3
+    assert r["identical"] is True and r["chunked_ms"] > 0 and r["reference_ms"] > 0

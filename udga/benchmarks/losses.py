@@ -4,7 +4,8 @@
 shape (a ring rig of ``num_cameras`` cameras with realistic overlaps, random depth
 logits, random images) and, when the caller passes ``step_fn`` (one training step of the
 CPU preset *without* the DG losses; the lead wires it in ``tools/benchmark.py``), times
-that too and reports the overhead ratio. Returns plain numbers; no assertions.
+that too and reports the overhead ratio. ``benchmark_photometric_error`` times L_p's per-pixel error
+(chunked) against its one-pass reference on the synthetic DG step's pair maps. Returns plain numbers; no assertions.
 """
 
 from __future__ import annotations
@@ -19,8 +20,9 @@ import torch
 from udga.geometry import camera_to_ego_from_mount
 from udga.losses.config import PhotometricConfig
 from udga.losses.dg import DGLosses
+from udga.losses.photometric import photometric_error, photometric_error_reference
 
-__all__ = ["ring_rig", "benchmark_dg_losses"]
+__all__ = ["ring_rig", "benchmark_dg_losses", "benchmark_photometric_error"]
 
 
 def ring_rig(num_cameras: int, input_hw: tuple[int, int], hfov_deg: Optional[float] = None, device: str = "cpu") -> tuple[torch.Tensor, torch.Tensor]:
@@ -103,3 +105,30 @@ def benchmark_dg_losses(
         stats["step_ms"] = _time(step_fn, repeats, warmup, dev)
         stats["overhead_frac"] = stats["dg_ms"] / max(stats["step_ms"], 1e-9)
     return stats
+
+
+def benchmark_photometric_error(shape: tuple[int, ...] = (2, 24, 3, 64, 160), repeats: int = 7) -> dict[str, float]:
+    """Median ms of forward + backward of :func:`photometric_error` (chunked) and of its one-pass reference on
+    random images ``shape`` (default: the synthetic DG step's 2 samples x 24 ordered pairs at 64x160), interleaved;
+    ``identical``: the two gave the same errors and gradients to the bit."""
+    gen = torch.Generator().manual_seed(0)
+    x, y0 = torch.rand(shape, generator=gen), torch.rand(shape, generator=gen)
+
+    def run(fn: Callable) -> tuple[float, torch.Tensor, torch.Tensor]:
+        y = y0.clone().requires_grad_(True)
+        start = time.perf_counter()
+        pe = fn(x, y, 0.85)
+        pe.sum().backward()
+        return time.perf_counter() - start, pe.detach(), y.grad
+
+    times: dict[str, list[float]] = {"chunked": [], "reference": []}
+    identical = True
+    for _ in range(repeats):
+        t_c, pe_c, g_c = run(photometric_error)
+        t_r, pe_r, g_r = run(photometric_error_reference)
+        times["chunked"].append(t_c)
+        times["reference"].append(t_r)
+        identical &= bool(torch.equal(pe_c, pe_r) and torch.equal(g_c, g_r))
+    med = {k: 1000 * float(np.median(v)) for k, v in times.items()}
+    return {"chunked_ms": med["chunked"], "reference_ms": med["reference"], "speedup": med["reference"] / med["chunked"],
+            "identical": identical, "threads": torch.get_num_threads()}

@@ -18,7 +18,7 @@ from udga.benchmarks.index import benchmark_metadata_scale
 from udga.benchmarks.loader import loader_throughput_rows
 from udga.benchmarks.step import cpu_step_rows, select_levers
 from udga.benchmarks.latency import build_case, latency_goal_rows, latency_rows
-from udga.benchmarks.losses import benchmark_dg_losses
+from udga.benchmarks.losses import benchmark_dg_losses, benchmark_photometric_error
 from udga.benchmarks.model import benchmark_train_step
 from udga.benchmarks.reader import benchmark_reader
 from udga.benchmarks.training import (
@@ -237,6 +237,9 @@ def other_rows(args: BenchOptions) -> list:
     hw = (96, 256) if args.quick else (256, 704)
     r = benchmark_dg_losses(input_hw=hw, device=args.device, repeats=2 if args.quick else 5)
     rows += _rows(f"L_ov + L_p forward+backward ({hw[0]}x{hw[1]})", r, ["dg_ms", "pairs"])
+    r = benchmark_photometric_error(repeats=3 if args.quick else 7)
+    rows += _rows("L_p photometric error, 2 x 24 pair maps of 3 x 64 x 160, forward+backward: chunked vs one-pass reference",
+                  r, ["chunked_ms", "reference_ms", "speedup", "identical"])
     r = benchmark_stages(scenes=1 if args.quick else 2, frames=3 if args.quick else 10)
     rows += _rows(f"synthetic generation CPU per frame ({r['width']}x{r['height']}, {r['cameras']} cams, 1 process)",
                   r, ["render_s", "jpeg_s", "lidar_s", "cpu_s_per_frame"])

@@ -81,7 +81,7 @@ def photometric_error(x: Tensor, y: Tensor, alpha: float, chunk_elements: int = 
     The images (the leading dims flattened) go through :func:`photometric_error_reference` in chunks of about
     ``chunk_elements`` elements, so that its two dozen elementwise passes stay in the cache: every output pixel
     and every gradient is the same to the bit as one pass (the arithmetic is per pixel), only faster
-    (-20 % forward + backward on the synthetic DG step's 48 pair maps of 3 x 64 x 160, docs/benchmarks.md).
+    (1.3-1.6x forward + backward on the synthetic DG step's 48 pair maps of 3 x 64 x 160, docs/benchmarks.md).
     """
     per = x.shape[-3] * x.shape[-2] * x.shape[-1]
     n = x.numel() // max(per, 1)

@@ -19,6 +19,7 @@ from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, resolve_device
 from udga.engine.optim import build_optimizer, lr_factor
+from udga.engine.runlog import Throughput
 from udga.engine.sampler import ResumableSampler
 from udga.engine.trainer import NonFiniteLossError, Trainer
 
@@ -423,7 +424,7 @@ def test_samples_per_s_is_the_logging_window_with_its_data_waits(tmp_path):
     tcfg = TrainConfig(work_dir=str(tmp_path), max_iters=6, log_interval=3, progress="lines", checkpoint_interval=100)
     trainer = Trainer(Net(), slow_loss, SlowData(), None, tmp_path, tcfg, OptimConfig(warmup_iters=1), DistContext(),
                       batch_size=2)
-    trainer.throughput = type(trainer.throughput)(clock=clock)
+    trainer.throughput = Throughput(clock=clock)
     trainer.fit()
     rows = [r for r in read_log(tmp_path) if "samples_per_s" in r]
     assert [r["step"] for r in rows] == [3, 6]

@@ -48,7 +48,7 @@ LEVERS = (  # name, overrides: each against the defaults (the tables' numbers co
     ("compile_backbone inductor", ("train.compile_backbone=inductor",)),
     ("AMP bf16 (changes numbers)", ("train.amp=bf16",)),
     ("grad-share diagnostic off", (NO_GRAD_SHARES,)),
-    ("compile_losses inductor (DG)", ("train.compile_losses=inductor",)),
+    ("compile_losses inductor (DG)", (COMPILE_LOSSES,)),
     ("all of them (the fastest options on)", ("train.channels_last=true", "optim.fused=true",
                                               "train.compile_backbone=inductor", "train.amp=bf16", NO_GRAD_SHARES,
                                               COMPILE_LOSSES)),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import errno
 import importlib.metadata
 import json
 import os
@@ -96,6 +97,40 @@ def prepare_work_dir(work_dir: str | os.PathLike, resume: bool, overwrite: bool)
 
 LOCK_FILE = ".lock"
 _HELD: dict[Path, Any] = {}  # work dir -> the open lock file this process holds (released when it exits or dies)
+# flock's errnos that mean "another process holds the lock"; any other errno means this filesystem cannot lock
+# (Lustre without -o flock, NFS with nolock: ENOLCK, ENOSYS, EOPNOTSUPP, ...).
+HELD_ERRNOS = frozenset({errno.EAGAIN, errno.EWOULDBLOCK, errno.EACCES})
+_NO_LOCK_WARNED: set[str] = set()  # filesystems (by device id) already warned about, once per process
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether a process with this PID exists (``kill(pid, 0)``; EPERM: it exists under another user)."""
+    if pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def _holder(handle: Any) -> str:
+    """``" (PID n)"`` when the lock file names a live process, else ``""`` (a stale or empty file names no one)."""
+    handle.seek(0)
+    text = handle.read().strip()
+    return f" (PID {text})" if text.isdigit() and pid_alive(int(text)) else ""
+
+
+def _warn_cannot_lock(work_dir: Path, err: OSError) -> None:
+    key = str(work_dir.stat().st_dev)
+    if key not in _NO_LOCK_WARNED:
+        _NO_LOCK_WARNED.add(key)
+        logger.warning("the filesystem of %s cannot lock (flock: %s): a second run on this work dir is not refused",
+                       work_dir, os.strerror(err.errno) if err.errno else err)
 
 
 def lock_work_dir(work_dir: str | os.PathLike) -> Path:
@@ -103,9 +138,11 @@ def lock_work_dir(work_dir: str | os.PathLike) -> Path:
 
     ``fcntl.flock`` locks are released by the kernel when their holder exits, also on kill -9, so no stale lock
     outlives a run. The file holds the holder's PID. Taking the lock again in the same process is a no-op.
+    Only EAGAIN / EWOULDBLOCK / EACCES mean "held"; a filesystem that cannot lock (another errno) is warned about
+    once and the run goes on unlocked.
 
     Raises:
-        FileExistsError: another process holds it (the message names its PID).
+        FileExistsError: another process holds it (the message names its PID when that process is alive).
     """
     work_dir = Path(work_dir).resolve()
     if work_dir in _HELD:
@@ -120,11 +157,14 @@ def lock_work_dir(work_dir: str | os.PathLike) -> Path:
     handle = open(path, "a+", encoding="utf-8")  # noqa: SIM115 - kept open for the process's lifetime
     try:
         fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        handle.seek(0)
-        holder = handle.read().strip() or "unknown"
+    except OSError as err:
+        if err.errno not in HELD_ERRNOS:
+            handle.close()
+            _warn_cannot_lock(work_dir, err)
+            return path
+        holder = _holder(handle)
         handle.close()
-        raise FileExistsError(f"work dir {work_dir} is in use by another run (PID {holder}); wait for it, or set train.work_dir") from None
+        raise FileExistsError(f"work dir {work_dir} is in use by another run{holder}; wait for it, or set train.work_dir") from None
     handle.seek(0)
     handle.truncate()
     handle.write(f"{os.getpid()}\n")

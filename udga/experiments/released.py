@@ -43,6 +43,10 @@ RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's f
     ("dg_official_expected", "released recipe with the paper text's L_ov form for the logits form", "dg_official",
      ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap_weight=5.0")),
     ("dg_official_no_yaw", "released recipe without yaw copies", "dg_official", ("ov", "data.augment.yaw_copies=0")),
+    ("dg_official_no_ov", "released recipe without L_ov", "dg_official", ("loss.overlap_weight=0.0",)),  # λ_ov 0, all
+    # else kept: what L_ov itself adds to L_d + focal depth + yaw copies + the augmented camera frame
+    ("dt_focal_scaled_long", "DT + focal, scaled camera vector, the released recipe's steps", "dt",
+     ("focal", "model.depthnet.camera_norm=scaled", "train.epochs=20")),  # the strongest DT at equal steps
 )
 PAPER_TEXT_ROWS = (  # run folder, row, config suffix: the main tables' runs (trained here when missing)
     ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"), ("dg", "DG", "dg"),

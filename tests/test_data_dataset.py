@@ -219,14 +219,23 @@ def test_evaluation_drops_bad_frames_up_front_and_never_substitutes(root, datase
         ds[1]
 
 
-def test_class_map_names_must_be_classes_and_unmapped_categories_warn(root, dataset_log):
+def test_class_map_names_must_be_classes_and_left_out_categories_are_one_info_line(root, dataset_log):
+    from udga.data import dataset as dataset_module
+
     frames = read_frames("nuscenes", root, "v1.0-trainval", None)
     with pytest.raises(ValueError, match=r"'human.pedestrian.adult' to 'pedestrian'.*\['car'\]"):
         make_ds(frames, class_map={"vehicle.car": "car", "human.pedestrian.adult": "pedestrian"})
-    make_ds(frames)  # one warning for the frame set, not one per frame
-    warns = [r.getMessage() for r in dataset_log.records if "map to no class" in r.getMessage()]
+    dataset_log.set_level(logging.INFO, logger="udga.data.dataset")
+    dataset_module._UNMAPPED_LOGGED.clear()  # this process's record of reported frame sets (other tests built some)
+    make_ds(frames)
+    make_ds(frames)  # the same dataset built again (as every evaluation does): no second line
+    lines = [r for r in dataset_log.records if "leaves out" in r.getMessage()]
     n_ped = sum(c == "human.pedestrian.adult" for fr in frames for c in fr.categories)
-    assert len(warns) == 1 and f"'human.pedestrian.adult': {n_ped}" in warns[0] and n_ped > 0
+    assert n_ped > 0 and len(lines) == 1 and lines[0].levelno == logging.INFO  # by design on a car-only task: no warning
+    assert f"'human.pedestrian.adult': {n_ped}" in lines[0].getMessage()
+    make_ds(frames[:3])  # another dataset (other frames): its own line
+    assert len([r for r in dataset_log.records if "leaves out" in r.getMessage()]) == 2
+    assert not [r for r in dataset_log.records if r.levelno >= logging.WARNING]
 
 
 def test_build_dataset_from_config(root):

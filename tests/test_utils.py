@@ -33,3 +33,22 @@ def test_one_format_and_idempotent(tmp_path, capsys):
     assert text.count("hello 42") == 1
     assert " INFO udga.test: hello 42" in text
     assert get_logger("x").name == "udga.x"
+
+
+def test_the_tools_logging_prints_a_message_once_per_process(tmp_path):
+    import subprocess
+    import sys
+
+    code = ("import logging; from udga.utils import get_logger, setup_logging\n"
+            f"setup_logging(logging.INFO, {str(tmp_path / 'a.log')!r})\n"
+            "log = get_logger('udga.test')\n"
+            "for i in range(3): log.warning('the same warning'); log.info('step %d', i % 2)\n"
+            "setup_logging(logging.INFO)\n"  # a second setup keeps what the console printed
+            "log.warning('the same warning'); log.error('the same warning')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    lines = proc.stderr.splitlines()
+    assert len(lines) == 4 and sum("WARNING udga.test: the same warning" in line for line in lines) == 1
+    assert sum(line.endswith("step 0") for line in lines) == 1 and sum(line.endswith("step 1") for line in lines) == 1
+    assert lines[-1].endswith("ERROR udga.test: the same warning")  # another level is another message
+    text = (tmp_path / "a.log").read_text()  # the file got each message once as well, although stderr printed it first
+    assert text.count("the same warning") == 1 and text.count("step 0") == 1

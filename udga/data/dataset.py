@@ -106,12 +106,21 @@ def check_class_map(classes: Sequence[str], class_map: Mapping[str, str]) -> Non
         )
 
 
-def warn_unmapped_categories(frames: Sequence[FrameRecord], class_map: Mapping[str, str]) -> Counter:
-    """Count the boxes of ``frames`` whose raw category maps to no class (dropped); one warning for the set."""
+_UNMAPPED_LOGGED: set[int] = set()  # the frame sets whose left-out categories this process has reported
+
+
+def log_unmapped_categories(frames: Sequence[FrameRecord], class_map: Mapping[str, str]) -> Counter:
+    """Count the boxes of ``frames`` whose raw category maps to no class (left out of the task). A task that
+    detects some classes leaves the others out by design, so this is one INFO line per dataset (these frames)
+    and process, however many times the dataset is built."""
     unmapped = Counter(c for fr in frames for c in fr.categories if c not in class_map)
-    if unmapped:
-        _LOG.warning("%d boxes of %d raw categories map to no class (not in data.class_map) and are dropped: %s",
-                     sum(unmapped.values()), len(unmapped), dict(unmapped.most_common()))
+    key = hash((frozenset(fr.frame_id for fr in frames), frozenset(unmapped.items())))
+    if unmapped and key not in _UNMAPPED_LOGGED:
+        _UNMAPPED_LOGGED.add(key)
+        scenes = len({fr.scene_id for fr in frames})
+        _LOG.info("data.class_map leaves out %d boxes of %d raw categories in these %d frames of %d scenes "
+                  "(not this task's classes): %s", sum(unmapped.values()), len(unmapped), len(frames), scenes,
+                  dict(unmapped.most_common()))
     return unmapped
 
 
@@ -200,7 +209,7 @@ class DetectionDataset(Dataset):
         if not self.frames:
             raise ValueError("DetectionDataset: no frames" + (" left after skipping missing files" if self.skipped else ""))
         self._index = {fr.frame_id: i for i, fr in enumerate(self.frames)}
-        warn_unmapped_categories(self.frames, self.class_map)
+        log_unmapped_categories(self.frames, self.class_map)
 
     def _check_files(self, frames: list[FrameRecord]) -> list[FrameRecord]:
         """Frames whose files exist (evaluation with ``skip_missing``: whose files also decode)."""

@@ -1,4 +1,8 @@
-"""One logging format for the whole project. Library code logs; it never prints."""
+"""One logging format for the whole project. Library code logs; it never prints.
+
+The handlers :func:`setup_logging` installs print a message once per process: a record whose level, logger and
+text were already printed is dropped (:class:`OnceFilter`), so a warning raised by every dataset build or every
+evaluation of a run reads as one line. Loggers' own handlers (pytest's ``caplog``) still see every record."""
 
 from __future__ import annotations
 
@@ -11,10 +15,29 @@ DATE_FORMAT = "%Y-%m-%d %H:%M:%S"
 _HANDLER_NAME = "udga-handler"
 
 
+class OnceFilter(logging.Filter):
+    """Passes a record only the first time its (level, logger name, formatted message) is seen by this filter."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._seen: set[int] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        key = hash((record.levelno, record.name, record.getMessage()))
+        if key in self._seen:
+            return False
+        self._seen.add(key)
+        return True
+
+
+_ONCE = OnceFilter()  # the console's, one per process: a second setup_logging call keeps what was printed
+
+
 def setup_logging(level: int | str = logging.INFO, log_file: str | os.PathLike | None = None) -> logging.Logger:
     """Configure the ``udga`` logger: one stream handler (stderr) and optionally a file.
 
-    Idempotent: calling it again replaces the handlers it installed before.
+    Idempotent: calling it again replaces the handlers it installed before. Each handler prints a message once
+    per process (:class:`OnceFilter`: the console's kept across calls, each log file's its own).
     """
     logger = logging.getLogger("udga")
     logger.setLevel(level)
@@ -26,11 +49,13 @@ def setup_logging(level: int | str = logging.INFO, log_file: str | os.PathLike |
     stream = logging.StreamHandler(sys.stderr)
     stream.set_name(_HANDLER_NAME)
     stream.setFormatter(formatter)
+    stream.addFilter(_ONCE)
     logger.addHandler(stream)
     if log_file is not None:
         file_handler = logging.FileHandler(log_file, encoding="utf-8")
         file_handler.set_name(_HANDLER_NAME + "-file")
         file_handler.setFormatter(formatter)
+        file_handler.addFilter(OnceFilter())
         logger.addHandler(file_handler)
     logger.propagate = False
     return logger

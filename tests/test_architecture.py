@@ -13,7 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "udga"
 LAYERS = ("config", "utils", "geometry", "ops", "data", "models", "losses", "adapters", "evaluation", "drawing",
-          "diagnostics", "engine", "results", "experiments", "benchmarks")
+          "diagnostics", "deploy", "engine", "results", "experiments", "benchmarks")
 
 
 def parse_rules(doc: str) -> dict[str, set[str]]:

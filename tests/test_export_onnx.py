@@ -121,7 +121,7 @@ def test_exported_file_refuses_another_calibration(world, exported):
 
     _, runtime = exported
     (moved,) = _batches(CONFIG, world / "moved")[:1]
-    with pytest.raises(RigMismatchError, match=r"another calibration.*camera CAM_FRONT_LEFT, translation 0\.3 m"):
+    with pytest.raises(RigMismatchError, match=r"another calibration.*camera CAM_FRONT_LEFT: translation by 0\.3 m"):
         runtime.predict(moved)
     (batch,) = _batches(CONFIG, world / "rl")[:1]
     rotated = dict(batch, bev_aug=torch.tensor([[0.0, -1, 0, 0], [1, 0, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])[None])
@@ -130,6 +130,59 @@ def test_exported_file_refuses_another_calibration(world, exported):
     five = {k: (v[:, :5] if k in ("imgs", "intrinsics", "cam2ego", "img_aug") else v) for k, v in batch.items()}
     with pytest.raises(ValueError, match=r"takes \(1, 6, 3, 64, 160\)"):
         runtime.predict(five)
+
+
+def _yawed(cam2ego: torch.Tensor, camera: int, degrees: float, shift: float) -> torch.Tensor:
+    """``cam2ego`` [1, N, 4, 4] with one camera turned about the ego z axis (in place) and moved along x."""
+    a = np.radians(degrees)
+    turn = torch.tensor([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]], dtype=torch.float64)
+    out = cam2ego.clone().double()
+    out[0, camera, :3, :3] = turn @ out[0, camera, :3, :3]
+    out[0, camera, 0, 3] += shift
+    return out.float()
+
+
+def test_a_calibration_within_the_bank_tolerance_is_still_refused(world, exported):
+    from udga.adapters.bank import rig_distance
+    from udga.engine.onnx_runtime import RigMismatchError, calibration_fingerprint
+
+    _, runtime = exported
+    (batch,) = _batches(CONFIG, world / "rl")[:1]
+    runtime.check_batch(batch)  # its own calibration passes (the float32 batch against the float64 fingerprint)
+    near = dict(batch, cam2ego=_yawed(batch["cam2ego"], 2, 0.9, 0.04))  # 0.9 deg and 4 cm: one rig to the bank
+    fp = runtime.fingerprint
+    query = calibration_fingerprint(near["intrinsics"], near["img_aug"], near["cam2ego"], fp.names, fp.input_size)
+    assert rig_distance(query, fp).value <= 1.0
+    with pytest.raises(RigMismatchError, match=rf"camera {fp.names[2]}: translation by 0\.04 m, rotation by 0\.9 deg") as err:
+        runtime.predict(near)
+    assert fp.names[0] not in str(err.value).split("calibration than")[1]  # only the camera that differs is named
+    scaled = dict(batch, intrinsics=batch["intrinsics"] * torch.tensor([1.0, 1.0, 1.0 + 1e-5]).view(1, 1, 3, 1))
+    with pytest.raises(RigMismatchError, match=r"intrinsics cy by"):  # a fraction of a pixel is refused too
+        runtime.predict(scaled)
+
+
+def test_an_export_that_disagrees_with_pytorch_keeps_no_file(world, exported, capsys):
+    from udga.engine.export import ExportMismatchError, keep_if_agrees
+
+    summary, _ = exported
+    assert summary.max_abs_diff > 0  # so a threshold below it is a disagreement
+    out = world / "strict.onnx"
+    with pytest.raises(SystemExit) as err:
+        run_cli(load_tool("export").main, [CONFIG, "--checkpoint", CKPT, "--root", str(world / "rl"), "--out", str(out),
+                                           "--max-diff", f"{summary.max_abs_diff / 10:g}", *FAST])
+    line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert err.value.code == 2 and "differs from the PyTorch model" in line and "not written" in line
+    assert not out.exists() and not list(world.glob("strict.onnx*"))
+    # a large disagreement: the file against a model whose head was changed after the export
+    model = _model(CONFIG, CKPT)
+    with torch.no_grad():
+        next(model.head.parameters()).add_(0.5)
+    staging = world / "copy.onnx.unchecked"
+    shutil.copy(summary.path, staging)
+    (batch,) = _batches(CONFIG, world / "rl")[:1]
+    with pytest.raises(ExportMismatchError, match=r"max \|ONNX Runtime - PyTorch\| \d"):
+        keep_if_agrees(staging, world / "copy.onnx", model, batch)
+    assert not staging.exists() and not (world / "copy.onnx").exists()
 
 
 def test_adapters_export_with_the_base(world, exported, capsys):

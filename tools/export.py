@@ -8,9 +8,11 @@ frame (of --split, if given) gives the calibration, through the evaluation's ima
 takes the normalised network-input images [1, N, 3, H, W] and returns the CenterPoint head's maps
 (task<t>.heatmap, .reg, .height, .dim, .rot); the rig fingerprint, the config and the sources are in the
 file's metadata. udga.engine.onnx_runtime.OnnxDetector runs it (ONNX Runtime + the head's decoding) and
-refuses another calibration. Needs the deploy extra: pip install -e ".[deploy]". After writing, the file
-is run once in ONNX Runtime against PyTorch on that frame (--no-check skips it).
-Exit code 2 on bad input (one line; --debug shows the traceback).
+refuses any other calibration (exact to 1e-6, cameras matched by name). Needs the deploy extra:
+pip install -e ".[deploy]". The file is run once in ONNX Runtime against PyTorch on that frame before it is
+kept: a largest head-map difference above --max-diff (default 1e-4) exits 2 and leaves no file (--no-check
+skips the run and keeps the file unchecked).
+Exit code 2 on bad input or a disagreeing export (one line; --debug shows the traceback).
 """
 
 from __future__ import annotations
@@ -35,6 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="work_dirs/export/model.onnx", help="ONNX file to write (default work_dirs/export/model.onnx)")
     p.add_argument("--opset", type=int, default=17, help="ONNX opset (>= 16: ScatterND's reduction; default 17)")
     p.add_argument("--ignore-base-mismatch", action="store_true", help="load adapters trained on another base (a warning)")
+    p.add_argument("--max-diff", type=float, default=1e-4,
+                   help="largest |ONNX Runtime - PyTorch| over the head maps to keep the file (default 1e-4); above: exit 2, no file")
     p.add_argument("--no-check", action="store_true", help="do not compare ONNX Runtime with PyTorch after writing")
     return p
 
@@ -45,12 +49,14 @@ def main(argv=None) -> int:
     config, overrides = config_and_overrides(parser, args)
     if args.opset < 16:
         parser.error(f"--opset {args.opset}: the scatter-add (ScatterND with reduction) needs opset 16 or newer")
+    if not args.max_diff >= 0:
+        parser.error(f"--max-diff {args.max_diff}: a threshold >= 0")
     setup_logging()
     from udga.engine.export import export_onnx
 
     summary = export_onnx(config, args.root, args.out, args.checkpoint, base=args.base, overrides=overrides,
                           split=args.split, ignore_base_mismatch=args.ignore_base_mismatch, check=not args.no_check,
-                          opset=args.opset)
+                          opset=args.opset, max_diff=args.max_diff)
     print(f"export: {summary.line()}")
     return 0
 

@@ -47,10 +47,16 @@ from udga.utils.files import sha256_file
 
 logger = get_logger(__name__)
 
-__all__ = ["ExportSummary", "export_detector", "rig_batch", "write_onnx", "export_onnx", "max_difference"]
+__all__ = ["ExportSummary", "ExportMismatchError", "export_detector", "rig_batch", "write_onnx", "export_onnx",
+           "max_difference", "keep_if_agrees", "MAX_DIFF", "OPSET"]
 
 INPUT_NAME = "imgs"
 OPSET = 17  # ScatterND's reduction needs 16
+MAX_DIFF = 1e-4  # the largest |ONNX Runtime - PyTorch| over the head maps an export may have (tools/export.py --max-diff)
+
+
+class ExportMismatchError(ValueError):
+    """The written file's ONNX Runtime outputs differ from PyTorch's by more than the threshold (no file kept)."""
 
 
 @dataclass
@@ -134,10 +140,14 @@ def _sources(checkpoint: str, base: Optional[str], root: str, frame: str) -> dic
 
 def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str, base: Optional[str] = None,
                 overrides: Sequence[str] = (), split: Optional[str] = None, ignore_base_mismatch: bool = False,
-                check: bool = True, opset: int = OPSET) -> ExportSummary:
+                check: bool = True, opset: int = OPSET, max_diff: float = MAX_DIFF) -> ExportSummary:
     """``tools/export.py``: the checkpoint (whole model, or ``adapter.pt`` with its ``base``) for the rig of the
-    rig_log ``root`` as an ONNX file ``out`` (module docstring). ``check``: run the file in ONNX Runtime on the
-    rig's first frame and log the largest difference to the PyTorch model."""
+    rig_log ``root`` as an ONNX file ``out`` (module docstring).
+
+    ``check``: the file is written beside ``out`` first and run in ONNX Runtime on the rig's first frame; it
+    becomes ``out`` only when its largest difference to the PyTorch model is <= ``max_diff``
+    (:func:`keep_if_agrees`), else an :class:`ExportMismatchError` and no file (an older ``out`` is left as it was).
+    """
     start = time.perf_counter()
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
@@ -146,13 +156,38 @@ def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str,
     if not isinstance(model, BEVDepthDetector):
         raise ValueError(f"ONNX export is for the BEVDepth family (model.detector: bevdepth); {config} builds "
                          f"{type(model).__name__}")
-    graph, ops = export_detector(model, batch, cfg, names, out, _sources(checkpoint, base, root, frame), opset)
-    summary = ExportSummary(Path(out), tuple(names), tuple(batch["imgs"].shape), graph.names, graph.lift.num_points, ops=ops)
+    out = Path(out)
+    staging = out.with_name(out.name + ".unchecked") if check else out
+    try:
+        graph, ops = export_detector(model, batch, cfg, names, staging, _sources(checkpoint, base, root, frame), opset)
+    except BaseException:
+        staging.unlink(missing_ok=True)
+        raise
+    summary = ExportSummary(out, tuple(names), tuple(batch["imgs"].shape), graph.names, graph.lift.num_points, ops=ops)
     if check:
-        summary.max_abs_diff = max_difference(out, model, batch)
+        summary.max_abs_diff = keep_if_agrees(staging, out, model, batch, max_diff, f"frame {frame} of {root}")
     summary.seconds = time.perf_counter() - start
     logger.info("export: %s", summary.line())
     return summary
+
+
+def keep_if_agrees(staging: str | os.PathLike, out: str | os.PathLike, model: BEVDepthDetector,
+                   batch: dict[str, Any], max_diff: float = MAX_DIFF, where: str = "the rig's frame") -> float:
+    """Move the written file ``staging`` to ``out`` when ONNX Runtime agrees with ``model`` on ``batch`` to
+    ``max_diff`` (:func:`max_difference`); returns the difference. Otherwise (a NaN included) ``staging`` is
+    deleted and an :class:`ExportMismatchError` names the difference, the threshold and ``where``."""
+    staging, out = Path(staging), Path(out)
+    try:
+        diff = max_difference(staging, model, batch)
+    except BaseException:
+        staging.unlink(missing_ok=True)
+        raise
+    if not diff <= max_diff:
+        staging.unlink(missing_ok=True)
+        raise ExportMismatchError(f"the exported graph differs from the PyTorch model on {where}: max |ONNX Runtime - "
+                                  f"PyTorch| {diff:.3g} over the head maps > --max-diff {max_diff:g}; {out} not written")
+    os.replace(staging, out)
+    return diff
 
 
 @torch.no_grad()

@@ -3,9 +3,10 @@ PyTorch head's decoding for the boxes, and the rig check.
 
 An exported graph is only right for the calibration it was built for (its lift-splat geometry is constant),
 so :meth:`OnnxDetector.check_calibration` compares every batch's calibration (intrinsics at the network input
-``img_aug @ K``, ``cam2ego``) with the rig fingerprint in the file's metadata, with the fingerprint's tolerance
-(:func:`udga.adapters.bank.rig_distance`), and refuses another rig with a :class:`RigMismatchError` naming the
-camera and the difference. ``bev_aug`` must be the identity (no augmentation).
+``img_aug @ K``, ``cam2ego``) with the rig fingerprint in the file's metadata **exactly**
+(:func:`udga.deploy.rig.calibration_mismatch`: every entry to 1e-6 relative; not the adapter bank's tolerance,
+which chooses adapters), and refuses another calibration with a :class:`RigMismatchError` naming the camera and
+the difference. ``bev_aug`` must be the identity (no augmentation).
 
 ``onnxruntime`` is the ``deploy`` extra (``pip install -e ".[deploy]"``); it is imported when a file is opened.
 """
@@ -20,7 +21,8 @@ from typing import Any, Optional, Sequence
 import numpy as np
 import torch
 
-from udga.adapters.bank import RigFingerprint, Tolerance, rig_distance
+from udga.adapters.bank import RigFingerprint, Tolerance
+from udga.deploy.rig import calibration_mismatch
 from udga.engine.schema import config_from_dict
 from udga.models.build import build_detector
 from udga.models.detector import undo_bev_aug
@@ -107,11 +109,10 @@ class OnnxDetector:
             raise RigMismatchError(f"{self.path} was built for a rig of {len(fp)} cameras ({', '.join(fp.names)}); "
                                    f"{where} has {intrinsics.shape[1]}")
         query = calibration_fingerprint(intrinsics, img_aug, cam2ego, fp.names, fp.input_size, fp.tolerance)
-        dist = rig_distance(query, fp)
-        if dist.value > 1.0:
-            raise RigMismatchError(f"{self.path} was built for another calibration than {where}'s: {dist} "
-                                   f"(tolerance {fp.tolerance.pixels:g} px, {fp.tolerance.metres:g} m, "
-                                   f"{fp.tolerance.degrees:g} deg); export it for this rig: tools/export.py --root <its rig log>")
+        problem = calibration_mismatch((query.names, query.K, query.cam2ego), (fp.names, fp.K, fp.cam2ego))
+        if problem is not None:
+            raise RigMismatchError(f"{self.path} was built for another calibration than {where}'s: {problem}; "
+                                   f"export it for this rig: tools/export.py --root <its rig log>")
         if bev_aug is not None and not torch.allclose(bev_aug.double().cpu(), torch.eye(4, dtype=torch.float64), atol=1e-6):
             raise RigMismatchError(f"{self.path}: {where} has a BEV augmentation (bev_aug is not the identity); the "
                                    f"exported graph's geometry is for unaugmented frames")

@@ -156,3 +156,102 @@ def test_a_rig_held_twice_is_named(world, bank, tmp_path, caplog):
     with caplog.at_level(logging.WARNING, logger="udga.engine.rig_bank"):
         assert route_frames(frames, AdapterBank(tmp_path), (64, 160)) == {"a_first": [0, 1]}
     assert "also within tolerance, not used: b_second" in caplog.text
+
+
+def _reordered(world: Path, name: str, edit, renames: tuple[str, str] = ("", "")) -> Path:
+    """A copy of the nusc rig_log root whose rig.yaml cameras went through ``edit`` (a list -> a list) and whose
+    frames.jsonl names camera ``renames[0]`` ``renames[1]``."""
+    out = world / name
+    if not out.exists():
+        out.mkdir()
+        shutil.copy(world / "nusc" / "splits.yaml", out / "splits.yaml")
+        text = (world / "nusc" / "frames.jsonl").read_text()
+        (out / "frames.jsonl").write_text(text.replace(f'"{renames[0]}":', f'"{renames[1]}":') if renames[0] else text)
+        rig = yaml.safe_load((world / "nusc" / "rig.yaml").read_text())
+        rig["cameras"] = edit(rig["cameras"])
+        (out / "rig.yaml").write_text(yaml.safe_dump(rig))
+    return out
+
+
+def test_the_bank_matches_rigs_by_camera_name_not_list_order(world, bank):
+    from udga.data.formats import read_frames
+    from udga.engine.rig_bank import frame_fingerprint, route_frames
+
+    b = AdapterBank(bank)
+    shuffled = _reordered(world, "shuffled", lambda cams: cams[::-1])
+    frames = read_frames("rig_log", str(shuffled), "unused", "val")
+    assert frames[0].cameras[0].name == "CAM_BACK_RIGHT"  # listed in another order
+    assert route_frames(frames, b, (64, 160)) == {"nusc": [0, 1]}
+    assert rig_distance(frame_fingerprint(frames[0], (64, 160)), b.entries[1].fingerprint).value < 1e-3
+
+    def rename(cams):
+        return [{**c, "name": "CAM_FRONT_WIDE"} if c["name"] == "CAM_FRONT" else c for c in cams]
+
+    renamed = read_frames("rig_log", str(_reordered(world, "renamed", rename, ("CAM_FRONT", "CAM_FRONT_WIDE"))), "unused", "val")
+    d = rig_distance(frame_fingerprint(renamed[0], (64, 160)), b.entries[1].fingerprint)
+    assert d.value == float("inf") and "other cameras" in str(d) and "CAM_FRONT_WIDE" in str(d)
+    assert route_frames(renamed, b, (64, 160)) == {None: [0, 1]}  # another rig: the base, with a warning
+
+
+def test_an_unreadable_bank_file_is_one_line_naming_it(world, bank, tmp_path, capsys):
+    import torch
+
+    from udga.adapters.bank import BankFileError
+    from udga.engine.cli import run_cli
+
+    from tests.fixtures.tools import load_tool
+
+    shutil.copytree(bank, tmp_path / "b")
+    (tmp_path / "b" / "broken").mkdir()
+    bad = tmp_path / "b" / "broken" / "adapter.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(BankFileError, match=rf"{bad} cannot be read"):
+        AdapterBank(tmp_path / "b")
+    torch.save([1, 2, 3], bad)
+    with pytest.raises(BankFileError, match=rf"{bad} holds a list, not an adapter checkpoint"):
+        AdapterBank(tmp_path / "b")
+    with pytest.raises(SystemExit) as err:
+        run_cli(load_tool("infer").main, [CONFIG, "--checkpoint", BASE, "--bank", str(tmp_path / "b"), "--root",
+                                          str(world / "nusc"), "--out", str(tmp_path / "o"), "--no-progress", *FAST])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert err.value.code == 2 and str(bad) in lines[-1] and "Traceback" not in "\n".join(lines)
+
+
+def _storage_bytes(models) -> int:
+    """Bytes of the distinct tensor storages of ``models`` (parameters and buffers)."""
+    seen: dict[int, int] = {}
+    for m in models:
+        for t in [*m.parameters(), *m.buffers()]:
+            seen[t.untyped_storage().data_ptr()] = t.untyped_storage().nbytes()
+    return sum(seen.values())
+
+
+def test_one_base_stays_resident_for_ten_rigs(world, bank, tmp_path):
+    import torch
+
+    from udga.data.dataset import collate
+    from udga.engine.evaluate import ModelSet
+    from udga.engine.infer import _root_dataset
+    from udga.engine.schema import load_config
+
+    for k in range(10):  # ten vehicles; the rigs alternate between the two adapters
+        (tmp_path / f"rig{k}").mkdir()
+        shutil.copy(bank / ("nusc" if k % 2 == 0 else "lyft") / "adapter.pt", tmp_path / f"rig{k}" / "adapter.pt")
+    cfg = load_config(CONFIG, FAST)
+    models = ModelSet(cfg, torch.device("cpu"), BASE, bank=str(tmp_path))
+    base = models.get("base")
+    batch = collate([_root_dataset(cfg, str(world / "nusc"), "val")[1][0]])
+    with torch.no_grad():
+        outs = {}
+        for name in [f"rig{k}" for k in range(10)] + ["rig0", "base"]:
+            model = models.get(name)
+            outs.setdefault(name, []).append(model(batch)["task_outputs"][0]["heatmap"])
+            held = _storage_bytes([base, model])
+        hand = ModelSet(cfg, torch.device("cpu"), str(tmp_path / "rig0" / "adapter.pt"), BASE).get("checkpoint")(batch)
+    one = _storage_bytes([base])
+    print(f"resident for 10 rigs: {held / 1e6:.2f} MB, the base alone {one / 1e6:.2f} MB")
+    assert held < 1.2 * one  # the base once, plus adapters and BatchNorm buffers (ten separate models: 10x)
+    assert torch.equal(outs["rig0"][0], outs["rig0"][1])  # swapped out and back in: the same output
+    assert torch.equal(outs["rig0"][0], hand["task_outputs"][0]["heatmap"])  # = loading adapter.pt into a fresh base
+    assert torch.equal(outs["rig2"][0], outs["rig0"][0]) and not torch.equal(outs["rig1"][0], outs["rig0"][0])
+    assert not torch.equal(outs["base"][0], outs["rig0"][0])

@@ -15,13 +15,17 @@ cover the input, bottom crop, centred): two rigs whose cameras give the network 
 are the same rig to the model, whatever their stored image size.
 
 A bank is a folder of such files (``**/adapter.pt``, e.g. the adaptation runs' work dirs).
-:meth:`AdapterBank.match` compares a query rig with every entry camera by camera, in order
-(names are reported, not compared): the worst of ``|dK| / pixels``, ``|dt| / metres`` and
-``angle(R_a^T R_b) / degrees`` over the cameras, with the entry's tolerance, is the distance; a
-rig matches the nearest entry with distance <= 1. A different camera count never matches.
+:meth:`AdapterBank.match` compares a query rig with every entry camera by camera, **by name** (the
+order in which a rig lists its cameras does not matter): the worst of ``|dK| / pixels``,
+``|dt| / metres`` and ``angle(R_a^T R_b) / degrees`` over the cameras, with the entry's tolerance,
+is the distance; a rig matches the nearest entry with distance <= 1. Another set of camera names
+(a renamed, missing or extra camera) is another rig and never matches.
 
-The fingerprint of a set of frames is computed where the data is (``udga.engine.rig_bank``);
-this module only compares and reads files.
+:meth:`RigFingerprint.of` is the one place a fingerprint is computed (intrinsics at the network
+input from the stored ``K`` and the image transform): the frame records' (``udga.engine.rig_bank``,
+also their calibration key), the export's (``udga.engine.onnx_runtime``) and the adaptation run's.
+An unreadable ``adapter.pt`` under the bank, or one that holds no dict, is a :class:`BankFileError`
+naming the file.
 """
 
 from __future__ import annotations
@@ -35,9 +39,10 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 import torch
 
+from udga.deploy.rig import rotation_degrees
 from udga.utils import get_logger
 
-__all__ = ["FINGERPRINT_KEY", "Tolerance", "RigFingerprint", "RigDistance", "BankEntry", "BankMatch",
+__all__ = ["FINGERPRINT_KEY", "Tolerance", "RigFingerprint", "RigDistance", "BankEntry", "BankMatch", "BankFileError",
            "AdapterBank", "rig_distance", "camera_differences", "read_fingerprint"]
 
 log = get_logger(__name__)
@@ -73,6 +78,31 @@ class RigFingerprint:
     cam2ego: np.ndarray
     input_size: tuple[int, int]
     tolerance: Tolerance = field(default_factory=Tolerance)
+
+    @classmethod
+    def of(cls, names: Sequence[str], K: np.ndarray, img_aug: np.ndarray, cam2ego: np.ndarray, input_size: Sequence[int],
+           tolerance: Optional[Tolerance] = None) -> "RigFingerprint":
+        """The fingerprint of N cameras: ``K`` [N, 3, 3] of the stored images, ``img_aug`` [N, 3, 3] stored ->
+        network-input pixels (the evaluation transform), ``cam2ego`` [N, 4, 4]; float64, ``img_aug @ K``."""
+        K_in = np.asarray(img_aug, dtype=np.float64) @ np.asarray(K, dtype=np.float64)
+        T = np.array(cam2ego, dtype=np.float64)
+        if not (len(names) == K_in.shape[0] == T.shape[0]):
+            raise ValueError(f"{len(names)} camera names for {K_in.shape[0]} intrinsics and {T.shape[0]} cam2ego")
+        if len(set(names)) != len(names):
+            raise ValueError(f"a rig names each camera once; got {', '.join(names)}")
+        return cls(tuple(str(n) for n in names), K_in, T, (int(input_size[0]), int(input_size[1])), tolerance or Tolerance())
+
+    def key(self) -> bytes:
+        """Equal for fingerprints of the same calibration to 1e-9 (names, K, cam2ego, input size): the
+        calibration key that groups frames so that each distinct rig is matched once."""
+        parts = np.round(np.concatenate([self.K.ravel(), self.cam2ego.ravel(), np.asarray(self.input_size, float)]), 9)
+        return parts.tobytes() + "|".join(self.names).encode()
+
+    def ordered(self, names: Sequence[str]) -> "RigFingerprint":
+        """This fingerprint with its cameras in the order of ``names`` (the same set of names)."""
+        at = {n: i for i, n in enumerate(self.names)}
+        idx = [at[n] for n in names]
+        return RigFingerprint(tuple(names), self.K[idx], self.cam2ego[idx], self.input_size, self.tolerance)
 
     def to_dict(self) -> dict[str, Any]:
         """The plain-dict form stored in ``adapter.pt`` (module docstring)."""
@@ -120,8 +150,7 @@ def camera_differences(K_a: np.ndarray, T_a: np.ndarray, K_b: np.ndarray, T_b: n
     """(pixels, metres, degrees) between two cameras: the largest difference of (fx, fy, cx, cy) of the
     network-input intrinsics ``K`` [3, 3], the distance of the centres and the rotation angle of ``cam2ego`` [4, 4]."""
     idx = ([0, 1, 0, 1], [0, 1, 2, 2])  # fx, fy, cx, cy
-    rel = np.asarray(T_a)[:3, :3].T @ np.asarray(T_b)[:3, :3]
-    deg = math.degrees(math.acos(float(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))))
+    deg = rotation_degrees(np.asarray(T_a)[:3, :3], np.asarray(T_b)[:3, :3])
     return (float(np.abs(np.asarray(K_a)[idx] - np.asarray(K_b)[idx]).max()),
             float(np.linalg.norm(np.asarray(T_a)[:3, 3] - np.asarray(T_b)[:3, 3])), deg)
 
@@ -135,9 +164,11 @@ def _camera_terms(query: RigFingerprint, ref: RigFingerprint, n: int) -> list[tu
 
 
 def rig_distance(query: RigFingerprint, ref: RigFingerprint) -> RigDistance:
-    """The distance of ``query`` from ``ref`` (module docstring), with ``ref``'s tolerance."""
-    if len(query) != len(ref):
-        return RigDistance(math.inf, detail=f"{len(query)} cameras, the bank's rig has {len(ref)}")
+    """The distance of ``query`` from ``ref`` (module docstring), cameras matched by name, with ``ref``'s tolerance."""
+    if sorted(query.names) != sorted(ref.names):
+        return RigDistance(math.inf, detail=f"other cameras: {', '.join(query.names)} (the bank's rig has "
+                                            f"{', '.join(ref.names)})")
+    query = query.ordered(ref.names)
     worst = RigDistance(0.0)
     for n in range(len(ref)):
         for value, detail in _camera_terms(query, ref, n):
@@ -155,6 +186,24 @@ def read_fingerprint(state: Mapping[str, Any], where: str = "checkpoint") -> Opt
         return RigFingerprint.from_dict(data)
     except ValueError as err:
         raise ValueError(f"{where}: {err}") from None
+
+
+class BankFileError(ValueError):
+    """A file of the bank that cannot be read as an adapter checkpoint."""
+
+
+def _read_state(path: Path, root: Path) -> Any:
+    """``torch.load`` of a bank file, any failure as one :class:`BankFileError` line naming it."""
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # noqa: BLE001 - pickle, zip, EOF and weights_only errors all mean "not readable"
+        detail = " ".join(str(err).split())[:160] or type(err).__name__
+        raise BankFileError(f"adapter bank {root}: {path} cannot be read ({type(err).__name__}: {detail}); "
+                            f"remove it or replace it with the adaptation run's adapter.pt") from None
+    if not isinstance(state, Mapping):
+        raise BankFileError(f"adapter bank {root}: {path} holds a {type(state).__name__}, not an adapter checkpoint "
+                            f"(a dict); remove it or replace it with the adaptation run's adapter.pt")
+    return state
 
 
 @dataclass
@@ -211,7 +260,7 @@ class AdapterBank:
         log.info("adapter bank %s: %d rigs (%s)", self.root, len(self.entries), ", ".join(e.name for e in self.entries))
 
     def _entry(self, path: Path, base_sha256: Optional[str]) -> Optional[BankEntry]:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        state = _read_state(path, self.root)
         if not str(state.get("format", "")).startswith(_ADAPTER_FORMAT):
             log.warning("adapter bank: %s is not an adapter checkpoint; left out", path)
             return None

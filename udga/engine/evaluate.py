@@ -24,7 +24,7 @@ from udga.data.dataset import collate
 from udga.engine.build import build_model, check_consistency
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 from udga.engine.distributed import DistContext, all_gather_objects, cleanup_distributed, init_distributed
-from udga.engine.rig_bank import route_frames
+from udga.engine.rig_bank import ResidentBank, route_frames
 from udga.engine.schema import load_config
 from udga.engine.trainer import move_to_device
 from udga.engine.workdir import resolve_work_dir
@@ -328,9 +328,18 @@ class ModelSet:
             raise CheckpointError(f"{base_path} holds adapters only; with --bank, --checkpoint is the base model")
         self.bank = AdapterBank(bank, sha256_file(base_path))
         self._sources = {BASE_ROUTE: (base_path, None), **{e.name: (str(e.path), base_path) for e in self.bank.entries}}
+        self._resident: Optional[ResidentBank] = None  # one base for the whole bank, the adapters swapped in
 
     def get(self, name: str) -> nn.Module:
-        """The model ``name`` (``checkpoint``, ``base`` or a bank entry), in eval mode on the device."""
+        """The model ``name`` (``checkpoint``, ``base`` or a bank entry), in eval mode on the device. A bank's
+        models share one resident base (:class:`udga.engine.rig_bank.ResidentBank`): the model returned for an
+        entry holds that entry's adapters until another entry of the same adapter config is asked for."""
+        if self.bank is not None:
+            if self._resident is None:
+                self._resident = ResidentBank(self.cfg, self.device, self._sources[BASE_ROUTE][0], self.bank, self.ignore)
+            path, base = self._sources[name]
+            self.info[name] = {"checkpoint": path, **({"base": base, "adapters": True} if base else {"adapters": False})}
+            return self._resident.get(None if name == BASE_ROUTE else name)
         if name not in self._models:
             path, base = self._sources[name]
             model = build_model(self.cfg, torch.device("cpu"), init=False)

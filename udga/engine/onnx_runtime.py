@@ -44,11 +44,8 @@ def calibration_fingerprint(intrinsics: torch.Tensor, img_aug: torch.Tensor, cam
     """The calibration of the first sample of a batch as the network sees it: ``img_aug @ K`` [N, 3, 3] and
     ``cam2ego`` [N, 4, 4] (key-frame ego frame), float64, from ``intrinsics`` / ``img_aug`` [B, N, 3, 3] and
     ``cam2ego`` [B, N, 4, 4]; ``names``: the N cameras in order, ``input_size``: (H, W)."""
-    K = (img_aug[0].double() @ intrinsics[0].double()).cpu().numpy()
-    T = cam2ego[0].double().cpu().numpy()
-    if len(names) != K.shape[0]:
-        raise ValueError(f"{len(names)} camera names for a batch of {K.shape[0]} cameras")
-    return RigFingerprint(tuple(names), K, T, (int(input_size[0]), int(input_size[1])), tolerance or Tolerance())
+    return RigFingerprint.of(names, intrinsics[0].double().cpu().numpy(), img_aug[0].double().cpu().numpy(),
+                             cam2ego[0].double().cpu().numpy(), input_size, tolerance)
 
 
 class RigMismatchError(ValueError):

@@ -1,5 +1,6 @@
-"""Rig fingerprints of frame records and the routing of frames to an adapter bank's adapters
-(:mod:`udga.adapters.bank` compares and reads; the records and the image transform are here).
+"""Rig fingerprints of frame records, the routing of frames to an adapter bank's adapters
+(:mod:`udga.adapters.bank` compares and reads; the records and the image transform are here), and
+:class:`ResidentBank`: one base model resident for the whole bank, the adapters swapped in.
 
 The fingerprint of a frame is, per camera in the frame's order, the intrinsics at the network
 input (``img_aug @ K`` with the evaluation-time transform of :func:`udga.data.augment.sample_image_aug`)
@@ -10,53 +11,62 @@ where ``data.<domain>.virtual_focal`` resamples the evaluated images: the rig an
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+import copy
+import functools
+from typing import Any, Optional, Sequence
 
 import numpy as np
+import torch
+from torch import nn
 
 from udga.adapters.bank import AdapterBank, BankMatch, RigFingerprint, Tolerance, camera_differences
+from udga.adapters.checkpoint import load_adapter_state_dict
+from udga.adapters.inject import config_from_dict, inject_adapters
+from udga.adapters.recal import SOURCE_ATTR, bn_statistics, load_bn_statistics
 from udga.data.augment import image_aug_matrix, sample_image_aug
 from udga.data.records import CameraRecord, FrameRecord
+from udga.engine.build import build_model
+from udga.engine.checkpoint import load_checkpoint, load_model_state
 from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
-__all__ = ["network_intrinsics", "frame_fingerprint", "rig_fingerprint", "route_frames", "UnknownRigError"]
+__all__ = ["network_intrinsics", "frame_fingerprint", "rig_fingerprint", "route_frames", "UnknownRigError", "ResidentBank"]
 
 
 class UnknownRigError(ValueError):
     """``strict`` routing: a rig that no adapter of the bank was trained on."""
 
 
+@functools.lru_cache(maxsize=256)
+def _eval_aug(height: int, width: int, input_h: int, input_w: int) -> np.ndarray:
+    """The evaluation transform [3, 3] (stored -> network-input pixels) of an image size; read-only."""
+    hw, out_hw = (height, width), (input_h, input_w)
+    aug = image_aug_matrix(hw, out_hw, sample_image_aug(None, hw, out_hw, None))  # cfg None: no randomness drawn
+    aug = np.asarray(aug, dtype=np.float64)
+    aug.flags.writeable = False
+    return aug
+
+
 def network_intrinsics(cam: CameraRecord, input_size: Sequence[int]) -> np.ndarray:
     """K [3, 3] at the network input of ``input_size`` (H, W): the evaluation transform after the stored K."""
-    hw, out_hw = (int(cam.height), int(cam.width)), (int(input_size[0]), int(input_size[1]))
-    aug = image_aug_matrix(hw, out_hw, sample_image_aug(None, hw, out_hw, None))  # cfg None: no randomness drawn
-    return aug @ np.asarray(cam.K, dtype=np.float64)
+    return _eval_aug(int(cam.height), int(cam.width), int(input_size[0]), int(input_size[1])) @ np.asarray(cam.K, np.float64)
 
 
 def frame_fingerprint(frame: FrameRecord, input_size: Sequence[int], tolerance: Optional[Tolerance] = None) -> RigFingerprint:
-    """The rig of one frame record (its cameras in order)."""
-    K = np.stack([network_intrinsics(c, input_size) for c in frame.cameras])
-    T = np.stack([np.asarray(c.cam2ego, dtype=np.float64) for c in frame.cameras])
-    return RigFingerprint(tuple(c.name for c in frame.cameras), K, T, (int(input_size[0]), int(input_size[1])),
-                          tolerance or Tolerance())
-
-
-def _calibration_key(frame: FrameRecord) -> bytes:
-    """Frames with equal calibration (to 1e-9) share a key, so each distinct rig is fingerprinted once."""
-    parts = [np.round(np.concatenate([np.ravel(c.K), np.ravel(c.cam2ego), [c.width, c.height]]), 9) for c in frame.cameras]
-    return np.concatenate(parts).tobytes() + "|".join(c.name for c in frame.cameras).encode()
+    """The rig of one frame record (:meth:`RigFingerprint.of`, its cameras in the record's order)."""
+    cams = frame.cameras
+    aug = [_eval_aug(int(c.height), int(c.width), int(input_size[0]), int(input_size[1])) for c in cams]
+    return RigFingerprint.of([c.name for c in cams], np.stack([np.asarray(c.K, np.float64) for c in cams]), np.stack(aug),
+                             np.stack([np.asarray(c.cam2ego, np.float64) for c in cams]), input_size, tolerance)
 
 
 def _distinct(frames: Sequence[FrameRecord], input_size: Sequence[int]) -> dict[bytes, tuple[RigFingerprint, list[int]]]:
     """Distinct calibrations: key -> (fingerprint, indices of its frames), in first-appearance order."""
     out: dict[bytes, tuple[RigFingerprint, list[int]]] = {}
     for i, fr in enumerate(frames):
-        key = _calibration_key(fr)
-        if key not in out:
-            out[key] = (frame_fingerprint(fr, input_size), [])
-        out[key][1].append(i)
+        fp = frame_fingerprint(fr, input_size)
+        out.setdefault(fp.key(), (fp, []))[1].append(i)
     return out
 
 
@@ -74,9 +84,10 @@ def rig_fingerprint(frames: Sequence[FrameRecord], input_size: Sequence[int],
     ref = groups[0][0]
     spread = np.zeros(3)  # pixels, metres, degrees
     for fp, idx in groups[1:]:
-        if len(fp) != len(ref):
-            raise ValueError(f"frame {frames[idx[0]].frame_id} has {len(fp)} cameras, frame "
-                             f"{frames[groups[0][1][0]].frame_id} {len(ref)}: not one rig")
+        if sorted(fp.names) != sorted(ref.names):
+            raise ValueError(f"frame {frames[idx[0]].frame_id} has cameras {', '.join(fp.names)}, frame "
+                             f"{frames[groups[0][1][0]].frame_id} {', '.join(ref.names)}: not one rig")
+        fp = fp.ordered(ref.names)
         for n in range(len(ref)):
             spread = np.maximum(spread, camera_differences(fp.K[n], fp.cam2ego[n], ref.K[n], ref.cam2ego[n]))
     ref.tolerance = tolerance or Tolerance()
@@ -110,3 +121,57 @@ def route_frames(frames: Sequence[FrameRecord], bank: AdapterBank, input_size: S
             logger.info("%s: %s", label, match.describe())
         routes.setdefault(match.entry.name if match.entry else None, []).extend(idx)
     return {k: sorted(v) for k, v in routes.items()}
+
+
+class ResidentBank:
+    """The models of an adapter bank with one base resident: memory grows with the adapters, not the bases.
+
+    The base model is loaded once. Each adapter configuration of the bank gets one injected copy of it whose
+    base parameters *are* the base's (shared tensors; only the small BatchNorm buffers are copied), and an entry's
+    adapters (and recalibrated statistics, if it has them) are copied into that copy when it is asked for; the
+    previous entry's statistics are put back to the base's first. The adapter files are read once and kept
+    (CPU tensors, a few MB each). The outputs are those of loading each ``adapter.pt`` into a fresh base.
+
+    Args:
+        cfg: the run config (the model is built for it). base: the base checkpoint the bank's entries were
+        trained on (the bank checked their file hashes). ignore_base_mismatch: a base fingerprint mismatch warns.
+    """
+
+    def __init__(self, cfg: Any, device: torch.device, base: str, bank: AdapterBank, ignore_base_mismatch: bool = False) -> None:
+        self.cfg, self.device, self.base_path, self.bank, self.ignore = cfg, device, str(base), bank, ignore_base_mismatch
+        model = build_model(cfg, torch.device("cpu"), init=False)
+        load_model_state(model, load_checkpoint(self.base_path), self.base_path)
+        self.base = model.to(device).eval()
+        self._source = bn_statistics(self.base)  # the base's own statistics, by wrapper-free name
+        self._states: dict[str, dict[str, Any]] = {}  # entry name -> its adapter checkpoint
+        self._copies: dict[str, nn.Module] = {}  # adapter config (JSON-like key) -> the injected copy
+        self._loaded: dict[str, str] = {}  # adapter config key -> the entry whose adapters the copy holds
+
+    def _copy_for(self, config: dict[str, Any]) -> tuple[str, nn.Module]:
+        key = repr(sorted(config.items()))
+        if key not in self._copies:
+            shared = {id(t): t for t in self.base.parameters()}  # deepcopy leaves these as they are: shared
+            model = copy.deepcopy(self.base, memo=shared)
+            inject_adapters(model, config_from_dict(config))
+            self._copies[key] = model.to(self.device).eval()
+        return key, self._copies[key]
+
+    def get(self, name: Optional[str]) -> nn.Module:
+        """The base (``name`` None) or the base with entry ``name``'s adapters, in eval mode on the device."""
+        if name is None:
+            return self.base
+        entry = next((e for e in self.bank.entries if e.name == name), None)
+        if entry is None:
+            raise KeyError(f"adapter bank {self.bank.root} has no entry {name!r}")
+        if name not in self._states:
+            self._states[name] = load_checkpoint(str(entry.path))
+        state = self._states[name]
+        key, model = self._copy_for(state["config"])
+        if self._loaded.get(key) != name:
+            load_bn_statistics(model, self._source)  # undo the previous entry's recalibrated statistics
+            if hasattr(model, SOURCE_ATTR):
+                delattr(model, SOURCE_ATTR)
+            load_adapter_state_dict(model, state, None, self.ignore)  # the base's file hash: checked by the bank
+            self._loaded[key] = name
+            logger.info("adapter bank: %s's adapters swapped into the resident base", name)
+        return model

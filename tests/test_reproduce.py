@@ -119,7 +119,8 @@ def test_the_released_stage_chooses_the_dg_recipe_on_the_source_val_only(tmp_pat
 def test_the_released_weight_is_chosen_on_the_source_val_only(tmp_path) -> None:
     """released_weight: every λ_ov candidate is (re)used from its run folder and added to the selection table; the
     best source-val NDS* wins although the target says otherwise, and a tie goes to the released ssl_weight."""
-    from udga.experiments.released import RELSELECT, chosen_weight, released_folder, released_weight
+    from udga.experiments.released import RELSELECT, chosen_weight, released_weight
+    from udga.results.rows import released_folder
     from udga.results.store import read_results_file
 
     for source_nds, expected in (((0.30, 0.33, 0.31), RELSELECT[1]), ((0.33, 0.33, 0.30), RELSELECT[0])):
@@ -140,7 +141,8 @@ def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_pa
     """--rows on the released stage: only the named rows are trained and added, for every seed, at the λ_ov of the
     committed selection (no selection run exists), into the tagged file with --tag; an unknown name is refused before
     anything runs."""
-    from udga.experiments.released import released_folder, released_stage
+    from udga.experiments.released import released_stage
+    from udga.results.rows import released_folder
     from udga.experiments.steps import StepError
     from udga.results.files import add_run
     from udga.results.store import read_results_file
@@ -176,7 +178,8 @@ def test_released_rows_trains_only_the_named_rows_at_the_committed_weight(tmp_pa
 def test_released_rows_adapt_the_committed_choice_into_the_tagged_file(tmp_path) -> None:
     """--rows udga_5pct,adapter_5pct: UDGA / Adapter 5 % of every seed on the DG recipe that the full stage's source
     val chose (read from the untagged file's adaptation rows), added to the tagged file; without such a row, refused."""
-    from udga.experiments.released import committed_choice, released_folder, released_stage
+    from udga.experiments.released import committed_choice, released_stage
+    from udga.results.rows import released_folder
     from udga.experiments.steps import StepError
     from udga.results.files import add_run
     from udga.results.store import read_results_file
@@ -227,7 +230,8 @@ def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(t
     import torch
 
     from udga.engine.checkpoint import save_checkpoint
-    from udga.experiments.released import RELSELECT, released_folder
+    from udga.experiments.released import RELSELECT
+    from udga.results.rows import released_folder
     from udga.experiments.reproduce import ship_stage
     from udga.results.release import read_manifest, verify_release
 

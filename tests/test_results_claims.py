@@ -104,11 +104,9 @@ def test_a_lever_is_the_row_with_it_minus_the_row_without_it() -> None:
 
 
 def test_the_levers_name_the_released_stages_rows() -> None:
-    from udga.experiments.released import PAPER_TEXT_ROWS, RELEASED
-    from udga.results.report import DT
+    from udga.results.rows import LABELS
 
-    rows = {r[1] for r in RELEASED} | {r[1] for r in PAPER_TEXT_ROWS} | {DT}
-    assert {name for _, with_, without in LEVERS for name in (with_, without)} <= rows
+    assert {row.label for _, with_, without in LEVERS for row in (with_, without)} <= set(LABELS)
 
 
 def test_a_verdict_that_a_seed_contradicts_says_how_many_seeds_agree() -> None:

@@ -9,9 +9,12 @@ Its order on each task:
    λ_ov;
 3. :func:`source_choice` among :func:`dg_candidates` (source val NDS* over the seeds), then UDGA 5 % and
    Adapter 5 % on the chosen base;
-4. the remaining rows of :data:`RELEASED` for every seed: DT at the released recipe's number of steps, DT + focal
-   depth (and with the scaled camera vector), the released recipe with each of its four levers removed. They come last because the goals (DG beats DT, UDGA's
-   Closed Gap) need only the rows before them.
+4. the remaining rows of :data:`udga.results.rows.RELEASED` for every seed: DT at the released recipe's number of
+   steps, DT + focal depth (and with the scaled camera vector, also at those steps), the released recipe with each of
+   its levers removed. They come last because the goals (DG beats DT, UDGA's Closed Gap) need only the rows before
+   them.
+
+The rows themselves (run folder, label, config, overrides) are :mod:`udga.results.rows`, which the claims read too.
 """
 
 from __future__ import annotations
@@ -24,51 +27,20 @@ from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
 from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
+from udga.results.rows import (ADAPT_ROWS, DG_PAPER, DG_RELEASED, DG_ROBUST, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow,
+                               Row)
 from udga.results.store import read_results_file
 
-__all__ = ["ADAPT_ROWS", "RELEASED", "RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_folder",
-           "released_weight", "source_choice", "released_stage"]
+__all__ = ["RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_weight", "source_choice",
+           "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
-RELEASED = (  # run folder, row, config suffix, overrides ("focal": the task's focal constant; "ov": the chosen λ_ov,
-    # and the run folder gets the suffix _ov<λ>)
-    ("dg_official", "DG (released recipe)", "dg_official", ("ov",)),
-    ("dt_long", "DT, the released recipe's steps", "dt", ("train.epochs=20",)),  # yaw copies double an epoch: DT at
-    # the released recipe's 1440 steps, so "DG beats DT" is not the longer training
-    ("dt_focal", "DT + focal", "dt", ("focal",)),
-    ("dt_focal_scaled", "DT + focal, scaled camera vector", "dt", ("focal", "model.depthnet.camera_norm=scaled")),
-    ("dg_official_no_ld", "released recipe without L_d", "dg_official", ("ov", "loss.depth_weight=0.0")),
-    ("dg_official_no_focal", "released recipe without focal normalisation", "dg_official",
-     ("ov", "model.depth_normalization=none")),
-    ("dg_official_expected", "released recipe with the paper text's L_ov form for the logits form", "dg_official",
-     ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap_weight=5.0")),
-    ("dg_official_no_yaw", "released recipe without yaw copies", "dg_official", ("ov", "data.augment.yaw_copies=0")),
-    ("dg_official_no_ov", "released recipe without L_ov", "dg_official", ("loss.overlap_weight=0.0",)),  # λ_ov 0, all
-    # else kept: what L_ov itself adds to L_d + focal depth + yaw copies + the augmented camera frame
-    ("dt_focal_scaled_long", "DT + focal, scaled camera vector, the released recipe's steps", "dt",
-     ("focal", "model.depthnet.camera_norm=scaled", "train.epochs=20")),  # the strongest DT at equal steps
-)
-PAPER_TEXT_ROWS = (  # run folder, row, config suffix: the main tables' runs (trained here when missing)
-    ("dt", "Direct Transfer", "dt"), ("oracle", "Oracle", "oracle"), ("dg", "DG", "dg"),
-    ("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust"))
-
-
-ADAPT_ROWS = {"udga_5pct": ("udga", "UDGA 5%"), "adapter_5pct": ("adapter", "Adapter 5%")}  # --rows name ->
-# (method of configs/synthetic/<task>_<method>.yaml, row prefix): few-label adaptation of the source val's DG choice
-ROWS = {r[0]: r for r in [(f, r, c, ()) for f, r, c in PAPER_TEXT_ROWS] + list(RELEASED)}  # run folder -> the row as
-# RELEASED spells it (run folder, row, config suffix, overrides): the paper text's rows, then the released ones
-
-
-def released_folder(folder: str, weight: float) -> str:
-    """The run folder of a released-recipe row trained at λ_ov ``weight`` (``dg_official`` -> ``dg_official_ov1``)."""
-    return f"{folder}_ov{weight:g}"
 
 
 def dg_candidates(weight: float) -> tuple[tuple[str, str], ...]:
     """(run folder, row) of the DG recipes the source val split chooses among for UDGA / Adapter 5 %: the paper
     text's, the robust L_ov's and the released recipe's at λ_ov ``weight``."""
-    return (("dg", "DG"), ("dg_ovrobust", "DG, L_ov static + robust"),
-            (released_folder("dg_official", weight), "DG (released recipe)"))
+    return tuple((r.run_folder(weight), r.label) for r in (DG_PAPER, DG_ROBUST, DG_RELEASED))
 
 
 def _source_nds(run: Path) -> float:
@@ -92,7 +64,7 @@ def chosen_weight(plan: Plan, task: str) -> float | None:
     to the earlier of :data:`RELSELECT`), read from its finished runs or, where those are absent (a fresh clone, or
     ``--seeds`` without the selection's seed), from the selection's rows in ``relselect_<task>[_<tag>].json`` (the
     untagged file when a tag has none); None while a candidate is missing from both. Trains nothing."""
-    runs = {w: plan.work_of(task, plan.first) / released_folder("dg_official", w) for w in RELSELECT}
+    runs = {w: plan.work_of(task, plan.first) / DG_RELEASED.run_folder(w) for w in RELSELECT}
     if all((run / "metrics_source.json").is_file() for run in runs.values()):
         scores = {w: _source_nds(run) for w, run in runs.items()}
     else:
@@ -113,19 +85,17 @@ def released_weight(plan: Plan, task: str) -> float:
     ``relselect_<task>.json``; the highest source-val NDS* wins. The target val is never read."""
     s, seed = plan.steps, plan.first
     file = _file(plan, "relselect", task)
-    meta = dict(kind="selection", task=task,
-                title=f"The released recipe's λ_ov: synthetic {task.replace('2', ' -> ', 1)}, chosen on the source val split",
-                note="Candidates are ranked by the source columns (val split of the training rig); the target columns "
-                     f"are reported, never used to choose. configs/synthetic/{task}_dg_official.yaml with "
-                     "loss.overlap_weight=<λ>, first seed.")
+    table = dict(kind="selection", task=task,
+                 title=f"The released recipe's λ_ov: synthetic {task.replace('2', ' -> ', 1)}, chosen on the source val split",
+                 note="Candidates are ranked by the source columns (val split of the training rig); the target columns "
+                      f"are reported, never used to choose. configs/synthetic/{task}_dg_official.yaml with "
+                      "loss.overlap_weight=<λ>, first seed.")
     scores = {}
     for weight in RELSELECT:
-        run = plan.work_of(task, seed) / released_folder("dg_official", weight)
+        run = plan.work_of(task, seed) / DG_RELEASED.run_folder(weight)
         s.train_unless_finished(run, f"configs/synthetic/{task}_dg_official.yaml", *s.roots(task), f"train.seed={seed}",
                                 f"loss.overlap_weight={weight:g}", say=f"relselect {task}: λ_ov {weight:g}")
-        add_run(file, _selection_row(weight), run,
-                wall=wall(run), **meta)
-        meta = {}
+        _add(file, _selection_row(weight), run, table)
         scores[weight] = _source_nds(run)
     s.say(f"relselect {task}: source val NDS* per λ_ov {scores}")
     return chosen_weight(plan, task)
@@ -140,17 +110,18 @@ def source_choice(plan: Plan, task: str, weight: float) -> str:
     return max(scores, key=scores.get)
 
 
-def _row_overrides(overrides: Sequence[str], focal: Sequence[str], weight: float) -> list[str]:
-    out = [o for o in overrides if o not in ("focal", "ov")]
-    return out + (list(focal) if "focal" in overrides else []) + ([f"loss.overlap_weight={weight:g}"] if "ov" in overrides else [])
-
-
 def _file(plan: Plan, stem: str, task: str) -> Path:
     """The stage's results file ``<stem>_<task>[_<tag>].json`` in ``plan.out``."""
     return plan.out / f"{stem}_{task}{'_' + plan.tag if plan.tag else ''}.json"
 
 
-def _meta(plan: Plan, task: str, weight: float) -> dict:
+def _add(file: Path, label: str, run: Path, table: dict, no_adapters: Path | None = None) -> None:
+    """Add the finished ``run`` as row ``label`` of ``file``, with its wall time; the table fields ``table`` are
+    written only when ``file`` is new (its first row)."""
+    add_run(file, label, run, wall=wall(run), no_adapters=no_adapters, **({} if file.is_file() else table))
+
+
+def _table(plan: Plan, task: str, weight: float) -> dict:
     """The table fields of ``released_<task>[_<tag>].json``."""
     machine = f", a second machine ({plan.tag}): its seeds pair only with its own rows" if plan.tag else ""
     return dict(kind="main", task=task,
@@ -170,10 +141,11 @@ def released_stage(plan: Plan) -> None:
         return _wanted_rows(plan)
     for task in plan.tasks:
         file, focal, weight = _file(plan, "released", task), _focal_overrides(task), released_weight(plan, task)
-        rows = [ROWS[f] for f, _, _ in PAPER_TEXT_ROWS] + list(RELEASED[:1])
-        meta = _train_rows(plan, task, file, rows, focal, weight, _meta(plan, task, weight))
-        _adapt_chosen(plan, task, file, focal, weight)
-        _train_rows(plan, task, file, RELEASED[1:], focal, weight, meta)
+        table = _table(plan, task, weight)
+        _train_rows(plan, task, file, [*PAPER_TEXT_ROWS, RELEASED[0]], focal, weight, table)
+        chosen = source_choice(plan, task, weight)
+        _adapt_rows(plan, task, file, focal, weight, chosen, tuple(ADAPT_ROWS.values()), table)
+        _train_rows(plan, task, file, RELEASED[1:], focal, weight, table)
 
 
 def _wanted_rows(plan: Plan) -> None:
@@ -194,12 +166,12 @@ def _wanted_rows(plan: Plan) -> None:
             raise StepError(f"released {task}: λ_ov has not been chosen (neither the first seed's selection runs nor "
                             f"{plan.out / f'relselect_{task}.json'} hold every candidate); run the stage without --rows", 2)
         file, focal = _file(plan, "released", task), _focal_overrides(task)
-        meta = {} if file.is_file() else _meta(plan, task, weight)
+        table = _table(plan, task, weight)
         for name in names:  # in the order given
             if name in ADAPT_ROWS:
-                meta = _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), meta)
+                _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), table)
             else:
-                meta = _train_rows(plan, task, file, [ROWS[name]], focal, weight, meta)
+                _train_rows(plan, task, file, [ROWS[name]], focal, weight, table)
 
 
 def committed_choice(plan: Plan, task: str, weight: float) -> str:
@@ -212,7 +184,7 @@ def committed_choice(plan: Plan, task: str, weight: float) -> str:
     """
     file = plan.out / f"released_{task}.json"
     rows = read_results_file(file)["rows"] if file.is_file() else []
-    prefixes = tuple(f"{prefix} on " for _, prefix in ADAPT_ROWS.values())
+    prefixes = tuple(a.label("") for a in ADAPT_ROWS.values())
     labels = {r["row"].split(" on ", 1)[1] for r in rows if r["row"].startswith(prefixes)}
     folders = [folder for folder, label in dg_candidates(weight) if label in labels]
     if len(folders) != 1:
@@ -221,41 +193,31 @@ def committed_choice(plan: Plan, task: str, weight: float) -> str:
     return folders[0]
 
 
-def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[tuple[str, str, str, tuple[str, ...]]],
-                focal: Sequence[str], weight: float, meta: dict) -> dict:
-    """Train (unless finished) and add to ``file`` every seed of ``rows`` (run folder, row, config suffix,
-    overrides as in :data:`RELEASED`); returns the table fields still to write (empty once one row is added)."""
+def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[Row], focal: Sequence[str], weight: float,
+                table: dict) -> None:
+    """Train (unless finished) and add to ``file`` every seed of ``rows``; ``focal``: the task's focal depth
+    overrides; ``weight``: the chosen λ_ov; ``table``: the file's fields (written when it is new)."""
     s = plan.steps
-    for folder, row, suffix, overrides in rows:
+    for row in rows:
         for seed in plan.seeds:
-            run = plan.work_of(task, seed) / (released_folder(folder, weight) if "ov" in overrides else folder)
-            s.train_unless_finished(run, f"configs/synthetic/{task}_{suffix}.yaml", *s.roots(task), f"train.seed={seed}",
-                                    *_row_overrides(overrides, focal, weight), say=f"released {task} seed {seed}: {row}")
-            add_run(file, row, run, wall=wall(run), **meta)
-            meta = {}
-    return meta
-
-
-def _adapt_chosen(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float) -> None:
-    """UDGA 5 % and Adapter 5 % of every seed on the DG recipe of :func:`source_choice`."""
-    _adapt_rows(plan, task, file, focal, weight, source_choice(plan, task, weight), tuple(ADAPT_ROWS.values()), {})
+            run = plan.work_of(task, seed) / row.run_folder(weight)
+            s.train_unless_finished(run, f"configs/synthetic/{task}_{row.config}.yaml", *s.roots(task), f"train.seed={seed}",
+                                    *row.resolved_overrides(focal, weight), say=f"released {task} seed {seed}: {row.label}")
+            _add(file, row.label, run, table)
 
 
 def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float, chosen: str,
-                methods: Sequence[tuple[str, str]], meta: dict) -> dict:
-    """``methods`` ((method, row prefix) of :data:`ADAPT_ROWS`) of every seed on the DG recipe in run folder ``chosen``
-    (the adaptation configs with the chosen base's model: the released recipe's focal depth and camera frame), added
-    to ``file``; returns the table fields still to write, as :func:`_train_rows`."""
+                methods: Sequence[AdaptRow], table: dict) -> None:
+    """``methods`` of every seed on the DG recipe in run folder ``chosen`` (the adaptation configs with the chosen
+    base's model: the released recipe's focal depth and camera frame), added to ``file`` as :func:`_train_rows`."""
     s = plan.steps
     label = dict(dg_candidates(weight))[chosen]
-    model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith("dg_official") else []
+    model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith(DG_RELEASED.folder) else []
     for seed in plan.seeds:
         work = plan.work_of(task, seed)
-        for method, prefix in methods:
-            row = f"{prefix} on {label}"
-            run = work / f"{method}_5pct_on_{chosen}"
-            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{method}.yaml", "5pct", work / chosen / "latest.pt",
-                                           *s.roots(task), *s.extra, *model, f"train.seed={seed}", say=f"released {task} seed {seed}: {row}")
-            add_run(file, row, run, wall=wall(run), no_adapters=noad, **meta)
-            meta = {}
-    return meta
+        for a in methods:
+            run = work / f"{a.method}_5pct_on_{chosen}"
+            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{a.method}.yaml", "5pct", work / chosen / "latest.pt",
+                                           *s.roots(task), *s.extra, *model, f"train.seed={seed}",
+                                           say=f"released {task} seed {seed}: {a.label(label)}")
+            _add(file, a.label(label), run, table, no_adapters=noad)

@@ -21,10 +21,11 @@ from typing import Callable, Sequence
 
 from udga.experiments.plan import CMD, Plan
 from udga.experiments.quickstart import four_runs
-from udga.experiments.released import chosen_weight, released_folder, source_choice
+from udga.experiments.released import chosen_weight, source_choice
 from udga.experiments.steps import RIGS_OF, finished, wall
 from udga.experiments.studies import STUDIES
 from udga.results.files import add_pending, add_run, render_results
+from udga.results.rows import DG_RELEASED
 from udga.engine.checkpoint import CheckpointError
 from udga.engine.workdir import read_status
 from udga.results.release import export_release, read_manifest, verify_release
@@ -174,7 +175,7 @@ def ship_stage(plan: Plan) -> None:
         _ship(plan, work / name, "lyft2nusc_" + name, f"python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml "
               f"train.seed={plan.first} (via SEEDS={plan.first} TASKS=lyft2nusc STAGES=main {CMD})")
     weight = chosen_weight(plan, "lyft2nusc")
-    released = None if weight is None else released_folder("dg_official", weight)
+    released = None if weight is None else DG_RELEASED.run_folder(weight)
     if released is None or not all((plan.work_of("lyft2nusc", seed) / released / "metrics_source.json").is_file()
                                    for seed in plan.seeds):
         s.say("ship: the released stage has not trained the released recipe's DG of every seed; not shipped")

@@ -15,37 +15,50 @@ from __future__ import annotations
 
 from typing import Any, Mapping, Sequence
 
-from udga.results.report import DT, aggregate, closed_gap_intervals, closed_gaps, depth_ratio_means, paired_difference
+from udga.results.report import aggregate, closed_gap_intervals, closed_gaps, depth_ratio_means, paired_difference
+from udga.results.rows import (DG_PAPER, DG_RELEASED, DG_ROBUST, DT, DT_FOCAL, DT_FOCAL_SCALED, DT_LONG, NO_FOCAL, NO_LD,
+                               NO_YAW, ORACLE, OV_EXPECTED, Row, row_named)
 from udga.utils.markdown import markdown_table
 
 __all__ = ["CLAIMS", "LEVERS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "lever_rows",
            "ratio_goal_rows", "seed_differences", "verdict"]
 
-RELEASED_DG = "DG (released recipe)"
-RECIPES = (  # column, the recipe's DG row in released_<task>.json
-    ("paper text", "DG"), ("released code", RELEASED_DG), ("ours (truth-minimal L_ov)", "DG, L_ov static + robust"))
-DT_LONG = "DT, the released recipe's steps"  # DT trained as many steps as the released recipe (its yaw copies double an epoch)
+RECIPES = (  # column, the recipe's DG row
+    ("paper text", DG_PAPER), ("released code", DG_RELEASED), ("ours (truth-minimal L_ov)", DG_ROBUST))
 CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with, the recipe columns it applies to
     ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT, None),
     ("DG beats DT trained as many steps, on the target (NDS*)", "nds_star", "target", True, DT_LONG, ("released code",)),
     ("DG beats DT + focal with the scaled camera vector, on the target (NDS*)", "nds_star", "target", True,
-     "DT + focal, scaled camera vector", ("released code",)),  # the strongest DT of the released stage
+     DT_FOCAL_SCALED, ("released code",)),  # the strongest DT of the released stage
     ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT, None),
     ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT, None),
 )
 GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
 MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
 RATIO_GOAL = 0.10  # the released-recipe issue's depth goal: per camera, target / source median depth ratio within 10 % of 1
-RATIO_ROWS = (DT, "DT + focal", "DT + focal, scaled camera vector", RELEASED_DG)  # rows the goal is read on
+RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DG_RELEASED)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
-    ("LiDAR depth L_d", RELEASED_DG, "released recipe without L_d"),
-    ("focal normalisation", RELEASED_DG, "released recipe without focal normalisation"),
-    ("the logits form of L_ov (against the paper text's)", RELEASED_DG,
-     "released recipe with the paper text's L_ov form for the logits form"),
-    ("yaw copies", RELEASED_DG, "released recipe without yaw copies"),
-    ("focal normalisation, in DT", "DT + focal", DT),
-    ("the scaled camera vector, in DT + focal", "DT + focal, scaled camera vector", "DT + focal"),
+    ("LiDAR depth L_d", DG_RELEASED, NO_LD),
+    ("focal normalisation", DG_RELEASED, NO_FOCAL),
+    ("the logits form of L_ov (against the paper text's)", DG_RELEASED, OV_EXPECTED),
+    ("yaw copies", DG_RELEASED, NO_YAW),
+    ("focal normalisation, in DT", DT_FOCAL, DT),
+    ("the scaled camera vector, in DT + focal", DT_FOCAL_SCALED, DT_FOCAL),
 )
+
+
+def _check_rows(rows: Sequence[Row]) -> None:
+    """Every row a claim, recipe, ratio goal or lever names is one the released stage trains.
+
+    Raises:
+        ValueError: at import, naming the row that no stage defines (it would read as "not run" forever).
+    """
+    for row in rows:
+        if row_named(row.label) != row:
+            raise ValueError(f"claims: the row '{row.label}' differs from the released stage's row of that label")
+
+
+_check_rows([*(r for _, r in RECIPES), *(c[4] for c in CLAIMS), *RATIO_ROWS, *(r for lever in LEVERS for r in lever[1:])])
 LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
                  ("target depth AbsRel", "depth_abs_rel", "target", False))
 
@@ -107,7 +120,7 @@ def seed_differences(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metr
 def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
     """The Closed Gap of "UDGA 5% on <base>" with its interval against :data:`GAP_GOAL` (or why there is none)."""
     udga = f"UDGA 5% on {base}"
-    groups = _common(rows, (DT, "Oracle", udga))
+    groups = _common(rows, (DT.label, ORACLE.label, udga))
     if not groups:
         adapted = any(r["row"].startswith("UDGA 5% on ") for r in rows)
         return "not run (the source val chose another base)" if adapted and not any(r["row"] == udga for r in rows) \
@@ -126,7 +139,8 @@ def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
     depth ratio, whether every camera is within :data:`RATIO_GOAL` of 1 (read at the two decimals shown), and its
     seeds."""
     out = []
-    for row, per_cam, n in depth_ratio_means(aggregate([r for r in rows if r["row"] in RATIO_ROWS])):
+    labels = {r.label for r in RATIO_ROWS}
+    for row, per_cam, n in depth_ratio_means(aggregate([r for r in rows if r["row"] in labels])):
         lo, hi = round(min(per_cam.values()), 2), round(max(per_cam.values()), 2)  # as shown, so the verdict agrees
         met = "yes" if round(abs(lo - 1), 2) <= RATIO_GOAL and round(abs(hi - 1), 2) <= RATIO_GOAL else "no"
         out.append([row, f"{lo:.2f} to {hi:.2f}", met if n >= MIN_SEEDS else f"indication: {met}", str(n)])
@@ -137,17 +151,18 @@ def lever_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
     """Per lever of :data:`LEVERS` whose without-row has a record: the paired cells of (with − without) per
     :data:`LEVER_METRICS` ("reproduced": the lever helps, its interval excludes the reverse)."""
     present = {r["row"] for r in rows}
-    return [[lever, *(claim_cell(rows, with_, without, metric, domain, higher) for _, metric, domain, higher in LEVER_METRICS)]
-            for lever, with_, without in LEVERS if without in present and with_ in present]
+    return [[lever, *(claim_cell(rows, with_.label, without.label, metric, domain, higher)
+                      for _, metric, domain, higher in LEVER_METRICS)]
+            for lever, with_, without in LEVERS if without.label in present and with_.label in present]
 
 
 def _task_table(table: Mapping[str, Any]) -> str:
     rows = table["rows"]
     present = {r["row"] for r in rows}
-    recipes = [(col, dg) for col, dg in RECIPES if dg in present] or list(RECIPES)  # the recipes the file trained
+    recipes = [(col, dg.label) for col, dg in RECIPES if dg.label in present] or [(c, dg.label) for c, dg in RECIPES]
     body: list[list[str]] = []
     for claim, metric, domain, higher, ref, columns in CLAIMS:
-        body.append([claim, *(claim_cell(rows, dg, ref, metric, domain, higher) if columns is None or col in columns
+        body.append([claim, *(claim_cell(rows, dg, ref.label, metric, domain, higher) if columns is None or col in columns
                               else "-" for col, dg in recipes)])
     body.append([f"UDGA 5 % on that DG closes >= {GAP_GOAL:g} % of the gap (Closed Gap)",
                  *(gap_cell(rows, dg) for _, dg in recipes)])

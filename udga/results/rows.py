@@ -1,0 +1,103 @@
+"""The rows of the ``released`` stage, described once: the stage (:mod:`udga.experiments.released`) trains them and
+the claims (:mod:`udga.results.claims`) compare them, both from the :class:`Row` objects here.
+
+A row is one recipe trained for every seed into ``<work>/<task>_seed<s>/<run folder>`` from
+``configs/synthetic/<task>_<config>.yaml`` with its overrides, and added to ``released_<task>.json`` under its label.
+The adaptation rows (:data:`ADAPT_ROWS`) are labelled ``<prefix> on <base's label>``, the base being the DG row that
+the source val split chose.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+__all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
+           "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
+           "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
+
+
+def released_folder(folder: str, weight: float) -> str:
+    """The run folder of a row trained at the chosen λ_ov ``weight`` (``dg_official`` -> ``dg_official_ov1``)."""
+    return f"{folder}_ov{weight:g}"
+
+
+@dataclass(frozen=True)
+class Row:
+    """One trained row of the released stage."""
+
+    folder: str  # run folder under the seed's work dir (with ``chosen_ov``: plus ``_ov<λ>``)
+    label: str  # the row's name in the results file and in every table
+    config: str  # config suffix: configs/synthetic/<task>_<config>.yaml
+    overrides: tuple[str, ...] = ()  # config overrides, in this order, before the flags' own
+    focal: bool = False  # add the task's focal depth (the released recipe's constant) after ``overrides``
+    chosen_ov: bool = False  # add loss.overlap_weight=<the λ_ov chosen on source val> last; the folder gets its suffix
+
+    def run_folder(self, weight: float) -> str:
+        """The run folder at the chosen λ_ov ``weight`` (which only a ``chosen_ov`` row's folder names)."""
+        return released_folder(self.folder, weight) if self.chosen_ov else self.folder
+
+    def resolved_overrides(self, focal: Sequence[str], weight: float) -> list[str]:
+        """The row's overrides: :attr:`overrides`, then ``focal`` (the task's focal depth overrides) when
+        :attr:`focal`, then ``loss.overlap_weight=<weight>`` when :attr:`chosen_ov`."""
+        return [*self.overrides, *(focal if self.focal else ()),
+                *([f"loss.overlap_weight={weight:g}"] if self.chosen_ov else [])]
+
+
+@dataclass(frozen=True)
+class AdaptRow:
+    """Few-label adaptation of the source val's DG choice."""
+
+    name: str  # the --rows name (``udga_5pct``)
+    method: str  # configs/synthetic/<task>_<method>.yaml; run folder ``<method>_5pct_on_<base folder>``
+    prefix: str  # label prefix: ``<prefix> on <base label>``
+
+    def label(self, base: str) -> str:
+        """The row's label on the DG base labelled ``base``."""
+        return f"{self.prefix} on {base}"
+
+
+DT = Row("dt", "Direct Transfer", "dt")
+ORACLE = Row("oracle", "Oracle", "oracle")
+DG_PAPER = Row("dg", "DG", "dg")  # the paper's text: L_ov + L_p + extrinsic augmentation, no LiDAR depth
+DG_ROBUST = Row("dg_ovrobust", "DG, L_ov static + robust", "dg_ovrobust")  # ours: the truth-minimal L_ov
+PAPER_TEXT_ROWS = (DT, ORACLE, DG_PAPER, DG_ROBUST)  # the main tables' runs
+
+DG_RELEASED = Row("dg_official", "DG (released recipe)", "dg_official", chosen_ov=True)
+# yaw copies double an epoch: DT at the released recipe's 1440 steps, so "DG beats DT" is not the longer training
+DT_LONG = Row("dt_long", "DT, the released recipe's steps", "dt", ("train.epochs=20",))
+DT_FOCAL = Row("dt_focal", "DT + focal", "dt", focal=True)
+DT_FOCAL_SCALED = Row("dt_focal_scaled", "DT + focal, scaled camera vector", "dt",
+                      ("model.depthnet.camera_norm=scaled",), focal=True)
+NO_LD = Row("dg_official_no_ld", "released recipe without L_d", "dg_official", ("loss.depth_weight=0.0",),
+            chosen_ov=True)
+NO_FOCAL = Row("dg_official_no_focal", "released recipe without focal normalisation", "dg_official",
+               ("model.depth_normalization=none",), chosen_ov=True)
+OV_EXPECTED = Row("dg_official_expected", "released recipe with the paper text's L_ov form for the logits form",
+                  "dg_official", ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap_weight=5.0"))
+NO_YAW = Row("dg_official_no_yaw", "released recipe without yaw copies", "dg_official", ("data.augment.yaw_copies=0",),
+             chosen_ov=True)
+# λ_ov 0, all else kept: what L_ov itself adds to L_d + focal depth + yaw copies + the augmented camera frame
+NO_OV = Row("dg_official_no_ov", "released recipe without L_ov", "dg_official", ("loss.overlap_weight=0.0",))
+# the strongest DT at equal steps
+DT_FOCAL_SCALED_LONG = Row("dt_focal_scaled_long", "DT + focal, scaled camera vector, the released recipe's steps",
+                           "dt", ("model.depthnet.camera_norm=scaled", "train.epochs=20"), focal=True)
+RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
+            DT_FOCAL_SCALED_LONG)  # the released stage's rows: the recipe first, then the rows beside it
+
+ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row
+ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct", "udga", "UDGA 5%"), AdaptRow("adapter_5pct", "adapter", "Adapter 5%"))}
+LABELS = {r.label: r for r in ROWS.values()}  # label -> row
+if len(LABELS) != len(ROWS):
+    raise ValueError("released rows: two rows share a label")
+
+
+def row_named(label: str) -> Row:
+    """The row labelled ``label``.
+
+    Raises:
+        ValueError: no row of the stage has that label (a claim naming it could never be read).
+    """
+    if label not in LABELS:
+        raise ValueError(f"no row of the released stage is labelled '{label}' (labels: {sorted(LABELS)})")
+    return LABELS[label]

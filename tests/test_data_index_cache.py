@@ -146,7 +146,7 @@ def test_one_reader_per_dataset_shared_by_its_splits(root):
 
 
 def _write(path, rows, **dump) -> None:
-    path.write_text(json.dumps(rows, **dump))
+    path.write_text(json.dumps(rows, **dump), encoding="utf-8")
 
 
 @pytest.mark.parametrize("dump", [{}, {"indent": 0}, {"indent": 2}, {"separators": (",", ":")}])
@@ -178,3 +178,49 @@ def test_bad_tables_name_the_file(tmp_path):
         read_table(path, lambda rs: rs)
     path.write_text("[]")
     assert read_table(path, lambda rs: rs, block_bytes=1) == []
+
+
+ADVERSARIAL = ["a}, {b", "}, {", "{", "}", '{"token": "t9"}', 'say \"hi\"', "back\\slash\\", 'ends with \\"',
+               "é 中文 🚗", "\u00e9\u4e2d", '"is_key_frame": true', "},{\"token\": \"t3\", \"is_key_frame\": true}"]
+
+
+@pytest.mark.parametrize("dump", [{}, {"indent": 2}, {"separators": (",", ":")}, {"ensure_ascii": False}])
+def test_selected_rows_keep_adversarial_strings_as_they_are(tmp_path, dump):
+    rows = [{"token": f"t{i}", "is_key_frame": i % 2 == 0, "s": ADVERSARIAL[i % len(ADVERSARIAL)],
+             **({"n": ADVERSARIAL[(i + 3) % len(ADVERSARIAL)]} if i % 5 == 0 else {})} for i in range(60)]
+    path = tmp_path / "t.json"
+    _write(path, rows, **dump)
+    some = {"t3", "t7", "t9", "t30", "t59"}
+    for block in (5, 33, 100, 700, 1 << 20):
+        picked = [r for part in read_table(path, lambda rs: [r for r in rs if r["token"] in some], block_bytes=block,
+                                           select=token_in(some)) for r in part]
+        assert picked == [r for r in rows if r["token"] in some], block  # every value as written, not only the tokens
+        key = [r for part in read_table(path, lambda rs: [r for r in rs if r.get("is_key_frame")], block_bytes=block,
+                                        select=unless_false("is_key_frame")) for r in part]
+        assert key == [r for r in rows if r["is_key_frame"]], block
+
+
+def test_the_fixture_value_with_braces_comes_back_unaltered_without_escapes(tmp_path):
+    """A piece with no backslash still takes the byte scan: the braces inside strings are told apart by quote parity."""
+    rows = [{"token": f"t{i}", "s": "a}, {b" if i == 7 else "x"} for i in range(20)]
+    path = tmp_path / "t.json"
+    _write(path, rows)
+    seen: list[int] = []
+
+    def convert(rs: list) -> list:
+        seen.append(len(rs))
+        return [r for r in rs if r["token"] == "t7"]
+
+    picked = [r for part in read_table(path, convert, select=token_in({"t7"})) for r in part]
+    assert picked == [{"token": "t7", "s": "a}, {b"}] and seen == [1]  # the other 19 rows were skipped unparsed
+
+
+@pytest.mark.parametrize("text", ["[1, 2, 3]", '["a", "b"]', '[{"token": "a"}, 5, {"token": "b"}]', "[[1], [2]]",
+                                  '[{"token": "a", "x": {"token": "b"}}]'])
+def test_lists_of_other_values_read_the_same_with_a_selector(tmp_path, text):
+    path = tmp_path / "odd.json"
+    path.write_text(text)
+    whole = json.loads(text)
+    for block in (3, 1 << 20):
+        for select in (None, token_in({"a"}), unless_false("token")):
+            assert [r for part in read_table(path, lambda rs: rs, block_bytes=block, select=select) for r in part] == whole

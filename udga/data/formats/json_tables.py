@@ -10,7 +10,12 @@ with the same result.
 
 A :data:`Selector` skips records before they are parsed (the sweeps of sample_data, the ego poses no key
 frame uses: most of nuScenes' bytes), from a byte scan of each piece: it may keep more than ``convert``
-needs, never less, and it runs only on pieces whose braces alternate (flat records, no brace in a string).
+needs, never less. The scan finds the records exactly or not at all (:func:`_records`): in a piece without
+a backslash every ``"`` opens or closes a string, so a brace after an odd number of quotes is inside a
+string and is not a record's; the records found must then be flat objects with exactly one comma and
+whitespace between them and nothing else around them. Any other piece (an escaped character, a nested
+object, a value that is not a record) is parsed whole, every row handed to ``convert``: a string value
+(``"a}, {b"``, escaped quotes, unicode) always comes back as it is in the file.
 """
 
 from __future__ import annotations
@@ -79,13 +84,39 @@ def _loads(text: Any) -> list:
     return rows
 
 
-def _selected(piece: bytes, select: Selector) -> list:
-    """The rows of ``piece`` (records with separators, no brackets) that ``select`` may keep, parsed."""
+def _records(piece: bytes) -> Optional[tuple[np.ndarray, np.ndarray]]:
+    """[R] offsets of each record's ``{`` and of its ``}`` in ``piece`` (records with separators, no brackets) when
+    the piece is exactly R flat JSON objects separated by single commas (module docstring), else None."""
+    if b"\\" in piece:  # an escaped character: quote parity no longer tells strings apart
+        return None
     arr = np.frombuffer(piece, dtype=np.uint8)
+    quotes = np.flatnonzero(arr == 34)
+    if quotes.size % 2:
+        return None
     opens, closes = np.flatnonzero(arr == 123), np.flatnonzero(arr == 125)  # "{", "}"
-    flat = len(opens) == len(closes) and bool(np.all(opens < closes)) and bool(np.all(closes[:-1] < opens[1:]))
-    if not flat:  # nested objects or braces in strings: every row is parsed
+    opens = opens[np.searchsorted(quotes, opens) % 2 == 0]  # outside strings: an even number of quotes before
+    closes = closes[np.searchsorted(quotes, closes) % 2 == 0]
+    if not (opens.size and len(opens) == len(closes) and np.all(opens < closes) and np.all(closes[:-1] < opens[1:])):
+        return None
+    starts, ends = np.r_[0, closes + 1], np.r_[opens, len(arr)]  # the R + 1 gaps: before, between, after the records
+    lens = ends - starts
+    offsets = np.r_[0, np.cumsum(lens)]
+    gap = arr[np.repeat(starts - offsets[:-1], lens) + np.arange(offsets[-1])]
+    commas = np.r_[0, np.cumsum(gap == 44)]
+    per_gap = commas[offsets[1:]] - commas[offsets[:-1]]
+    if not np.isin(gap, np.frombuffer(b" \t\r\n,", dtype=np.uint8)).all() or per_gap[0] or per_gap[-1] \
+            or not np.all(per_gap[1:-1] == 1):
+        return None
+    return opens, closes
+
+
+def _selected(piece: bytes, select: Selector) -> list:
+    """The rows of ``piece`` (records with separators, no brackets) that ``select`` may keep, parsed; every row
+    when the records cannot be found exactly (:func:`_records`)."""
+    found = _records(piece)
+    if found is None:
         return _loads(b"[" + piece + b"]")
+    opens, closes = found
     keep = np.flatnonzero(select(piece, opens)).tolist()
     return _loads(b"[" + b",".join([piece[opens[i]:closes[i] + 1] for i in keep]) + b"]")
 
@@ -141,9 +172,11 @@ def unless_false(key: str) -> Selector:
 def _fixed_tokens(piece: bytes, opens: np.ndarray) -> Optional[list[bytes]]:
     """Each record's token when every record starts with the same bytes up to it (``{"token": "``, as the first
     record) and every token has the first one's length and is followed by its quote; else None."""
+    if not opens.size:
+        return None
     m = _FIRST_TOKEN.match(piece, int(opens[0]))
     arr = np.frombuffer(piece, dtype=np.uint8)
-    if m is None or not opens.size:
+    if m is None:
         return None
     L, n = m.start(1) - int(opens[0]), m.end(1) - m.start(1)
     if int(opens[-1]) + L + n >= len(arr):
@@ -157,18 +190,17 @@ def _fixed_tokens(piece: bytes, opens: np.ndarray) -> Optional[list[bytes]]:
 
 
 def token_in(tokens: Collection[str]) -> Selector:
-    """A :data:`Selector` that keeps the records whose (first) ``"token"`` is one of ``tokens``; when the byte scan
-    does not find one plain token (no escaped characters) in every record, every record is kept."""
+    """A :data:`Selector` that keeps the records whose (first) ``"token"`` is one of ``tokens``; a record in which
+    the byte scan does not find a plain token (no escaped characters) before any brace is kept."""
     wanted = {t.encode() for t in tokens}
     pattern = re.compile(rb'\{[^{}]*?"token"\s*:\s*"([^"\\]*)"')  # a record's first token, never past its braces
 
     def select(piece: bytes, opens: np.ndarray) -> np.ndarray:
         found = _fixed_tokens(piece, opens)
-        if found is None:
-            found = pattern.findall(piece)
-        if len(found) != len(opens):
-            return np.ones(len(opens), dtype=bool)
-        return np.fromiter(map(wanted.__contains__, found), dtype=bool, count=len(found))
+        if found is not None:
+            return np.fromiter(map(wanted.__contains__, found), dtype=bool, count=len(found))
+        matches = (pattern.match(piece, int(o)) for o in opens)  # anchored at each record's own "{"
+        return np.fromiter((m is None or m.group(1) in wanted for m in matches), dtype=bool, count=len(opens))
     return select
 
 

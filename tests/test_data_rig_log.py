@@ -169,6 +169,10 @@ BAD = {  # name: (rig, frames, labels, file, field, message)
     "duplicate frame": (None, [_frame(), _frame(timestamp=5)], [], "frames.jsonl:2", "frame", "duplicate"),
     "negative size": (None, None, [{"frame": "f0", "box": [1, 2, 0, -4, 2, 1.5, 0], "class": "car"}], "labels.jsonl:1", "box",
                       "positive"),
+    **{f"label frame {kind}": (None, None, [{"frame": value, "box": [1, 2, 0, 4, 2, 1.5, 0], "class": "car"}],
+                               "labels.jsonl:1", "frame", "expected a non-empty string")
+       for kind, value in (("list", ["f0"]), ("object", {"id": "f0"}), ("bool", True), ("null", None), ("number", 3.0),
+                           ("empty", ""))},
 }
 
 
@@ -242,7 +246,7 @@ def test_tools_convert_and_make_synthetic(world, tmp_path, capsys):
     assert convert.main(["--root", root, "--splits", "val", "--out", str(out), "--copy-images", "--cameras", "CAM_FRONT,CAM_BACK"]) == 0
     frames = read_frames("rig_log", str(out), "", "val")
     assert len(frames) == 3 and [c.name for c in frames[0].cameras] == ["CAM_FRONT", "CAM_BACK"]
-    assert frames[0].cameras[0].image_path.startswith(str(out / "images" / "CAM_FRONT"))
+    assert frames[0].cameras[0].image_path.startswith(str(out / "images" / frames[0].scene_id / "CAM_FRONT"))  # per log
     with pytest.raises(SystemExit) as exited:  # the files exist: one line on stderr, exit code 2
         run_cli(convert.main, ["--root", root, "--splits", "val", "--out", str(out)])
     assert exited.value.code == 2
@@ -258,3 +262,57 @@ def test_shipped_example_reads():
     frames = RigLogReader(str(REPO / "examples" / "rig_log")).frames("train")
     assert frames and all(f.lidar_path is None for f in frames) and frames[1].prev_id == frames[0].frame_id
     assert frames[0].cameras[0].distortion is not None and frames[0].num_boxes >= 1
+
+
+def test_a_4x4_ego_pose_typed_with_three_decimals_is_made_exactly_rigid(tmp_path):
+    """As the dict form: the 4x4 matrix's rotation is replaced by its nearest rotation, its translation kept."""
+    typed = [[0.819, -0.574, 0.0, 100.0], [0.574, 0.819, 0.0, 20.0], [0.0, 0.0, 1.0, 0.5], [0, 0, 0, 1]]
+    frames = [_frame(ego_pose=typed), _frame(frame="f1", timestamp=500_000, ego_pose=typed)]
+    root = _write(tmp_path / "r", frames=frames)
+    pose = RigLogReader(str(root)).frames()[0].ego2global
+    R = pose[:3, :3]
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(R, np.asarray(typed)[:3, :3], atol=1e-3)
+    np.testing.assert_allclose(pose[:2, 3], [100.0, 20.0], atol=1e-12)
+
+
+def test_a_split_is_a_key_of_splits_yaml_before_any_file(tmp_path, monkeypatch):
+    frames = [_frame(frame=f"f{i}", log=f"log{i}", timestamp=i) for i in range(3)]
+    root = _write(tmp_path / "r", frames=frames, labels=[], splits={"train": ["log0"], "val": ["log1"]})
+    work = tmp_path / "cwd"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    (work / "train").write_text("log2\n")  # a stray file named like a key, in the working directory
+    (work / "other.txt").write_text("log2\n")
+    (root / "mine.txt").write_text("log1\nlog2\n")
+    reader = RigLogReader(str(root))
+    assert reader.split_logs("train") == ["log0"]  # the key wins
+    assert reader.split_logs("mine.txt") == ["log1", "log2"]  # a file under the root
+    assert reader.split_logs("./other.txt") == ["log2"] and reader.split_logs(str(work / "other.txt")) == ["log2"]
+    with pytest.raises(ValueError, match=r"unknown split 'other.txt'.*write ./other.txt"):
+        reader.split_logs("other.txt")  # a bare name is not looked up in the working directory
+
+
+def _images(root: Path, *paths: str) -> None:
+    for i, rel in enumerate(paths):
+        (root / rel).parent.mkdir(parents=True, exist_ok=True)
+        cv2.imwrite(str(root / rel), np.full((32, 48, 3), 10 * i, np.uint8))
+
+
+def test_copy_images_keeps_logs_apart_and_refuses_a_collision(tmp_path):
+    from udga.data.formats.rig_log_write import write_rig_log
+
+    frames = [_frame(frame="a0", log="drive_a", images={"CAM_A": "a/0.png"}),
+              _frame(frame="b0", log="drive_b", timestamp=1, images={"CAM_A": "b/0.png"})]  # one file name, two logs
+    src = _write(tmp_path / "src", frames=frames, labels=[])
+    _images(src, "a/0.png", "b/0.png")
+    write_rig_log({"all": RigLogReader(str(src)).frames()}, str(tmp_path / "out"), copy_images=True)
+    got = {f.frame_id: cv2.imread(f.cameras[0].image_path) for f in RigLogReader(str(tmp_path / "out")).frames()}
+    assert int(got["a0"][0, 0, 0]) == 0 and int(got["b0"][0, 0, 0]) == 10  # each log its own image
+    assert (tmp_path / "out/images/drive_a/CAM_A/0.png").is_file() and (tmp_path / "out/images/drive_b/CAM_A/0.png").is_file()
+    clash = [_frame(frame="a0", images={"CAM_A": "a/0.png"}), _frame(frame="a1", timestamp=1, images={"CAM_A": "b/0.png"})]
+    src2 = _write(tmp_path / "src2", frames=clash, labels=[])
+    _images(src2, "a/0.png", "b/0.png")
+    with pytest.raises(FileExistsError, match=r"would both be copied to .*images/log0/CAM_A/0.png; nothing was written"):
+        write_rig_log({"all": RigLogReader(str(src2)).frames()}, str(tmp_path / "out2"), copy_images=True)
+    assert not (tmp_path / "out2" / "rig.yaml").exists() and not (tmp_path / "out2" / "images").exists()

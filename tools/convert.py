@@ -1,11 +1,16 @@
 """Convert splits of a dataset (nuScenes schema by default) into the plain rig-and-log format.
 
-    python tools/convert.py --root data/nuscenes --version v1.0-trainval --splits train,val --out data/nusc_rig_log
     python tools/convert.py --root data/synthetic/nusc --splits train,val      # --out defaults to --root
+    python tools/convert.py --root data/my_car --version v1.0-trainval --splits train,val --out data/my_rig --copy-images
+
+--root: a nuScenes-schema set of ONE car whose sample_data share the key frame's ego pose (the synthetic
+world, a team's own logs written in that schema). The real nuScenes and Lyft sets do not convert: several
+cars with their own calibrations, each camera with its own ego pose (docs/datasets.md, "Rig and log").
 
 Writes rig.yaml (from the first frame's cameras; a calibration that changes across frames is
 refused), frames.jsonl, labels.jsonl and splits.yaml (docs/datasets.md, "Rig and log"). Images are
-referenced relative to --out, or copied under it with --copy-images. LiDAR is not converted.
+referenced relative to --out, or copied under it with --copy-images (OUT/images/<log>/<camera>/; two
+images for one file are refused before anything is written). LiDAR is not converted.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ def parse_args(argv: list[str]) -> argparse.Namespace:
     p.add_argument("--ego-z-offset", type=float, default=0.0,
                    help="metres to add to ego z so z = 0 is the road (written into rig.yaml)")
     p.add_argument("--cameras", default=None, help="comma-separated cameras in order (default: all of the dataset's)")
-    p.add_argument("--copy-images", action="store_true", help="copy the images to OUT/images/<camera>/")
+    p.add_argument("--copy-images", action="store_true", help="copy the images to OUT/images/<log>/<camera>/")
     p.add_argument("--overwrite", action="store_true", help="replace existing rig-and-log files in --out")
     return p.parse_args(argv)
 

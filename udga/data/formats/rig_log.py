@@ -14,7 +14,8 @@ A root holds (docs/datasets.md, "Rig and log"):
 - ``labels.jsonl`` (optional): one box per line, ``frame``, ``box`` (x, y, z, l, w, h, yaw; ego
   frame, geometric centre), ``class``, optional ``instance``, ``id``, ``velocity`` (vx, vy m/s,
   ego frame; null = unknown), ``num_points`` (-1 = unknown) and ``attribute``;
-- ``splits.yaml`` (optional): split name -> list of log ids.
+- ``splits.yaml`` (optional): split name -> list of log ids (a split is its key first, then a log-list file
+  under the root or named explicitly, :meth:`RigLogReader.split_logs`).
 
 Frames: OpenCV camera frame (x right, y down, z forward), ego frame x forward, y left, z up.
 Consecutive frames (by timestamp) of one log link as prev / next when the log has ego poses.
@@ -273,7 +274,8 @@ def _ego_pose(value: Any, where: str) -> np.ndarray:
     T = _array(value, (4, 4), where, "ego_pose")
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
         raise _fail(where, "ego_pose", f"the last row of a 4x4 pose must be (0, 0, 0, 1), got {T[3].tolist()}")
-    _rotation_matrix(T[:3, :3], where, "ego_pose")
+    T = T.copy()
+    T[:3, :3] = _rotation_matrix(T[:3, :3], where, "ego_pose")  # the nearest rotation, as the dict form
     return T
 
 
@@ -422,6 +424,7 @@ class RigLogReader:
             return boxes
         for where, obj in read_jsonl(path):
             fid = obj.get("frame") if isinstance(obj, dict) else None
+            fid = fid if isinstance(fid, str) else None  # any other type is refused by _label_row, in one line
             frame_id, box = _label_row(obj, where, self.rig.label_range, len(boxes.get(fid, [])))
             if frame_id not in frame_ids:
                 raise _fail(where, "frame", f"'{frame_id}' is not a frame of {FRAMES_FILE}")
@@ -442,18 +445,27 @@ class RigLogReader:
         return {str(k): list(v) for k, v in data.items()}
 
     def split_logs(self, split: Optional[str]) -> list[str]:
-        """Log ids of ``split``: None = all logs (table order); else a log-list file, or a key of ``splits.yaml``."""
+        """Log ids of ``split``: None = all logs (table order); else, in this order, a key of ``splits.yaml``, a
+        log-list file under the root (``split`` relative to it), or a log-list file named explicitly (an absolute
+        path, or a relative one with a folder in it, ``./logs.txt``, ``splits/a.txt``: the working directory's). A
+        bare name is never looked up in the working directory, so a stray ``./train`` there cannot replace the key
+        ``train``."""
         if split is None:
             return list(self._logs)
-        if os.path.isfile(split):
+        splits = self._splits()
+        under_root = os.path.join(self.root, split)
+        explicit = os.path.isabs(split) or "/" in split or os.sep in split
+        if split in splits:
+            names = splits[split]
+        elif not os.path.isabs(split) and os.path.isfile(under_root):
+            names = read_scene_list(under_root)
+        elif explicit and os.path.isfile(split):
             names = read_scene_list(split)
         else:
-            splits = self._splits()
-            if split not in splits:
-                state = "present" if os.path.isfile(os.path.join(self.root, SPLITS_FILE)) else "absent"
-                raise ValueError(f"unknown split '{split}' for {self.root}: not a file, and not one of {sorted(splits)} "
-                                 f"({SPLITS_FILE}: {state})")
-            names = splits[split]
+            state = "present" if os.path.isfile(os.path.join(self.root, SPLITS_FILE)) else "absent"
+            hint = f"; for the file {split} in the working directory write ./{split}" if os.path.isfile(split) else ""
+            raise ValueError(f"unknown split '{split}' for {self.root}: not one of {sorted(splits)} ({SPLITS_FILE}: "
+                             f"{state}), nor a file under the root{'' if explicit else ' or an explicit path'}{hint}")
         present = [n for n in names if n in self._logs]
         if not present:
             raise ValueError(f"split '{split}': none of its {len(names)} logs is in {os.path.join(self.root, FRAMES_FILE)}")

@@ -71,19 +71,42 @@ def _rig_dict(cameras: Sequence[CameraRecord], ego_z_offset: float) -> dict[str,
     return {"ego_z_offset": float(ego_z_offset), "cameras": cams}
 
 
-def _image_path(path: str, camera: str, out: str, copy_images: bool) -> str:
-    """``path`` relative to ``out``; with ``copy_images`` the file is first copied to ``out/images/<camera>/``."""
-    if copy_images:
-        dest = os.path.join(out, "images", camera, os.path.basename(path))
+def _safe_part(name: str) -> str:
+    """A log or camera name as one path component (separators and a leading dot replaced)."""
+    part = name.replace("/", "_").replace(os.sep, "_")
+    return "_" + part if part.startswith(".") or not part else part
+
+
+def _copy_plan(frames: Sequence[FrameRecord], out: str) -> dict[tuple[str, str], str]:
+    """(frame id, camera) -> the copy's path ``out/images/<log>/<camera>/<basename>``: logs with the same file
+    names stay apart. Two images for one path are refused before anything is copied."""
+    plan: dict[tuple[str, str], str] = {}
+    sources: dict[str, tuple[str, str]] = {}  # copy path -> (its source, the log)
+    for fr in frames:
+        for c in fr.cameras:
+            dest = os.path.join(out, "images", _safe_part(fr.scene_id), _safe_part(c.name), os.path.basename(c.image_path))
+            source = os.path.abspath(c.image_path)
+            first = sources.setdefault(dest, (source, fr.scene_id))
+            if first[0] != source:
+                raise FileExistsError(f"--copy-images: {first[0]} (log {first[1]}) and {source} (log {fr.scene_id}) "
+                                      f"would both be copied to {dest}; nothing was written")
+            plan[(fr.frame_id, c.name)] = dest
+    return plan
+
+
+def _image_path(path: str, out: str, dest: Optional[str]) -> str:
+    """``path`` relative to ``out``; with ``dest`` (``--copy-images``) the file is first copied there."""
+    if dest is not None:
         os.makedirs(os.path.dirname(dest), exist_ok=True)
         shutil.copyfile(path, dest)
         path = dest
     return os.path.relpath(os.path.abspath(path), os.path.abspath(out))
 
 
-def _frame_row(fr: FrameRecord, out: str, copy_images: bool) -> dict[str, Any]:
+def _frame_row(fr: FrameRecord, out: str, plan: Optional[dict[tuple[str, str], str]]) -> dict[str, Any]:
     return {"frame": fr.frame_id, "log": fr.scene_id, "timestamp": int(fr.timestamp),
-            "images": {c.name: _image_path(c.image_path, c.name, out, copy_images) for c in fr.cameras},
+            "images": {c.name: _image_path(c.image_path, out, plan[(fr.frame_id, c.name)] if plan else None)
+                       for c in fr.cameras},
             "ego_pose": np.asarray(fr.ego2global, dtype=float).tolist()}
 
 
@@ -119,7 +142,8 @@ def write_rig_log(splits: Mapping[str, Sequence[FrameRecord]], out: str, *, ego_
         splits: split name -> its frame records (a frame in several splits is written once).
         out: the rig-and-log root; image paths are written relative to it.
         ego_z_offset: the records' ego origin height above the road (goes into ``rig.yaml``).
-        copy_images: copy the images to ``out/images/<camera>/`` instead of pointing at them.
+        copy_images: copy the images to ``out/images/<log>/<camera>/`` instead of pointing at them (two images
+            that would land on one file are a ``FileExistsError``).
         overwrite: replace existing rig-and-log files in ``out``.
     Returns:
         ``{"root", "frames", "boxes", "logs", "splits": {name: frames}}``.
@@ -130,11 +154,12 @@ def write_rig_log(splits: Mapping[str, Sequence[FrameRecord]], out: str, *, ego_
     existing = [n for n in (RIG_FILE, FRAMES_FILE, LABELS_FILE, SPLITS_FILE) if os.path.exists(os.path.join(out, n))]
     if existing and not overwrite:
         raise FileExistsError(f"{out} already holds {existing}; pass overwrite=True (tools/convert.py --overwrite) to replace them")
+    plan = _copy_plan(frames, out) if copy_images else None  # a collision is refused before anything is written
     if any(fr.lidar_path for fr in frames):
         _LOG.info("rig_log has no LiDAR: the LiDAR files of %s are not converted", out)
     with open(os.path.join(out, RIG_FILE), "w", encoding="utf-8") as f:
         yaml.safe_dump(_rig_dict(cameras, ego_z_offset), f, sort_keys=False, default_flow_style=None)
-    _write_jsonl(os.path.join(out, FRAMES_FILE), [_frame_row(fr, out, copy_images) for fr in frames])
+    _write_jsonl(os.path.join(out, FRAMES_FILE), [_frame_row(fr, out, plan) for fr in frames])
     labels = [row for fr in frames for row in _label_rows(fr)]
     _write_jsonl(os.path.join(out, LABELS_FILE), labels)
     split_logs = {name: list(dict.fromkeys(fr.scene_id for fr in recs)) for name, recs in splits.items()}

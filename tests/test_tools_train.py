@@ -511,3 +511,19 @@ def test_profile_step_reports_the_phases_of_real_training_steps(world, tmp_path)
     assert phases["udga.dg_losses"] <= phases["udga.forward_loss"] <= report["ms_per_step"]  # nested inside the step
     assert {"model.image_encoder", "model.depthnet", "model.head"} <= set(report["forward_ms"])
     assert "ms per step" in proc.stdout and "udga.backward" in proc.stdout
+
+
+def test_the_planned_steps_of_a_recorded_command_are_the_trainers(world, adapt_run, tmp_path):
+    """A results record's steps, recomputed from its command (udga.results.steps), equal the steps the trainer ran:
+    a 2-epoch run with one yaw copy (each frame twice per epoch), and the 2-step adaptation."""
+    from udga.results.steps import command_steps
+
+    work = tmp_path / "epochs"
+    run_tool("train.py", str(world / "dg.yaml"), *SMALL, f"train.work_dir={work}", "train.epochs=2",
+             "data.augment.yaw_copies=1", "train.eval_domains=[]")
+    argv = json.loads((work / "env.json").read_text())["argv"]
+    total = json.loads((work / "status.json").read_text())["total_iters"]
+    without = [a for a in argv if a != "data.augment.yaw_copies=1"]
+    assert command_steps(argv) == total == 2 * command_steps(without) > 0
+    adapt_argv = json.loads((adapt_run / "env.json").read_text())["argv"]
+    assert command_steps(adapt_argv) == json.loads((adapt_run / "status.json").read_text())["total_iters"] == 2

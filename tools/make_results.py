@@ -32,6 +32,7 @@ from udga.results.files import add_pending, add_run, render_results  # noqa: E40
 from udga.results.release import export_release, unpack_release  # noqa: E402
 from udga.results.report import format_text_table  # noqa: E402
 from udga.results.store import read_results_file  # noqa: E402
+from udga.results.steps import fill_steps  # noqa: E402
 from udga.utils import setup_logging  # noqa: E402
 
 
@@ -68,6 +69,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--name", required=True, help="release name, e.g. lyft2nusc_dg")
     s.add_argument("--command", required=True, help="the command that made the run")
     s.add_argument("--out", default="results/synthetic/checkpoints", help="release folder (with manifest.json)")
+    st = sub.add_parser("steps", help="add each record's optimizer steps, recomputed from its command, where it lacks them")
+    st.add_argument("files", nargs="+", help="results files (results/synthetic/released_*.json)")
     u = sub.add_parser("unpack", help="verify a released checkpoint and write a run dir (env.json, config.yaml)")
     u.add_argument("checkpoint")
     u.add_argument("--run", required=True, help="run directory to write")
@@ -98,6 +101,12 @@ def cmd_pending(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_steps(args: argparse.Namespace) -> int:
+    for file in args.files:
+        print(f"[results] {file}: steps added to {fill_steps(file)} records")
+    return 0
+
+
 def cmd_render(args: argparse.Namespace) -> int:
     ok, message = render_results(args.results, args.md, args.img, check=args.check)
     print(message)
@@ -111,7 +120,7 @@ def main(argv=None) -> int:
         print(format_text_table(read_results_file(args.file)))
         return 0
     return {"add": cmd_add, "pending": cmd_pending, "render": cmd_render, "ship": cmd_ship,
-            "unpack": cmd_unpack}[args.cmd](args)
+            "unpack": cmd_unpack, "steps": cmd_steps}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 
 ``check_consistency`` (class lists, loss terms the data cannot feed), ``check_data_roots``,
 ``build_model`` (the detector of ``cfg.model`` for ``data.input_size`` images, with the base's weights),
-``check_base`` / ``split_file`` / ``few_label_active`` and ``train_dataset`` (the few-label split of the
-target). Training, adaptation, evaluation, recalibration and the drawing tools build through here.
+``check_base`` / ``split_file`` / ``few_label_active``, ``train_dataset`` (the few-label split of the
+target) and ``planned_steps`` (the optimizer steps a run of a config trains). Training, adaptation, evaluation, recalibration and the drawing tools build through here.
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from udga.utils import get_logger
 logger = get_logger(__name__)
 
 __all__ = ["check_consistency", "check_data_roots", "build_model", "check_base", "split_file", "few_label_active",
-           "train_dataset"]
+           "train_dataset", "planned_steps"]
 
 
 def check_consistency(cfg: Any, training: bool = True) -> None:
@@ -217,3 +217,14 @@ def train_dataset(cfg: Any, work_dir: Optional[Path] = None, split: Optional[str
     keep = [i for i, fr in enumerate(dataset.frames) if fr.frame_id in labelled]
     logger.info("few-label training set: %d labelled of %d target frames", len(keep), len(dataset))
     return Subset(dataset, keep)
+
+
+def planned_steps(cfg: Any, split: Optional[str] = None, world_size: int = 1) -> int:
+    """The optimizer steps a run of ``cfg`` trains, counted as the trainer counts them: ``train.max_iters``, else
+    ``train.epochs`` x the full batches of :func:`train_dataset` (``split``: an adaptation's few-label split) per
+    process, over ``train.accumulate_steps``. Builds the training set's index only (no images are read)."""
+    if cfg.train.max_iters:
+        return int(cfg.train.max_iters)
+    n = len(train_dataset(cfg, None, split))
+    per_process = -(-n // world_size)  # the sampler's shard of an epoch
+    return cfg.train.epochs * ((per_process // cfg.data.batch_size) // max(1, cfg.train.accumulate_steps))

@@ -25,9 +25,10 @@ import numpy as np
 from udga.evaluation.metrics import MatchTable, closed_gap, table_summary
 
 __all__ = ["BootstrapDraws", "scene_draws", "bootstrap_table", "percentile_interval", "paired_closed_gap",
-           "seed_mean_interval", "bootstrap_record", "BOOTSTRAP_METRICS"]
+           "seed_mean_interval", "bootstrap_record", "seed_scene_means", "BOOTSTRAP_METRICS", "SEED_DRAW_SEED"]
 
 BOOTSTRAP_METRICS = ("nds_star", "mAP", "depth_abs_rel")  # the metrics whose draws are stored
+SEED_DRAW_SEED = 0  # the generator's seed of the seed resamples of :func:`seed_scene_means` (fixed: a table renders the same)
 
 
 @dataclass(frozen=True)
@@ -147,3 +148,27 @@ def seed_mean_interval(runs: Sequence[Mapping[str, Any]], key: str, level: float
     if not arrays or len(prints) != 1:
         return None
     return percentile_interval(np.mean(np.stack(arrays), 0), level)
+
+
+def seed_scene_means(*per_seed: Sequence[Sequence[float]], seed: int = SEED_DRAW_SEED) -> list[np.ndarray]:
+    """The two-level bootstrap of seed means: per draw r, n seeds drawn with replacement, and within each drawn
+    seed its own scene resample r (the stored draws pair scenes across rows and seeds).
+
+    Args:
+        per_seed: one or more arrays [n, R]: per seed (the same n seeds, in one order) its R scene-bootstrap draws
+            of one quantity (NaN or None: undefined). The arrays share the seed picks, so rows stay paired.
+        seed: the seed picks' generator seed.
+    Returns:
+        Per array, [R]: draw r's mean over its drawn seeds (NaN where a drawn seed's draw is undefined).
+    Raises:
+        ValueError when the arrays are empty or their shapes differ.
+    """
+    arrays = [np.array([[np.nan if v is None else v for v in row] for row in a], dtype=float) for a in per_seed]
+    if not arrays or arrays[0].ndim != 2 or arrays[0].size == 0:
+        raise ValueError("two-level bootstrap: needs [seeds, draws] arrays with at least one seed and one draw")
+    if any(a.shape != arrays[0].shape for a in arrays):
+        raise ValueError(f"two-level bootstrap: the arrays' shapes differ {[a.shape for a in arrays]}")
+    n, r = arrays[0].shape
+    picks = np.random.default_rng(seed).integers(0, n, size=(r, n))  # [R, n] the seeds of draw r
+    cols = np.arange(r)[:, None]  # [R, 1]: draw r takes scene resample r of every drawn seed
+    return [a[picks, cols].mean(axis=1) for a in arrays]

@@ -1,43 +1,66 @@
-"""The claims table of docs/results.md: the paper's DG and adaptation claims read in three recipes side by side,
+"""The claims section of docs/results.md: the paper's DG and adaptation claims read in three recipes side by side,
 the paper's text, the authors' released code, and ours (udga's truth-minimal L_ov), from the ``released`` stage's
 files (``results/synthetic/released_<task>.json``; :mod:`udga.experiments.released`).
 
-A claim compares two rows of one file on one metric and domain, over the seeds both rows have, with the paired 95 %
-scene-bootstrap interval of the difference of their seed means (:func:`udga.results.report.paired_difference`).
-Its verdict follows the protocol of docs/results.md: **reproduced** when the interval excludes the reverse ordering,
-**reversed** when it excludes the claimed one, **not resolved** otherwise; with fewer than 3 seeds a verdict is an
-**indication** only. The scene bootstrap pools the seeds' scenes, so its interval does not hold the seed-to-seed
-spread: a verdict that some seed's own difference contradicts names how many seeds agree with it ("2 of 3 agree").
-The adaptation claim reads the Closed Gap of "UDGA 5% on <base>" against a threshold.
+A claim compares a recipe's DG row with a reference row (:mod:`udga.results.rows`) on one metric and domain, over
+the seeds both rows have (:func:`udga.results.verdicts.compare`). The verdict reads the two-level interval
+(seeds and scenes resampled); the scene-only interval and its verdict stay beside it, so a reader sees which
+verdicts the two-level rule changes.
+
+**Equal steps.** A claim compares rows trained for the same number of optimizer steps: of its reference rows, the
+one trained as many steps as the recipe's row. When none is, the cell is refused. The explicitly named budget
+claims (:attr:`Claim.budget`) compare different steps, and say so.
 """
 
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional, Sequence
 
-from udga.results.report import aggregate, closed_gap_intervals, closed_gaps, depth_ratio_means, paired_difference
-from udga.results.rows import (DG_PAPER, DG_RELEASED, DG_ROBUST, DT, DT_FOCAL, DT_FOCAL_SCALED, DT_LONG, NO_FOCAL, NO_LD,
-                               NO_YAW, ORACLE, OV_EXPECTED, Row, row_named)
+from udga.results.report import aggregate, depth_ratio_means
+from udga.results.rows import (ADAPT_ROWS, DG_PAPER, DG_RELEASED, DG_ROBUST, DT, DT_FOCAL, DT_FOCAL_SCALED,
+                               DT_FOCAL_SCALED_LONG, DT_LONG, NO_FOCAL, NO_LD, NO_OV, NO_YAW, ORACLE, OV_EXPECTED, Row,
+                               row_named)
+from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
 from udga.utils.markdown import markdown_table
 
-__all__ = ["CLAIMS", "LEVERS", "RATIO_ROWS", "RECIPES", "claim_cell", "claims_markdown", "gap_cell", "lever_rows",
-           "ratio_goal_rows", "seed_differences", "verdict"]
+__all__ = ["CLAIMS", "GAP_GOALS", "LEVERS", "RATIO_ROWS", "RECIPES", "Claim", "claim_rows", "claims_markdown",
+           "lever_rows", "ratio_goal_rows"]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim, read for each recipe column it applies to."""
+
+    text: str  # the claim as the table states it
+    refs: tuple[Row, ...]  # the rows it is compared with: the one trained as many steps as the recipe's row is read
+    metric: str = "nds_star"  # a metric with stored bootstrap draws
+    domain: str = "target"  # source or target val
+    higher: bool = True  # higher is better
+    recipes: Optional[tuple[str, ...]] = None  # the recipe columns it applies to (None: all)
+    budget: bool = False  # a named budget claim: compares refs[0] whatever its steps, and says so
+
 
 RECIPES = (  # column, the recipe's DG row
     ("paper text", DG_PAPER), ("released code", DG_RELEASED), ("ours (truth-minimal L_ov)", DG_ROBUST))
-CLAIMS = (  # claim, metric, domain, higher is better, the row it is compared with, the recipe columns it applies to
-    ("DG beats DT on the target (NDS*)", "nds_star", "target", True, DT, None),
-    ("DG beats DT trained as many steps, on the target (NDS*)", "nds_star", "target", True, DT_LONG, ("released code",)),
-    ("DG beats DT + focal with the scaled camera vector, on the target (NDS*)", "nds_star", "target", True,
-     DT_FOCAL_SCALED, ("released code",)),  # the strongest DT of the released stage
-    ("DG's target depth beats DT's (AbsRel)", "depth_abs_rel", "target", False, DT, None),
-    ("DG keeps the source (NDS* against DT's)", "nds_star", "source", True, DT, None),
+RELEASED_ONLY = ("released code",)
+CLAIMS = (
+    Claim("DG beats DT at equal steps (target NDS*)", (DT, DT_LONG)),
+    Claim("DG beats the strongest DT at equal steps: DT + focal + scaled camera vector (target NDS*)",
+          (DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG)),
+    Claim("L_ov adds to the released recipe: against λ_ov = 0 (target NDS*)", (NO_OV,), recipes=RELEASED_ONLY),
+    Claim("DG's target depth beats DT's at equal steps (AbsRel)", (DT, DT_LONG), "depth_abs_rel", higher=False),
+    Claim("DG keeps the source at equal steps (source NDS* against DT's)", (DT, DT_LONG), domain="source"),
+    Claim("budget: DG beats DT trained half the steps (target NDS*)", (DT,), recipes=RELEASED_ONLY, budget=True),
+    Claim("budget: DG beats DT + focal + scaled camera vector trained half the steps (target NDS*)",
+          (DT_FOCAL_SCALED,), recipes=RELEASED_ONLY, budget=True),
 )
-GAP_GOAL = 50.0  # % of the gap UDGA 5 % closes: the released-recipe issue's goal (the paper's tables: >= 75 %)
-MIN_SEEDS = 3  # seeds a verdict needs; fewer give an indication
-RATIO_GOAL = 0.10  # the released-recipe issue's depth goal: per camera, target / source median depth ratio within 10 % of 1
-RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DG_RELEASED)  # rows the goal is read on
+GAP_GOALS = (50.0, 90.0)  # % of the gap UDGA 5 % closes: the released-recipe issue's goal, the rig-geometry issue's
+UDGA, ADAPTER = ADAPT_ROWS["udga_5pct"], ADAPT_ROWS["adapter_5pct"]
+RATIO_GOAL = 0.10  # the depth goal: per camera, target / source median depth ratio within 10 % of 1
+RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
+    ("L_ov (the chosen λ_ov against 0)", DG_RELEASED, NO_OV),
     ("LiDAR depth L_d", DG_RELEASED, NO_LD),
     ("focal normalisation", DG_RELEASED, NO_FOCAL),
     ("the logits form of L_ov (against the paper text's)", DG_RELEASED, OV_EXPECTED),
@@ -45,6 +68,9 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
     ("focal normalisation, in DT", DT_FOCAL, DT),
     ("the scaled camera vector, in DT + focal", DT_FOCAL_SCALED, DT_FOCAL),
 )
+LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
+                 ("target depth AbsRel", "depth_abs_rel", "target", False))
+HEAD = ["steps (row / ref)", "verdict", "mean ± sd", "two-level 95 %", "scene-only 95 %", "per seed", "old rule"]
 
 
 def _check_rows(rows: Sequence[Row]) -> None:
@@ -58,80 +84,102 @@ def _check_rows(rows: Sequence[Row]) -> None:
             raise ValueError(f"claims: the row '{row.label}' differs from the released stage's row of that label")
 
 
-_check_rows([*(r for _, r in RECIPES), *(c[4] for c in CLAIMS), *RATIO_ROWS, *(r for lever in LEVERS for r in lever[1:])])
-LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
-                 ("target depth AbsRel", "depth_abs_rel", "target", False))
+_check_rows([*(r for _, r in RECIPES), *(r for c in CLAIMS for r in c.refs), *RATIO_ROWS,
+             *(r for lever in LEVERS for r in lever[1:])])
 
 
-def verdict(lo: float, hi: float, higher_is_better: bool, seeds: int) -> str:
-    """The protocol's word for a difference (row - ref) whose paired interval is [lo, hi]."""
-    good, bad = (lo > 0, hi < 0) if higher_is_better else (hi < 0, lo > 0)
-    word = "reproduced" if good else "reversed" if bad else "not resolved"
-    return word if seeds >= MIN_SEEDS else f"indication: {word}"
+def _steps(steps: Sequence[Optional[int]]) -> str:
+    return " / ".join("?" if s is None else str(s) for s in steps)
 
 
-def _seeds(n: int) -> str:
-    return f"{n} seed" if n == 1 else f"{n} seeds"
+def _interval(ci: Optional[Sequence[float]], digits: int = 3) -> str:
+    return "-" if ci is None else f"[{ci[0]:+.{digits}f}, {ci[1]:+.{digits}f}]"
 
 
-def _common(rows: Sequence[Mapping[str, Any]], names: Sequence[str]) -> list[dict[str, Any]]:
-    """The :func:`aggregate` groups of ``names`` over the seeds all of them have (empty when one is missing)."""
-    seeds = None
-    for name in names:
-        have = {r.get("seed") for r in rows if r["row"] == name}
-        seeds = have if seeds is None else seeds & have
-    if not seeds:
+def comparison_cells(c: Comparison, higher: bool, digits: int = 3, word: Optional[str] = None,
+                     old: Optional[str] = None) -> list[str]:
+    """The :data:`HEAD` cells of a comparison; ``word`` and ``old``: the two-level and scene-only verdicts when they
+    are not the difference's own (a goal's)."""
+    n = len(c.seeds)
+    word = word or ("no paired draws" if c.two_level is None else verdict(*c.two_level, higher, n))
+    fmt = f"{{:+.{digits}f}}"
+    return [_steps(c.steps), f"{word} ({n} seed{'s' if n != 1 else ''})",
+            f"{fmt.format(c.point)} ± {c.sd:.{digits}f}", _interval(c.two_level, digits), _interval(c.scene, digits),
+            ", ".join(fmt.format(v) for v in c.per_seed), old or old_verdict(c, higher)]
+
+
+def goal_word(ci: Optional[Sequence[float]], goal: float, seeds: int, min_seeds: int = MIN_SEEDS) -> str:
+    """Whether the interval ``ci`` of a Closed Gap lies above ``goal`` ("reached"), below it, or spans it."""
+    if ci is None:
+        return "-"
+    word = "reached" if ci[0] > goal else "not reached" if ci[1] < goal else "not resolved"
+    return word if seeds >= min_seeds else f"indication: {word}"
+
+
+def _pick_ref(rows: Sequence[Mapping[str, Any]], row: str, claim: Claim) -> tuple[Optional[Comparison], str]:
+    """The comparison of ``row`` with the claim's reference at equal steps (or its budget reference), and a reason
+    when there is none ("not run", "refused: ...")."""
+    found = [(ref, compare(rows, row, ref.label, claim.metric, claim.domain)) for ref in claim.refs]
+    found = [(ref, c) for ref, c in found if c is not None]
+    if not found:
+        return None, "not run"
+    if claim.budget:
+        return found[0][1], ""
+    for _, c in found:
+        if c.steps[0] is not None and c.steps[0] == c.steps[1]:
+            return c, ""
+    steps = "; ".join(f"{ref.label} {_steps(c.steps)}" for ref, c in found)
+    return None, f"refused: no reference at equal steps ({steps})"
+
+
+def _claim_row(rows: Sequence[Mapping[str, Any]], claim: Claim, recipe: str, dg: Row) -> list[str]:
+    c, why = _pick_ref(rows, dg.label, claim)
+    if c is None:
+        return [claim.text, recipe, why, *["-"] * (len(HEAD) - 1)]
+    return [claim.text, recipe, *comparison_cells(c, claim.higher)]
+
+
+def _gap_rows(rows: Sequence[Mapping[str, Any]], recipe: str, dg: Row) -> list[list[str]]:
+    """The Closed Gap goals and UDGA against Adapter, on the DG base the source val chose (``dg``'s adaptation rows;
+    none when another base was chosen)."""
+    udga, adapter = UDGA.label(dg.label), ADAPTER.label(dg.label)
+    if not any(r["row"] == udga for r in rows):
         return []
-    groups = {g["row"]: g for g in aggregate([r for r in rows if r["row"] in names and r.get("seed") in seeds])}
-    return [groups[n] for n in names]
+    out = []
+    gap = gap_comparison(rows, udga, DT.label, ORACLE.label)
+    for goal in GAP_GOALS:
+        claim = f"UDGA 5 % on that DG closes >= {goal:g} % of the gap (Closed Gap, %)"
+        if gap is None or gap.two_level is None:
+            out.append([claim, recipe, "not run" if gap is None else "no paired draws", *["-"] * (len(HEAD) - 1)])
+            continue
+        n = len(gap.seeds)
+        out.append([claim, recipe, *comparison_cells(gap, True, 1, goal_word(gap.two_level, goal, n),
+                                                     goal_word(gap.scene, goal, n, OLD_MIN_SEEDS))])
+    c = compare(rows, udga, adapter, "nds_star", "target")
+    out.append(["UDGA 5 % beats Adapter 5 % on that DG (target NDS*)", recipe, *equal_steps_cells(c, True)])
+    return out
 
 
-def claim_cell(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str,
-               higher_is_better: bool) -> str:
-    """One cell: the verdict, the difference of seed means and its interval, the seeds (or why there is none).
-
-    A "reproduced" or "reversed" cell that some seed's own difference contradicts says how many seeds agree with
-    its direction ("3 seeds, 2 of 3 agree"): the scene bootstrap pools the seeds' scenes, so its interval does not
-    hold the seed-to-seed spread."""
-    pair = _common(rows, (row, ref))
-    if not pair:
-        return "not run"
-    diff = paired_difference(pair[0], pair[1], domain, metric)
-    n = len(pair[0]["seeds"])
-    if diff is None:
-        return f"no paired draws ({_seeds(n)})"
-    d, lo, hi = diff
-    word = verdict(lo, hi, higher_is_better, n)
-    seeds = _seeds(n)
-    if word.endswith(("reproduced", "reversed")):
-        sign = 1.0 if word.endswith("reproduced") == higher_is_better else -1.0  # the verdict's direction of row - ref
-        agree = sum(sign * v > 0 for v in seed_differences(rows, row, ref, metric, domain, pair[0]["seeds"]))
-        seeds += f", {agree} of {n} agree" if agree < n else ""
-    return f"{word}: {d:+.3f} [{lo:+.3f}, {hi:+.3f}] ({seeds})"
+def equal_steps_cells(c: Optional[Comparison], higher: bool) -> list[str]:
+    """The :data:`HEAD` cells of a comparison of two rows that must have trained equal steps: refused (the first
+    cell says why) when they did not or their steps are unknown."""
+    if c is None:
+        return ["not run", *["-"] * (len(HEAD) - 1)]
+    if c.steps[0] is None or c.steps[0] != c.steps[1]:
+        return [f"refused: steps differ ({_steps(c.steps)})", *["-"] * (len(HEAD) - 1)]
+    return comparison_cells(c, higher)
 
 
-def seed_differences(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str,
-                     seeds: Sequence[int]) -> list[float]:
-    """Per seed of ``seeds`` (each held by both rows), ``row``'s ``domain`` ``metric`` minus ``ref``'s."""
-    value = {(r["row"], r.get("seed")): float(r[domain][metric]) for r in rows if r["row"] in (row, ref)}
-    return [value[(row, s)] - value[(ref, s)] for s in seeds]
-
-
-def gap_cell(rows: Sequence[Mapping[str, Any]], base: str) -> str:
-    """The Closed Gap of "UDGA 5% on <base>" with its interval against :data:`GAP_GOAL` (or why there is none)."""
-    udga = f"UDGA 5% on {base}"
-    groups = _common(rows, (DT.label, ORACLE.label, udga))
-    if not groups:
-        adapted = any(r["row"].startswith("UDGA 5% on ") for r in rows)
-        return "not run (the source val chose another base)" if adapted and not any(r["row"] == udga for r in rows) \
-            else "not run"
-    gap, ci = closed_gaps(groups)[udga], closed_gap_intervals(groups)[udga]
-    n = len(groups[2]["seeds"])
-    if gap is None or ci is None:
-        return f"no paired draws ({_seeds(n)})"
-    word = "reached" if ci[0] > GAP_GOAL else "not reached" if ci[1] < GAP_GOAL else "not resolved"
-    word = word if n >= MIN_SEEDS else f"indication: {word}"
-    return f"{word}: {gap:+.1f} % [{ci[0]:+.1f}, {ci[1]:+.1f}] ({_seeds(n)})"
+def claim_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
+    """The claims table of one released file: per claim, per recipe column it applies to (the recipes the file
+    trained), the cells of :data:`HEAD`; then the adaptation claims on the chosen base."""
+    present = {r["row"] for r in rows}
+    recipes = [(col, dg) for col, dg in RECIPES if dg.label in present]
+    body = [_claim_row(rows, claim, col, dg) for claim in CLAIMS for col, dg in recipes
+            if claim.recipes is None or col in claim.recipes]
+    for col, dg in recipes:
+        body += _gap_rows(rows, col, dg)
+    return body
 
 
 def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
@@ -148,56 +196,76 @@ def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
 
 
 def lever_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
-    """Per lever of :data:`LEVERS` whose without-row has a record: the paired cells of (with − without) per
-    :data:`LEVER_METRICS` ("reproduced": the lever helps, its interval excludes the reverse)."""
+    """Per lever of :data:`LEVERS` whose rows both have records, per :data:`LEVER_METRICS`: the cells of (with −
+    without) ("reproduced": the lever helps); refused when the two rows trained different steps."""
     present = {r["row"] for r in rows}
-    return [[lever, *(claim_cell(rows, with_.label, without.label, metric, domain, higher)
-                      for _, metric, domain, higher in LEVER_METRICS)]
-            for lever, with_, without in LEVERS if without.label in present and with_.label in present]
+    out = []
+    for lever, with_, without in LEVERS:
+        if with_.label not in present or without.label not in present:
+            continue
+        out += [[lever, name, *equal_steps_cells(compare(rows, with_.label, without.label, metric, domain), higher)]
+                for name, metric, domain, higher in LEVER_METRICS]
+    return out
 
 
-def _task_table(table: Mapping[str, Any]) -> str:
-    rows = table["rows"]
-    present = {r["row"] for r in rows}
-    recipes = [(col, dg.label) for col, dg in RECIPES if dg.label in present] or [(c, dg.label) for c, dg in RECIPES]
-    body: list[list[str]] = []
-    for claim, metric, domain, higher, ref, columns in CLAIMS:
-        body.append([claim, *(claim_cell(rows, dg, ref.label, metric, domain, higher) if columns is None or col in columns
-                              else "-" for col, dg in recipes)])
-    body.append([f"UDGA 5 % on that DG closes >= {GAP_GOAL:g} % of the gap (Closed Gap)",
-                 *(gap_cell(rows, dg) for _, dg in recipes)])
-    return markdown_table(["claim", *(c for c, _ in recipes)], body)
+def _core(word: str) -> str:
+    """A verdict without its seeds and its "indication" prefix."""
+    return word.split(" (")[0].removeprefix("indication: ")
+
+
+def changed_verdicts(body: Sequence[Sequence[str]]) -> list[str]:
+    """The rows of a claims or levers table whose two-level verdict differs from the old rule's (read without the
+    "indication" prefix): "claim (recipe): old -> new"."""
+    return [f"{cells[0]} ({cells[1]}): {cells[-1]} -> {cells[3]}" for cells in body
+            if cells[-1] not in ("-", "") and _core(cells[-1]) != _core(cells[3])]
+
+
+PROTOCOL = (
+    "Made from the `released` stage's files (`python tools/reproduce.py released --seeds 0 1 2 3 4`). Each row compares "
+    "a recipe's DG row with a reference row, over the seeds both have, at equal optimizer steps: of the claim's "
+    "reference rows, the one trained as many steps as the DG row (the released recipe's yaw copies double an epoch, "
+    "so its 1440 steps meet DT trained 20 epochs). A claim without a reference at equal steps is refused; the "
+    "`budget:` claims compare different steps on purpose. Columns:\n\n"
+    "- **verdict**: from the two-level paired 95 % interval. Each bootstrap draw resamples the seeds with replacement, "
+    "then uses each drawn seed's own scene resample (paired across rows). Reproduced: the interval excludes the "
+    f"reverse ordering; reversed: it excludes the claimed one. Fewer than {MIN_SEEDS} seeds give an indication only.\n"
+    "- **mean ± sd**: the difference of the seed means, and the sd of the per-seed differences.\n"
+    "- **scene-only 95 %**: the old rule's interval (the seeds fixed, their scenes pooled). It does not hold the "
+    "seed-to-seed spread.\n"
+    f"- **old rule**: the scene-only verdict ({OLD_MIN_SEEDS} seeds; \"2 of 3 agree\" where a seed contradicts it).\n"
+    "- The Closed Gap rows read UDGA 5 % on the DG base that the source val split chose (the other bases are not "
+    "adapted); their values are % of the gap, and their mean is the gap of the seed-mean NDS*.\n")
+
+
+def _task_section(t: Mapping[str, Any]) -> list[str]:
+    rows, task = t["rows"], t.get("task", t["table"])
+    tag = t["table"].removeprefix(f"released_{task}").lstrip("_")
+    parts = [f"### {task}" + (f" (the second machine's rows, {tag}: they pair only with each other)" if tag else "") + "\n"]
+    for title, first, body in (("claim", "recipe", claim_rows(rows)), ("lever", "metric", lever_rows(rows))):
+        if not body:
+            continue
+        if title == "lever":
+            parts.append("Each lever on its own (the row with it minus the row without it, at equal steps; reproduced: "
+                         "the lever helps):\n")
+        parts.append(markdown_table([title, first, *HEAD], body) + "\n")
+        changed = changed_verdicts(body)
+        parts.append(f"Verdicts that the two-level rule changes ({title}s):" + (
+            " none.\n" if not changed else "\n\n" + "\n".join(f"- {c}" for c in changed) + "\n"))
+    ratios = ratio_goal_rows(rows)
+    if ratios:
+        parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "
+                     f"{RATIO_GOAL:.0%} of 1):\n")
+        parts.append(markdown_table(["row", "cameras' range", f"within {RATIO_GOAL:.0%}", "seeds"], ratios) + "\n")
+    return parts
 
 
 def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
-    """The claims section of docs/results.md: one table per ``released_<task>`` file ("" when there is none)."""
+    """The claims section of docs/results.md: per ``released_<task>`` file its claims, levers and depth-ratio goal
+    ("" when there is none)."""
     released = [t for t in tables if t["table"].startswith("released_")]
     if not released:
         return ""
-    parts = ["## The paper's claims in three recipes: paper text, released code, ours\n",
-             "Made from the `released` stage's files (`python tools/reproduce.py released --seeds 0 1 2`). Each cell: "
-             "the verdict, the difference of seed means (the recipe's DG row minus Direct Transfer, minus DT trained as "
-             "many steps as the released recipe, whose yaw copies double an epoch, or minus DT + focal with the scaled "
-             "camera vector, the strongest DT of the stage) and its paired 95 % "
-             "scene-bootstrap interval, over the seeds both rows have. Reproduced: the interval excludes the reverse "
-             f"ordering; fewer than {MIN_SEEDS} seeds give an indication only. The interval pools the seeds' scenes and "
-             "does not hold the seed-to-seed spread, so a verdict that some seed's own difference contradicts says how "
-             "many seeds agree with it (\"2 of 3 agree\"). The adaptation row reads the Closed Gap "
-             "of UDGA 5 % on the DG base the source val split chose (the other bases are not adapted).\n"]
+    parts = ["## The paper's claims in three recipes: paper text, released code, ours\n", PROTOCOL]
     for t in released:
-        task = t.get("task", t["table"])
-        tag = t["table"].removeprefix(f"released_{task}").lstrip("_")
-        parts.append(f"### {task}" + (f" (the second machine's rows, {tag}: they pair only with each other)" if tag else "") + "\n")
-        parts.append(_task_table(t) + "\n")
-        ratios = ratio_goal_rows(t["rows"])
-        if ratios:
-            parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "
-                         f"{RATIO_GOAL:.0%} of 1):\n")
-            parts.append(markdown_table(["row", "cameras' range", f"within {RATIO_GOAL:.0%}", "seeds"], ratios) + "\n")
-        levers = lever_rows(t["rows"])
-        if levers:
-            parts.append("Each lever on its own (the row with it minus the row without it, paired over the seeds both "
-                         "have; reproduced: the lever helps):\n")
-            parts.append(markdown_table(["lever", *(name for name, *_ in LEVER_METRICS)], levers) + "\n")
+        parts += _task_section(t)
     return "\n".join(parts) + "\n"
-

@@ -3,7 +3,7 @@
 quickstart's table), as ``docs/results.md`` and as PNG plots (cv2 only, no matplotlib).
 
 A results file is ``{"table", "kind", "task", "title", "rows": [record, ...], "pending": [...]}``;
-a record is one evaluated model (one seed): ``{"row", "seed", "config", "commit", "wall_s",
+a record is one evaluated model (one seed): ``{"row", "seed", "config", "commit", "wall_s", "steps",
 "params": {"total", "trainable"}, "source": metrics, "target": metrics,
 "source_no_adapters": metrics (adapted models), "work_dir"}`` where ``metrics`` holds NDS*, mAP
 and the TP errors of one domain's val split. ``kind`` is ``main`` (Closed Gap against the rows
@@ -25,6 +25,7 @@ import yaml
 
 from udga.evaluation.bootstrap import BOOTSTRAP_METRICS, percentile_interval
 from udga.evaluation.metrics import closed_gap
+from udga.engine.workdir import read_status as _read_status
 from udga.results.store import read_results_file, write_results_file
 from udga.utils import get_logger
 from udga.utils.markdown import markdown_table
@@ -108,7 +109,7 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
         "row": row, "seed": seed, "config": config, "argv": env.get("argv"), "commit": env.get("git_commit"),
         "git_dirty": env.get("git_dirty"), "time": env.get("time"), "platform": env.get("platform"),
         "wall_s": None if wall_s is None else round(float(wall_s), 1), "params": env.get("parameters"),
-        "work_dir": str(run_dir),
+        "work_dir": str(run_dir), "steps": (_read_status(run_dir) or {}).get("total_iters"),  # optimizer steps
     }
     for domain in domains:
         rec[domain] = read_metrics(metrics_dir or run_dir, domain)

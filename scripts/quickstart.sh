@@ -1,21 +1,21 @@
 #!/usr/bin/env bash
 # The whole method on a CPU, on the synthetic world (synthetic Lyft rig -> nuScenes rig):
-#   bash scripts/quickstart.sh [--from-scratch] [--fresh] [--no-install]
-# 1. installs udga into the current Python;  2. generates the synthetic `demo` worlds;
-# 3. Direct Transfer (BEVDepth + L_d), Oracle (trained on the target) and DG (L_ov + L_p +
-#    extrinsic aug), same budget: by default the shipped checkpoints of results/synthetic/checkpoints
-#    (made by scripts/reproduce_synthetic.sh, SHA-256 checked) are evaluated; --from-scratch trains
-#    all three here (about 20 min more on 2 cores);  4. adapts DG with 5 % of the target labels
-#    (UDGA: LEDA adapters on the frozen DG base);  5. evaluates every model on source val and
-#    target val and prints the table (Closed Gap against DT and Oracle);  6. your own rig in miniature:
-#    one target val scene converted to a rig log (tools/convert.py) and tools/infer.py over it with an
-#    adapter bank holding the UDGA 5 % adapter (work/bank), printing where the pictures and the MP4 went
-#    (work/infer/<rig>/pictures, work/infer/<rig>/videos; about 20 s).
-# Reruns reuse every finished stage (and say so); --fresh deletes $WORK and redoes everything.
-# Environment: PYTHON, WORK (work_dirs/quickstart_shipped, or work_dirs/quickstart with
-# --from-scratch), DATA (data/synthetic), PRESET (demo; tiny for tests), TASK (lyft2nusc),
-# RELEASES (results/synthetic/checkpoints), EXTRA (config overrides for every run, e.g. "train.max_iters=2").
-# Steps 2-6 are `python tools/reproduce.py quickstart` (udga/experiments/quickstart.py).
+#   bash scripts/quickstart.sh [--from-scratch] [--fresh] [--verbose] [--wide] [--no-install | --install-only]
+# 1. installs udga into the current Python (quietly: pip's output in work_dirs/quickstart_install.log);
+# 2. generates the synthetic `demo` worlds;  3. Direct Transfer (BEVDepth + L_d), Oracle (trained on the target),
+#    DG in the recipe the source val split chose (the released recipe) and DG in the paper text's recipe: by default
+#    the shipped checkpoints of results/synthetic/checkpoints (SHA-256 checked) are evaluated; --from-scratch trains
+#    all four here, each at 270 steps (about 20 min on 2 cores);  4. adapts the chosen DG with 5 % of the target
+#    labels (UDGA: LEDA adapters on the frozen base);  5. evaluates every model on source val and target val and
+#    prints the table (Closed Gap against DT and Oracle; --wide: every column);  6. your own rig in miniature: one
+#    target val scene as a rig log (tools/convert.py) and tools/infer.py over it with an adapter bank holding the
+#    UDGA 5 % adapter (pictures and an MP4 under work/infer/<rig>/).
+# The console shows one line per stage (bars on a terminal, a progress line a minute without one); every tool's
+# output goes to $WORK/quickstart.log (--verbose: to the console too). Reruns reuse every finished stage (and say
+# so); --fresh deletes $WORK and redoes everything.
+# Environment: PYTHON, WORK (work_dirs/quickstart_shipped, or work_dirs/quickstart with --from-scratch), DATA
+# (data/synthetic), PRESET (demo; tiny for tests), TASK (lyft2nusc), RELEASES (results/synthetic/checkpoints),
+# EXTRA (config overrides for every run, e.g. "train.max_iters=2"). Steps 2-6: `python tools/reproduce.py quickstart`.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -25,7 +25,7 @@ for arg in "$@"; do
     --no-install) INSTALL=0 ;;
     --install-only) INSTALL_ONLY=1 ;;
     --fresh|--from-scratch|--verbose|--wide) ARGS+=("$arg") ;;
-    -h|--help) sed -n 2,19p "$0"; exit 0 ;;
+    -h|--help) sed -n 2,18p "$0"; exit 0 ;;
     *) echo "quickstart: unknown argument $arg (use --from-scratch, --fresh, --verbose, --wide, --no-install, --install-only)" >&2; exit 2 ;;
   esac
 done
@@ -61,10 +61,10 @@ PYEOF
 }
 if [ "$INSTALL" = 1 ]; then
   LOG=${QUICKSTART_INSTALL_LOG:-work_dirs/quickstart_install.log}
-  echo "[quickstart] 1/6 installing udga into $("$PY" -c 'import sys; print(sys.executable)') (pip's output: $LOG)"
+  echo "[quickstart] 1/6 installing udga into $("$PY" -c 'import sys; print(sys.executable)') (pip's output: $LOG)" >&2
   install_udga "$LOG"
 else
-  echo "[quickstart] 1/6 --no-install: using the udga importable from $PY"
+  echo "[quickstart] 1/6 --no-install: using the udga importable from $PY" >&2
 fi
 [ "$INSTALL_ONLY" = 1 ] && exit 0
 exec "$PY" tools/reproduce.py quickstart --task "${TASK:-lyft2nusc}" --data "${DATA:-data/synthetic}" --preset "${PRESET:-demo}" \

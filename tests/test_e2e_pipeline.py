@@ -1,7 +1,8 @@
 """End to end: scripts/quickstart.sh at the `tiny` preset (2 iterations per run) prints the full
-table (DT, Oracle, DG, UDGA 5 %) with finite numbers, a rerun reuses every stage, and the runs
-released with `make_results.py ship` give the same DT / Oracle / DG numbers in the default
-(shipped-checkpoint) mode, which refuses a corrupted file."""
+table (DT, Oracle, DG (released recipe), DG (paper text), UDGA 5 % on the released recipe) with finite
+numbers after one console line per stage (the tools' output in quickstart.log), a rerun reuses every
+stage, and the runs released with `make_results.py ship` give the same DT / Oracle / DG numbers in the
+default (shipped-checkpoint) mode, which refuses a corrupted file."""
 
 from __future__ import annotations
 
@@ -17,7 +18,8 @@ import pytest
 from udga.results.store import read_results_file
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("Direct Transfer", "Oracle", "DG", "UDGA 5%")
+ROWS = ("Direct Transfer", "Oracle", "DG (released recipe)", "DG (paper text)", "UDGA 5%")
+RUNS = ("dt", "oracle", "dg_official", "dg")
 
 
 def _run(tmp_path: Path, *args: str, work: str = "work", releases: str = "releases") -> subprocess.CompletedProcess:
@@ -46,6 +48,7 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
     tmp_path, proc = scratch  # no shipped checkpoints in RELEASES: it says so and trains from scratch
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     assert "training from scratch" in proc.stderr and "trained from scratch" in proc.stdout  # progress on stderr, the table on stdout
+    _assert_a_readable_console(tmp_path / "work", proc)
     table = read_results_file(tmp_path / "work" / "table_lyft2nusc.json")
     by_row = {r["row"]: r for r in table["rows"]}
     assert set(by_row) == set(ROWS)
@@ -57,16 +60,35 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
         assert by_row[name]["seed"] == 0
     assert math.isfinite(by_row["UDGA 5%"]["source_no_adapters"]["nds_star"])
     # adapters train a fraction of the model; pre-training trains all of it
-    assert by_row["UDGA 5%"]["params"]["trainable"] < by_row["DG"]["params"]["trainable"]
+    assert by_row["UDGA 5%"]["params"]["trainable"] < by_row["DG (released recipe)"]["params"]["trainable"]
+    udga = json.loads((tmp_path / "work" / "udga_5pct" / "env.json").read_text())["argv"]  # on the source val's choice
+    assert str(tmp_path / "work" / "dg_official" / "latest.pt") in udga and "model.depth_normalization=focal" in udga
     lines = proc.stdout.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("Method"))
     for name in ROWS:
         assert any(line.startswith(name) for line in lines[start:]), name
     _assert_own_rig_inference(tmp_path / "work", proc)
-    rerun = _run(tmp_path)
+    rerun = _run(tmp_path, "--wide")
     assert rerun.returncode == 0, rerun.stderr[-3000:]
-    assert rerun.stderr.count("reusing") >= 7  # 2 worlds, 3 trainings, the adaptation (and its evaluation), the inference
-    assert "training dt" not in rerun.stderr and "6/6 reusing the inference" in rerun.stderr
+    assert "Target mAP" in rerun.stdout and "adapters removed" in rerun.stdout  # --wide: every column
+    assert rerun.stderr.count("reusing") >= 8  # 2 worlds, 4 trainings, the adaptation (and its evaluation), the inference
+    assert "trained (python tools/train.py" not in rerun.stderr and "6/6 reusing the inference" in rerun.stderr
+
+
+def _assert_a_readable_console(work: Path, proc: subprocess.CompletedProcess) -> None:
+    """One line per stage on stderr, no per-step line, no repeated or "retired" line; everything in quickstart.log."""
+    lines = proc.stderr.splitlines()
+    assert len(lines) <= 20, proc.stderr
+    assert not [line for line in lines if "step 1/" in line or "retired" in line or "map to no class" in line]
+    assert len(set(lines)) == len(lines)
+    trained = [line for line in lines if "3/6" in line and "trained (python tools/train.py" in line]
+    assert len(trained) == 4 and all("train.max_iters=270" in line and "target NDS*" in line for line in trained)
+    assert any("lyft2nusc_dg_official.yaml loss.overlap_weight=1" in line for line in trained)
+    log = (work / "quickstart.log").read_text()
+    assert "step 2/2" in log and "$ " in log and "tools/adapt.py" in log  # the tools' lines, in the log
+    table = proc.stdout.splitlines()
+    head = next(line for line in table if line.startswith("Method"))
+    assert "Closed Gap [95% CI]" in head and "Target mAP" not in head and len(head) < 120  # the compact table
 
 
 def _assert_own_rig_inference(work: Path, proc: subprocess.CompletedProcess) -> None:
@@ -92,15 +114,15 @@ def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> Non
     tmp_path, proc = scratch
     assert proc.returncode == 0, proc.stderr[-3000:]
     by_row = {r["row"]: r for r in read_results_file(tmp_path / "work" / "table_lyft2nusc.json")["rows"]}
-    for name in ("dt", "oracle", "dg"):
+    for name in RUNS:
         _ship(tmp_path, name)
     shipped = _run(tmp_path, work="work_shipped")
     assert shipped.returncode == 0, shipped.stdout[-3000:] + shipped.stderr[-3000:]
-    assert "evaluating the shipped dg checkpoint" in shipped.stderr and "training dt" not in shipped.stderr
+    assert "the shipped lyft2nusc_dg_official.pt" in shipped.stderr and "trained (python" not in shipped.stderr
     assert "shipped DT / Oracle / DG checkpoints" in shipped.stdout
     again = read_results_file(tmp_path / "work_shipped" / "table_lyft2nusc.json")
     again_rows = {r["row"]: r for r in again["rows"]}
-    for name in ("Direct Transfer", "Oracle", "DG"):  # the same weights on the same frames: the same numbers
+    for name in ROWS[:4]:  # the same weights on the same frames: the same numbers
         assert again_rows[name]["target"] == by_row[name]["target"], name
         assert again_rows[name]["commit"] == by_row[name]["commit"]
     assert math.isfinite(again_rows["UDGA 5%"]["target"]["nds_star"])

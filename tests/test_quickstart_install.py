@@ -29,10 +29,10 @@ def test_install_line_in_a_fresh_venv_prints_one_line_and_no_error(tmp_path: Pat
     subprocess.run([str(python), "-m", "pip", "uninstall", "-y", "-q", "setuptools"], capture_output=True, check=True)
     proc = _install(python, tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert proc.stderr == ""
-    (line,) = proc.stdout.splitlines()
+    assert proc.stdout == ""  # the console's lines go to stderr (stdout: the table alone)
+    (line,) = proc.stderr.splitlines()
     assert line.startswith("[quickstart] 1/6 installing udga into") and str(tmp_path / "install.log") in line
-    assert "error" not in proc.stdout.lower()
+    assert "error" not in proc.stderr.lower()
     assert "Successfully installed udga" in (tmp_path / "install.log").read_text()
     where = subprocess.run([str(python), "-c", "import udga, sys; print(udga.__file__, sys.prefix)"], cwd=tmp_path,
                            capture_output=True, text=True, check=True).stdout.split()

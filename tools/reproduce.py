@@ -4,7 +4,7 @@ call this; every finished run is reused, a stopped one resumes):
     python tools/reproduce.py                                   # main carla ablation budget camnorm ship render
     python tools/reproduce.py ablation budget --seeds 0 1 2     # some stages, three seeds
     python tools/reproduce.py budget --budgets 2 --budget-runs dg --seeds 2 --out work_dirs/pending
-    python tools/reproduce.py quickstart [--from-scratch] [--fresh] [--task lyft2nusc] [--work DIR]
+    python tools/reproduce.py quickstart [--from-scratch] [--fresh] [--verbose] [--wide] [--task lyft2nusc] [--work DIR]
 
 Stages: main, carla, ablation, budget, resolution, camnorm, orientation, dgselect, bfselect, bevformer, ship, render
 (udga.experiments.reproduce), or quickstart alone (udga.experiments.quickstart).
@@ -23,11 +23,10 @@ sys.path.insert(0, str(ROOT))
 
 from udga.engine.cli import run_cli  # noqa: E402
 from udga.experiments.plan import Plan  # noqa: E402
-from udga.experiments.quickstart import quickstart  # noqa: E402
+from udga.experiments.console import Console, setup_console  # noqa: E402
+from udga.experiments.quickstart import quickstart, quickstart_work, report  # noqa: E402
 from udga.experiments.reproduce import ALL_STAGES, DEFAULT_STAGES, run_stages  # noqa: E402
 from udga.experiments.steps import RIGS_OF, Steps, StepError  # noqa: E402
-from udga.results.report import format_text_table  # noqa: E402
-from udga.results.store import read_results_file  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
 
 
@@ -59,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--releases", default="results/synthetic/checkpoints", help="shipped checkpoints")
     q.add_argument("--from-scratch", action="store_true", help="train DT, Oracle and DG here instead of the shipped ones")
     q.add_argument("--fresh", action="store_true", help="delete the work dir and regenerate the worlds first")
+    q.add_argument("--verbose", action="store_true", help="every tool's output on the console too (always in <work>/quickstart.log)")
+    q.add_argument("--wide", action="store_true", help="every column of the results table (default: the compact one)")
     return p
 
 
@@ -67,17 +68,18 @@ def here(path: str) -> Path:
     return Path(path) if Path(path).is_absolute() or Path.cwd() == ROOT else Path(os.path.abspath(path))
 
 
-def print_quickstart(plan, steps: Steps, task: str) -> None:
-    print(f"\nquickstart: done ({plan.mode}; stages reused from an earlier run say so above); every number below is from {plan.work}")
-    print("Synthetic %s -> %s, val splits." % RIGS_OF[task], end=" ")
-    print(" The Source columns of 'UDGA 5%' are measured WITH its adapters;\n"
-          "the last column repeats the source with the adapters REMOVED (the frozen DG base). [lo, hi]: 95 % scene-bootstrap\n"
-          "intervals over the val scenes (Closed Gap: paired over the same draws); depth: expected depth against LiDAR.")
-    print(format_text_table(read_results_file(plan.table)))
-    print(f"(table: {plan.table}; per-run metrics: {plan.work}/*/metrics_*.json; total wall time of this invocation: "
-          f"{steps.elapsed():.0f} s)")
-    if plan.outputs:
-        print(f"your own rig (tools/infer.py with the adapter bank {plan.work / 'bank'}): {plan.outputs}")
+def run_quickstart(args: argparse.Namespace, steps: Steps, work: Path | None, releases: Path) -> None:
+    """The quickstart with its console: stage lines on stderr, every tool's output in <work>/quickstart.log, the
+    closing table on stdout."""
+    work, scratch, _ = quickstart_work(args.task, work, releases, args.from_scratch)
+    setup_console(work / "quickstart.log", verbose=args.verbose)
+    console = Console(t0=steps.t0)
+    src, tgt = RIGS_OF[args.task]
+    how = "trained here from scratch" if scratch else "shipped checkpoints, evaluated here"
+    console.line(f"synthetic {src} -> {tgt}: DT, Oracle, DG (released recipe), DG (paper text) {how}; UDGA 5 % adapted "
+                 f"here. Every tool's output: {work / 'quickstart.log'}" + ("" if args.verbose else " (--verbose: here too)"))
+    plan = quickstart(steps, args.task, work, releases, args.from_scratch, args.fresh, console)
+    print("\n" + report(plan, args.task, steps.elapsed(), wide=args.wide))
 
 
 def main(argv=None) -> int:
@@ -97,7 +99,7 @@ def main(argv=None) -> int:
     os.chdir(ROOT)  # as the scripts do: every relative path is the repository's (here() resolved the caller's)
     try:
         if stages == ["quickstart"]:
-            print_quickstart(quickstart(steps, args.task, work, releases, args.from_scratch, args.fresh), steps, args.task)
+            run_quickstart(args, steps, work, releases)
             return 0
         run_stages(plan, stages)
     except StepError as err:

@@ -329,3 +329,73 @@ def test_every_module_is_in_the_layout_table():
             missing.append(rel.as_posix())
     assert "udga/<pkg>/config.py" in rows
     assert not missing, f"modules missing from the Layout table of docs/ARCHITECTURE.md: {missing}"
+
+
+# ----------------------------------------------------------------------------- the torch-free deploy package
+
+TORCH_FREE = "udga.deploy"  # its modules and every udga module they import at module level never import these
+HEAVY = {"torch", "torchvision", "scipy"}
+RUNTIME_ONLY = {"udga/deploy/runtime.py", "udga/deploy/rig.py"}  # these import numpy, OpenCV, onnxruntime only
+RUNTIME_THIRD_PARTY = {"numpy", "cv2", "onnxruntime"}
+
+
+def module_level_imports(path: Path) -> set[str]:
+    """Every module imported when ``path`` is imported (outside functions and ``if TYPE_CHECKING:``)."""
+    found: set[str] = set()
+
+    def visit(node: ast.AST) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda, ast.ClassDef)):
+                if isinstance(child, ast.ClassDef):
+                    visit(child)
+                continue
+            if isinstance(child, ast.If) and "TYPE_CHECKING" in ast.unparse(child.test):
+                continue
+            if isinstance(child, ast.Import):
+                found.update(alias.name for alias in child.names)
+            elif isinstance(child, ast.ImportFrom):
+                found.add(_absolute(child, path))
+            else:
+                visit(child)
+
+    visit(ast.parse(path.read_text(encoding="utf-8"), filename=str(path)))
+    return found
+
+
+def _with_packages(module: str) -> list[str]:
+    """``udga.a.b`` and the packages whose ``__init__`` importing it runs first (``udga.a``)."""
+    parts = module.split(".")
+    return [".".join(parts[:i]) for i in range(2, len(parts) + 1)]
+
+
+def test_the_deploy_package_never_imports_torch():
+    graph = module_graph()
+    todo = [m for m in graph if m == TORCH_FREE or m.startswith(TORCH_FREE + ".")]
+    seen: set[str] = set()
+    while todo:
+        mod = todo.pop()
+        if mod in seen or mod not in graph:
+            continue
+        seen.add(mod)
+        todo.extend(m for dep in graph[mod] for m in _with_packages(dep))
+    bad = []
+    for mod in sorted(seen):
+        path = ROOT.joinpath(*mod.split("."))
+        path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
+        heavy = sorted(m for m in module_level_imports(path) if m.split(".")[0] in HEAVY)
+        if heavy:
+            bad.append(f"{path.relative_to(ROOT)} imports {heavy} (reached from {TORCH_FREE})")
+    assert not bad, "the torch-free deploy package reaches torch:\n" + "\n".join(bad)
+    assert {"udga.deploy.runtime", "udga.data.formats.rig_log", "udga.utils"} <= seen  # the walk did reach them
+
+
+def test_the_runtime_imports_numpy_opencv_and_onnxruntime_only():
+    stdlib = set(sys.stdlib_module_names) | {"__future__"}
+    for rel in sorted(RUNTIME_ONLY):
+        path = ROOT / rel
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        mods = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        mods += [_absolute(n, path) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
+        other = sorted({m for m in mods if m.split(".")[0] not in stdlib | RUNTIME_THIRD_PARTY
+                        and not (m == "udga.deploy" or m.startswith("udga.deploy."))})
+        assert not other, f"{rel} imports {other}; it may import only numpy, cv2, onnxruntime and udga.deploy"

@@ -30,7 +30,7 @@ def test_latency_group_is_opt_in_and_gpu_rows_are_in_the_gpu_check():
 
 def test_rows_of_every_backend_on_cpu_tiny(tmp_path: Path):
     case = build_case("cpu_tiny", ROOT / PRESETS["cpu_tiny"][0], onnx_path=tmp_path / "tiny.onnx")
-    rows, results = latency_rows(case, ("eager", "eager_static", "onnxruntime"), frames=3, warmup=1, threads=1)
+    rows, results = latency_rows(case, ("eager", "eager_static", "onnxruntime", "runtime"), frames=3, warmup=1, threads=1)
     for backend, r in results.items():
         assert r["device"] == "cpu" and r["threads"] == 1 and r["frames"] == 3
         for metric in ("network", "post", "total"):
@@ -38,7 +38,8 @@ def test_rows_of_every_backend_on_cpu_tiny(tmp_path: Path):
             assert 0 < median <= p90, (backend, metric)
         assert r["total_ms"][0] >= r["network_ms"][0] * 0.5  # the total holds the network
     names = {name for name, _, _ in rows}
-    assert len(names) == 3 and all("batch 1" in n and "on cpu, 1 threads, 3 frames after 1 warm-up, interleaved" in n for n in names)
+    assert results["runtime"]["boxes"] == results["onnxruntime"]["boxes"]  # the torch-free decoding: the same boxes
+    assert len(names) == 4 and all("batch 1" in n and "on cpu, 1 threads, 3 frames after 1 warm-up, interleaved" in n for n in names)
     assert {m for _, m, _ in rows} == {f"{m}_ms_{s}" for m in ("network", "post", "total") for s in ("median", "p90")} | {"boxes"}
     (ratio, meets) = latency_goal_rows(case, results)
     assert ratio[2] == pytest.approx(results["onnxruntime"]["total_ms"][0] / results["eager"]["total_ms"][0])

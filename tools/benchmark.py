@@ -57,7 +57,8 @@ def main(argv=None) -> int:
     parser.add_argument("--latency", action="store_true", help="the latency protocol (adds the latency group to --only)")
     parser.add_argument("--latency-presets", default="cpu_tiny,bevdepth_r50", help="latency: model presets, comma separated")
     parser.add_argument("--latency-backends", default="eager,eager_static,onnxruntime",
-                        help="latency: eager (as trained), eager_static (the export's graph in PyTorch), onnxruntime")
+                        help="latency: eager (as trained), eager_static (the export's graph in PyTorch), onnxruntime, "
+                             "runtime (the torch-free udga.deploy.runtime)")
     parser.add_argument("--frames", type=int, default=50, help="latency: timed frames per backend (>= 50 for the protocol)")
     parser.add_argument("--threads", type=int, default=None, help="latency: PyTorch and ONNX Runtime threads (default torch's)")
     parser.add_argument("--meta-fraction", type=float, default=0.25, help="index group: fraction of nuScenes trainval's metadata")

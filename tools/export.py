@@ -5,10 +5,12 @@
 
 --root: the rig_log root of the rig (rig.yaml + frames.jsonl; docs/datasets.md, "Rig and log"); its first
 frame (of --split, if given) gives the calibration, through the evaluation's image transform. The graph
-takes the normalised network-input images [1, N, 3, H, W] and returns the CenterPoint head's maps
-(task<t>.heatmap, .reg, .height, .dim, .rot); the rig fingerprint, the config and the sources are in the
-file's metadata. udga.engine.onnx_runtime.OnnxDetector runs it (ONNX Runtime + the head's decoding) and
-refuses any other calibration (exact to 1e-6, cameras matched by name). Needs the deploy extra:
+takes uint8 RGB images at the network input [1, N, H, W, 3] (it normalises inside) and returns the
+CenterPoint head's maps (task<t>.heatmap, .reg, .height, .dim, .rot); the rig fingerprint, the cameras'
+preprocessing (resize, crop, undistortion), the decoding settings, the config and the sources are in the
+file's metadata. udga.deploy.runtime.Runtime runs it without torch (numpy, OpenCV, onnxruntime; also
+tools/infer.py --onnx), udga.engine.onnx_runtime.OnnxDetector on udga's batches; both
+refuse any other calibration (exact to 1e-6, cameras matched by name). Needs the deploy extra:
 pip install -e ".[deploy]". The file is run once in ONNX Runtime against PyTorch on that frame before it is
 kept: a largest head-map difference above --max-diff (default 1e-4) exits 2 and leaves no file (--no-check
 skips the run and keeps the file unchecked).

@@ -13,6 +13,12 @@ root's frames run with the adapter of their rig, an unknown rig with the base mo
 detections.jsonl (one line per frame: ego-frame boxes [x,y,z,l,w,h,yaw], scores, labels, classes),
 results_nusc.json (nuScenes results, global frame) when the logs have ego poses, pictures/ and videos/;
 <out>/infer.json lists them. Exit code 2 on bad input (one line; --debug shows the traceback).
+
+    python tools/infer.py [CONFIG] --onnx model.onnx --root data/my_rig [--split NAME] [--out DIR] [--threads N]
+
+--onnx: the file of tools/export.py, run without torch (udga.deploy.infer: numpy, OpenCV, onnxruntime): the same
+detections.jsonl and results_nusc.json (model "onnx"), no pictures or videos; a root whose rig.yaml is not the
+exported calibration (exact to 1e-6, cameras by name) exits 2, naming the camera and the difference.
 """
 
 from __future__ import annotations
@@ -23,11 +29,12 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.engine.cli import add_config_arguments, config_and_overrides, run_cli  # noqa: E402
-from udga.utils import setup_logging  # noqa: E402
+from udga.deploy.infer import wants_onnx  # noqa: E402  (torch-free: --onnx never imports torch)
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from udga.engine.cli import add_config_arguments
+
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_config_arguments(p, what="run's YAML config")
     p.add_argument("--checkpoint", help="whole-model checkpoint (latest.pt), adapter.pt (with --base), or the base with --bank")
@@ -45,10 +52,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ignore-base-mismatch", action="store_true", help="load adapters trained on another base (a warning)")
     p.add_argument("--device", help="shortcut for train.device (cpu, cuda, cuda:N, auto)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--onnx", metavar="FILE", help="run an exported file without torch (see above)")
     return p
 
 
+def onnx_main(argv) -> int:
+    """The torch-free ``--onnx`` path: its line on stdout, or its error on stderr (exit code 2)."""
+    from udga.deploy.infer import run
+    from udga.utils import setup_logging
+
+    setup_logging()
+    code, line = run(argv)
+    (sys.stdout if code == 0 else sys.stderr).write(line + "\n")
+    if code:
+        raise SystemExit(code)
+    return 0
+
+
 def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if wants_onnx(argv):
+        return onnx_main(argv)
+    from udga.engine.cli import config_and_overrides
+    from udga.utils import setup_logging
+
     parser = build_parser()
     args = parser.parse_intermixed_args(argv)
     config, overrides = config_and_overrides(parser, args)
@@ -70,4 +97,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    if wants_onnx(sys.argv[1:]):
+        sys.exit(onnx_main(sys.argv[1:]))
+    from udga.engine.cli import run_cli
+
     sys.exit(run_cli(main))

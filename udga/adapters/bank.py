@@ -39,7 +39,6 @@ from typing import Any, Mapping, Optional, Sequence
 import numpy as np
 import torch
 
-from udga.deploy.rig import rotation_degrees
 from udga.utils import get_logger
 
 __all__ = ["FINGERPRINT_KEY", "Tolerance", "RigFingerprint", "RigDistance", "BankEntry", "BankMatch", "BankFileError",
@@ -150,7 +149,8 @@ def camera_differences(K_a: np.ndarray, T_a: np.ndarray, K_b: np.ndarray, T_b: n
     """(pixels, metres, degrees) between two cameras: the largest difference of (fx, fy, cx, cy) of the
     network-input intrinsics ``K`` [3, 3], the distance of the centres and the rotation angle of ``cam2ego`` [4, 4]."""
     idx = ([0, 1, 0, 1], [0, 1, 2, 2])  # fx, fy, cx, cy
-    deg = rotation_degrees(np.asarray(T_a)[:3, :3], np.asarray(T_b)[:3, :3])
+    rel = np.asarray(T_a)[:3, :3].T @ np.asarray(T_b)[:3, :3]
+    deg = math.degrees(math.acos(float(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0))))
     return (float(np.abs(np.asarray(K_a)[idx] - np.asarray(K_b)[idx]).max()),
             float(np.linalg.norm(np.asarray(T_a)[:3, 3] - np.asarray(T_b)[:3, 3])), deg)
 

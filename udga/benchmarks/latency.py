@@ -30,7 +30,8 @@ import torch
 
 from udga.benchmarks.model import random_batch
 from udga.engine.export import export_detector
-from udga.engine.onnx_runtime import OnnxDetector, import_onnxruntime
+from udga.deploy.runtime import Runtime
+from udga.engine.onnx_runtime import OnnxDetector, import_onnxruntime, input_images
 from udga.engine.schema import load_config
 from udga.models.build import build_detector
 from udga.models.static_lift import StaticBEVDepth, maps_by_task
@@ -41,7 +42,7 @@ log = get_logger(__name__)
 __all__ = ["BACKENDS", "LatencyCase", "Backend", "percentiles", "time_frame", "time_rounds", "build_case", "measure",
            "latency_rows", "latency_goal_rows"]
 
-BACKENDS = ("eager", "eager_static", "onnxruntime")
+BACKENDS = ("eager", "eager_static", "onnxruntime", "runtime")  # runtime: udga.deploy.runtime, no torch
 METRICS = ("network", "post", "total")
 
 
@@ -139,6 +140,12 @@ def _backend(case: LatencyCase, backend: str, threads: int) -> Backend:
         def post_static(maps: Sequence[torch.Tensor]) -> Any:
             return model.predict(batch, {"task_outputs": maps_by_task(graph.names, maps)})
         return Backend(lambda: graph(batch["imgs"]), post_static, device, _sync(device))
+    if backend == "runtime":  # the torch-free runtime: the same file, numpy decoding (CPU)
+        if case.onnx is None:
+            raise ValueError(f"latency {case.preset}: the runtime backend needs the exported file (build_case onnx_path)")
+        deploy = Runtime(case.onnx, threads=threads)
+        pixels = input_images(batch["imgs"].cpu(), case.cfg.data.img_mean, case.cfg.data.img_std)
+        return Backend(lambda: deploy.network(pixels), lambda maps: [deploy.decode(maps)], torch.device("cpu"))
     runtime = _runtime(case, device, threads)
     imgs = runtime.check_batch({k: v.cpu() if isinstance(v, torch.Tensor) else v for k, v in batch.items()})
     cuda = "CUDAExecutionProvider" in runtime.session.get_providers()

@@ -1,19 +1,23 @@
 """ONNX export of a BEVDepth checkpoint for one rig (``tools/export.py``): the lift-splat geometry of the rig
-becomes graph constants (:mod:`udga.models.static_lift`), so the graph holds the convolutions, the depth
-softmax and one scatter-add, and exports with PyTorch's TorchScript-based ONNX exporter (``dynamo=False``: the
-torch.export one needs ``onnxscript``). Adapters (base + ``adapter.pt``) export with the base.
+becomes graph constants (:mod:`udga.models.static_lift`), so the graph holds the normalisation, the convolutions,
+the depth softmax and one scatter-add, and exports with PyTorch's TorchScript-based ONNX exporter (``dynamo=False``:
+the torch.export one needs ``onnxscript``). Adapters (base + ``adapter.pt``) export with the base.
 
-The graph: input ``imgs`` float32 ``[1, N, 3, H, W]`` (normalised network-input images of the rig, as the
-evaluation's batch ``imgs``), outputs the head's maps ``task<t>.<map>`` ``[1, c, Y, X]`` (BEV grid, ego frame).
-Post-processing (top-k, circle NMS, the score threshold) stays outside: :class:`udga.engine.onnx_runtime.OnnxDetector`.
+The graph (format ``udga-onnx-v2``): input ``imgs`` uint8 ``[1, N, H, W, 3]``, the rig's cameras at the network
+input, RGB, as the evaluation's transform leaves them before normalising (:func:`input_images`); the graph
+normalises (``(v / 255 - mean) / std`` as one multiply-add). Outputs: the head's maps ``task<t>.<map>``
+``[1, c, Y, X]`` (BEV grid, ego frame). Preprocessing and post-processing stay outside, in the torch-free
+:class:`udga.deploy.runtime.Runtime` (or :class:`udga.engine.onnx_runtime.OnnxDetector`, the head's decoding).
 
-The file's metadata (``metadata_props``) holds what the runtime needs and checks:
+The file's metadata (``metadata_props``) holds what the runtimes need and check:
 
 | key | value |
 | --- | --- |
-| ``udga.format`` | ``udga-onnx-v1`` |
-| ``udga.rig_fingerprint`` | JSON, :meth:`udga.adapters.bank.RigFingerprint.to_dict` of the rig it was built for (intrinsics at the network input, cam2ego, tolerance) |
-| ``udga.config`` | JSON, the resolved config tree (the head's decoding, classes, input size) |
+| ``udga.format`` | ``udga-onnx-v2`` |
+| ``udga.rig_fingerprint`` | JSON, :meth:`udga.adapters.bank.RigFingerprint.to_dict` of the rig it was built for (intrinsics at the network input, cam2ego) |
+| ``udga.preprocess`` | JSON, per camera the stored size, K, distortion, resize, crop warp and decode reduction (:class:`udga.deploy.runtime.CameraRecipe`) |
+| ``udga.decode`` | JSON, the head's decoding: tasks, code heads, grid, top-k, threshold, centre range, NMS radii, classes |
+| ``udga.config`` | JSON, the resolved config tree |
 | ``udga.outputs`` | JSON list of the output names |
 | ``udga.source`` | JSON: checkpoint, base, their SHA-256, the rig root and frame |
 """
@@ -28,17 +32,20 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+import numpy as np
 import torch
 from torch import nn
 
 from udga.config import config_to_dict
-from udga.data.dataset import collate
+from udga.data.augment import decode_reduction, sample_image_aug, virtual_camera_aug
+from udga.data.dataset import DetectionDataset, collate
+from udga.deploy.runtime import (
+    FORMAT, META_CONFIG, META_DECODE, META_FORMAT, META_OUTPUTS, META_PREPROCESS, META_RIG, META_SOURCE, CameraRecipe,
+)
 from udga.engine.build import check_consistency
 from udga.engine.evaluate import CHECKPOINT_ROUTE, ModelSet
 from udga.engine.infer import _root_dataset
-from udga.engine.onnx_runtime import (
-    FORMAT, META_CONFIG, META_FORMAT, META_OUTPUTS, META_RIG, META_SOURCE, OnnxDetector, calibration_fingerprint,
-)
+from udga.engine.onnx_runtime import OnnxDetector, calibration_fingerprint, input_images
 from udga.engine.schema import load_config
 from udga.models.detector import BEVDepthDetector
 from udga.models.static_lift import StaticBEVDepth
@@ -47,8 +54,8 @@ from udga.utils.files import sha256_file
 
 logger = get_logger(__name__)
 
-__all__ = ["ExportSummary", "ExportMismatchError", "export_detector", "rig_batch", "write_onnx", "export_onnx",
-           "max_difference", "keep_if_agrees", "MAX_DIFF", "OPSET"]
+__all__ = ["ExportSummary", "ExportMismatchError", "NormalisedInput", "export_detector", "rig_batch", "write_onnx",
+           "export_onnx", "max_difference", "keep_if_agrees", "camera_recipes", "decode_settings", "MAX_DIFF", "OPSET"]
 
 INPUT_NAME = "imgs"
 OPSET = 17  # ScatterND's reduction needs 16
@@ -81,14 +88,63 @@ class ExportSummary:
                 f"(ops: {ops}, ...){check} in {self.seconds:.1f} s")
 
 
-def rig_batch(cfg: Any, root: str, split: Optional[str] = None) -> tuple[dict[str, Any], list[str], str]:
+class NormalisedInput(nn.Module):
+    """``graph`` (normalised float images ``[1, N, 3, H, W]`` -> head maps) behind a uint8 ``[1, N, H, W, 3]`` RGB
+    input: ``v * (1 / (255 std)) - mean / std``, the dataset's ``(v / 255 - mean) / std`` as one multiply-add."""
+
+    def __init__(self, graph: nn.Module, mean: Sequence[float], std: Sequence[float]) -> None:
+        super().__init__()
+        self.graph = graph
+        m, sd = torch.tensor(list(mean), dtype=torch.float64), torch.tensor(list(std), dtype=torch.float64)
+        self.register_buffer("scale", (1.0 / (255.0 * sd)).float().view(1, 1, 3, 1, 1))
+        self.register_buffer("shift", (-m / sd).float().view(1, 1, 3, 1, 1))
+
+    def forward(self, imgs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        x = imgs.permute(0, 1, 4, 2, 3).float()
+        return self.graph(x * self.scale + self.shift)
+
+
+def camera_recipes(dataset: DetectionDataset, index: int = 0) -> list[CameraRecipe]:
+    """How the evaluation pipeline of ``dataset`` (``train=False``) turns frame ``index``'s stored images into the
+    network input, per camera (:class:`udga.deploy.runtime.CameraRecipe`): the parameters of
+    ``DetectionDataset._sample`` / ``_views`` without augmentation, ``virtual_focal`` and ``reduced_decode``
+    included."""
+    if dataset.train:
+        raise ValueError("camera_recipes: an evaluation dataset (train=False) has the transform an export runs")
+    out = []
+    for cam in dataset.frames[index].cameras:
+        hw = (int(cam.height), int(cam.width))
+        focal = dataset.virtual_focal.get(cam.name, dataset.virtual_focal.get("*"))
+        p = (sample_image_aug(np.random.default_rng(0), hw, dataset.input_size, None) if focal is None
+             else virtual_camera_aug(hw, dataset.input_size, cam.K, focal))
+        r = decode_reduction(hw, p) if dataset.reduced_decode and cam.distortion is None else 1
+        nh, nw = round(hw[0] * p.scale), round(hw[1] * p.scale)
+        shrink = p.scale < 1 if r == 1 else nw < hw[1] // r
+        area = shrink and not (dataset.reduced_decode and 2 * nw >= hw[1] // r)
+        if p.flip or p.rotation:
+            raise ValueError(f"camera {cam.name}: the evaluation transform has a flip or rotation ({p})")
+        out.append(CameraRecipe(cam.name, hw[1], hw[0], np.asarray(cam.K, np.float64),
+                                None if cam.distortion is None else np.asarray(cam.distortion, np.float64), (nw, nh),
+                                "area" if area else "linear", np.array([[1.0, 0, -p.crop[0]], [0, 1.0, -p.crop[1]]]), r))
+    return out
+
+
+def decode_settings(model: BEVDepthDetector, classes: Sequence[str]) -> dict[str, Any]:
+    """The head's decoding as plain values (``udga.decode``; :func:`udga.deploy.runtime.decode_maps` reads them)."""
+    head = model.head
+    return {"tasks": [list(map(int, t)) for t in head.tasks], "heads": list(head.heads), "bev_range": head.bev_range,
+            "res": head.res, "nms_radius": [float(r) for r in head.nms_radius], "max_per_sample": int(head.max_per_sample),
+            "classes": list(classes), **{k: (list(v) if isinstance(v, tuple) else v) for k, v in head.decode_args.items()}}
+
+
+def rig_batch(cfg: Any, root: str, split: Optional[str] = None) -> tuple[dict[str, Any], list[str], str, list[CameraRecipe]]:
     """One frame of the rig_log ``root`` through the evaluation pipeline (no augmentation): its batch of 1,
-    the camera names and the frame id. The frames of a root share one rig (``rig.yaml``)."""
+    the camera names, the frame id and the cameras' preprocessing. The frames of a root share one rig (``rig.yaml``)."""
     _, dataset = _root_dataset(cfg, root, split)
     if len(dataset) == 0:
         raise ValueError(f"rig log {root}: no frames{f' in split {split!r}' if split else ''} to take the calibration from")
     batch = collate([dataset[0]])
-    return batch, [c.name for c in dataset.frames[0].cameras], dataset.frames[0].frame_id
+    return batch, [c.name for c in dataset.frames[0].cameras], dataset.frames[0].frame_id, camera_recipes(dataset)
 
 
 def write_onnx(graph: nn.Module, path: str | os.PathLike, example: torch.Tensor, outputs: Sequence[str],
@@ -120,17 +176,22 @@ def write_onnx(graph: nn.Module, path: str | os.PathLike, example: torch.Tensor,
 
 
 def export_detector(model: BEVDepthDetector, batch: dict[str, Any], cfg: Any, names: Sequence[str],
-                    out: str | os.PathLike, source: Optional[dict[str, Any]] = None,
-                    opset: int = OPSET) -> tuple[StaticBEVDepth, dict[str, int]]:
+                    out: str | os.PathLike, source: Optional[dict[str, Any]] = None, opset: int = OPSET,
+                    recipes: Optional[Sequence[CameraRecipe]] = None) -> tuple[StaticBEVDepth, dict[str, int]]:
     """``model`` (eval mode) for the calibration of ``batch`` (batch 1, no augmentation; ``names``: its cameras)
     as the ONNX file ``out`` with the metadata of the module docstring (``cfg``: the resolved config; ``source``:
-    where the weights came from). Returns the exported graph module and the count of each ONNX op type."""
+    where the weights came from; ``recipes``: the cameras' preprocessing, :func:`camera_recipes`, None for a batch
+    that does not come from image files). Returns the exported graph module and the count of each ONNX op type."""
     graph = StaticBEVDepth(model.eval(), batch).eval()
     fingerprint = calibration_fingerprint(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], names, cfg.data.input_size)
     metadata = {META_FORMAT: FORMAT, META_RIG: json.dumps(fingerprint.to_dict()),
+                META_PREPROCESS: json.dumps({"cameras": [r.to_dict() for r in recipes or ()]}),
+                META_DECODE: json.dumps(decode_settings(model, cfg.data.classes)),
                 META_CONFIG: json.dumps(config_to_dict(cfg)), META_OUTPUTS: json.dumps(graph.names),
                 META_SOURCE: json.dumps(source or {})}
-    return graph, write_onnx(graph, out, batch["imgs"], graph.names, metadata, opset)
+    wrapped = NormalisedInput(graph, cfg.data.img_mean, cfg.data.img_std).eval()
+    example = torch.from_numpy(input_images(batch["imgs"], cfg.data.img_mean, cfg.data.img_std))
+    return graph, write_onnx(wrapped, out, example, graph.names, metadata, opset)
 
 
 def _sources(checkpoint: str, base: Optional[str], root: str, frame: str) -> dict[str, Any]:
@@ -151,7 +212,7 @@ def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str,
     start = time.perf_counter()
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
-    batch, names, frame = rig_batch(cfg, root, split)  # a bad root fails before the model is loaded
+    batch, names, frame, recipes = rig_batch(cfg, root, split)  # a bad root fails before the model is loaded
     model = ModelSet(cfg, torch.device("cpu"), checkpoint, base, ignore_base_mismatch=ignore_base_mismatch).get(CHECKPOINT_ROUTE)
     if not isinstance(model, BEVDepthDetector):
         raise ValueError(f"ONNX export is for the BEVDepth family (model.detector: bevdepth); {config} builds "
@@ -159,7 +220,8 @@ def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str,
     out = Path(out)
     staging = out.with_name(out.name + ".unchecked") if check else out
     try:
-        graph, ops = export_detector(model, batch, cfg, names, staging, _sources(checkpoint, base, root, frame), opset)
+        graph, ops = export_detector(model, batch, cfg, names, staging, _sources(checkpoint, base, root, frame), opset,
+                                     recipes)
     except BaseException:
         staging.unlink(missing_ok=True)
         raise

@@ -38,6 +38,7 @@ from udga.data.build import build_dataloader, dataset_from_frames, reader_option
 from udga.data.config import DatasetConfig
 from udga.data.dataset import DetectionDataset, collate
 from udga.data.formats.rig_log import RigLogReader
+from udga.deploy.infer import DETECTIONS_FILE, RESULTS_FILE, SUMMARY_FILE, out_names
 from udga.drawing.frame import sample_pictures, side_by_side
 from udga.engine.build import check_consistency
 from udga.engine.distributed import resolve_device
@@ -53,7 +54,6 @@ logger = get_logger(__name__)
 
 __all__ = ["infer", "InferSummary", "DETECTIONS_FILE", "RESULTS_FILE", "SUMMARY_FILE"]
 
-DETECTIONS_FILE, RESULTS_FILE, SUMMARY_FILE = "detections.jsonl", "results_nusc.json", "infer.json"
 
 
 @dataclass
@@ -193,18 +193,6 @@ def _root_dataset(cfg: Any, root: str, split: Optional[str]) -> tuple[RigLogRead
                                        virtual_focal=focal)
 
 
-def _out_names(roots: Sequence[str]) -> list[str]:
-    """One output folder name per root: its folder name, with ``_2``, ``_3`` ... when repeated."""
-    names: list[str] = []
-    for root in roots:
-        stem = Path(root).resolve().name or "root"
-        name, k = stem, 2
-        while name in names:
-            name, k = f"{stem}_{k}", k + 1
-        names.append(name)
-    return names
-
-
 @torch.no_grad()
 def _predict_root(models: ModelSet, dataset: DetectionDataset, names: Sequence[str], writer: _RootWriter,
                   bar: Any, draw: bool) -> dict[str, int]:
@@ -259,7 +247,7 @@ def infer(config: str, roots: Sequence[str], out_dir: str | os.PathLike, checkpo
     record: dict[str, Any] = {"config": str(config), "checkpoint": checkpoint, "base": base, "bank": bank, "roots": {}}
     bar = tqdm(total=sum(len(ds) for _, _, ds in sets), desc="infer", unit="frame", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
-    for (root, reader, dataset), names, name in zip(sets, routes, _out_names(roots)):
+    for (root, reader, dataset), names, name in zip(sets, routes, out_names(roots)):
         writer = _RootWriter(out / name, reader, cfg.data.classes, pictures, video, fps, score_threshold)
         try:
             counts = _predict_root(models, dataset, names, writer, bar, pictures or video)

@@ -1,5 +1,6 @@
-"""The runtime of an exported ONNX detector (:mod:`udga.engine.export`): ONNX Runtime for the network, the
-PyTorch head's decoding for the boxes, and the rig check.
+"""An exported ONNX detector (:mod:`udga.engine.export`) on udga's batches: the file through the torch-free
+:class:`udga.deploy.runtime.Runtime` (session, metadata), the PyTorch head's decoding for the boxes, and the rig
+check of a batch (the benchmarks and the export's own check use it; a vehicle runs ``udga.deploy.runtime``).
 
 An exported graph is only right for the calibration it was built for (its lift-splat geometry is constant),
 so :meth:`OnnxDetector.check_calibration` compares every batch's calibration (intrinsics at the network input
@@ -9,6 +10,8 @@ which chooses adapters), and refuses another calibration with a :class:`RigMisma
 the difference. ``bev_aug`` must be the identity (no augmentation).
 
 ``onnxruntime`` is the ``deploy`` extra (``pip install -e ".[deploy]"``); it is imported when a file is opened.
+The graph takes uint8 images (:func:`input_images`: a batch's normalised ``imgs`` back to the pixels they were
+made from).
 """
 
 from __future__ import annotations
@@ -23,6 +26,7 @@ import torch
 
 from udga.adapters.bank import RigFingerprint, Tolerance
 from udga.deploy.rig import calibration_mismatch
+from udga.deploy.runtime import META_CONFIG, META_RIG, RigMismatchError, Runtime, import_onnxruntime
 from udga.engine.schema import config_from_dict
 from udga.models.build import build_detector
 from udga.models.detector import undo_bev_aug
@@ -31,12 +35,7 @@ from udga.utils import get_logger
 
 logger = get_logger(__name__)
 
-__all__ = ["FORMAT", "META_FORMAT", "META_RIG", "META_CONFIG", "META_OUTPUTS", "META_SOURCE", "RigMismatchError",
-           "OnnxDetector", "calibration_fingerprint", "import_onnxruntime"]
-
-FORMAT = "udga-onnx-v1"
-META_FORMAT, META_RIG, META_CONFIG = "udga.format", "udga.rig_fingerprint", "udga.config"
-META_OUTPUTS, META_SOURCE = "udga.outputs", "udga.source"
+__all__ = ["RigMismatchError", "OnnxDetector", "calibration_fingerprint", "import_onnxruntime", "input_images"]
 
 
 def calibration_fingerprint(intrinsics: torch.Tensor, img_aug: torch.Tensor, cam2ego: torch.Tensor, names: Sequence[str],
@@ -48,17 +47,14 @@ def calibration_fingerprint(intrinsics: torch.Tensor, img_aug: torch.Tensor, cam
                              cam2ego[0].double().cpu().numpy(), input_size, tolerance)
 
 
-class RigMismatchError(ValueError):
-    """A calibration other than the one an exported graph was built for."""
-
-
-def import_onnxruntime() -> Any:
-    """The ``onnxruntime`` module, or an ImportError that names the extra to install."""
-    try:
-        import onnxruntime
-    except ImportError:
-        raise ImportError("ONNX Runtime is not installed: pip install -e \".[deploy]\" (onnx, onnxruntime)") from None
-    return onnxruntime
+def input_images(imgs: torch.Tensor, mean: Sequence[float], std: Sequence[float]) -> np.ndarray:
+    """A batch's normalised network-input images ``[1, N, 3, H, W]`` (``data.img_mean`` / ``data.img_std``) -> the
+    uint8 ``[1, N, H, W, 3]`` RGB pixels they were made from (the exported graph's input; exact for images of the
+    dataset, which normalises uint8 pixels)."""
+    m = torch.tensor(list(mean), dtype=torch.float64).view(1, 1, 3, 1, 1)
+    sd = torch.tensor(list(std), dtype=torch.float64).view(1, 1, 3, 1, 1)
+    pixels = ((imgs.detach().double().cpu() * sd + m) * 255.0).round().clamp(0, 255).to(torch.uint8)
+    return np.ascontiguousarray(pixels.permute(0, 1, 3, 4, 2).numpy())
 
 
 class OnnxDetector:
@@ -72,23 +68,12 @@ class OnnxDetector:
 
     def __init__(self, path: str | os.PathLike, threads: Optional[int] = None,
                  providers: Optional[list[str]] = None) -> None:
-        ort = import_onnxruntime()
-        self.path = Path(path)
-        if not self.path.is_file():
-            raise FileNotFoundError(f"ONNX file not found: {self.path}")
-        options = ort.SessionOptions()
-        if threads is not None:
-            options.intra_op_num_threads, options.inter_op_num_threads = int(threads), 1
-        self.session = ort.InferenceSession(str(self.path), options, providers=providers or ["CPUExecutionProvider"])
+        self.runtime = Runtime(path, threads, providers)
+        self.path, self.session, self.source = self.runtime.path, self.runtime.session, self.runtime.source
         meta = self.session.get_modelmeta().custom_metadata_map
-        if meta.get(META_FORMAT) != FORMAT:
-            raise ValueError(f"{self.path} is not a udga export (metadata {META_FORMAT} = {meta.get(META_FORMAT)!r}, "
-                             f"expected {FORMAT!r}): make it with tools/export.py")
         self.fingerprint = RigFingerprint.from_dict(json.loads(meta[META_RIG]))
         self.cfg = config_from_dict(json.loads(meta[META_CONFIG]), origin=f"{self.path} metadata")
-        self.outputs: list[str] = json.loads(meta[META_OUTPUTS])
-        self.source: dict[str, Any] = json.loads(meta.get(META_SOURCE, "{}"))
-        self.input_name = self.session.get_inputs()[0].name
+        self.outputs, self.input_name = self.runtime.outputs, self.runtime.input_name
         self.head = build_detector(self.cfg.model, self.cfg.data.input_size).head.eval()  # decoding only
         self.threads = threads
 
@@ -115,19 +100,19 @@ class OnnxDetector:
                                    f"exported graph's geometry is for unaugmented frames")
 
     def check_batch(self, batch: dict[str, Any]) -> np.ndarray:
-        """The batch's images as the graph's input [1, N, 3, H, W] float32, after checking their shape and
-        :meth:`check_calibration`."""
+        """The batch's images as the graph's input uint8 [1, N, H, W, 3] (:func:`input_images`), after checking
+        their shape and :meth:`check_calibration`."""
         imgs = batch["imgs"]
         want = (1, len(self.fingerprint), 3, *self.fingerprint.input_size)
         if tuple(imgs.shape) != want:
             raise ValueError(f"batch['imgs'] is {tuple(imgs.shape)}; {self.path} takes {want} (batch 1, its rig's "
                              f"{len(self.fingerprint)} cameras at the network input)")
         self.check_calibration(batch["intrinsics"], batch["img_aug"], batch["cam2ego"], batch.get("bev_aug"))
-        return np.ascontiguousarray(imgs.detach().float().cpu().numpy())
+        return input_images(imgs, self.cfg.data.img_mean, self.cfg.data.img_std)
 
     # ------------------------------------------------------------------ network and post-processing
     def network(self, imgs: np.ndarray) -> list[dict[str, torch.Tensor]]:
-        """The graph on images [1, N, 3, H, W] (no check): per task ``{heatmap, reg, ...}`` [1, c, Y, X] tensors."""
+        """The graph on images uint8 [1, N, H, W, 3] (no check): per task ``{heatmap, reg, ...}`` [1, c, Y, X] tensors."""
         values = self.session.run(self.outputs, {self.input_name: imgs})
         return maps_by_task(self.outputs, [torch.from_numpy(v) for v in values])
 

@@ -140,14 +140,13 @@ def circle_nms(centres: np.ndarray, scores: np.ndarray, radius: float) -> np.nda
     order = np.argsort(-scores, kind="stable")
     if radius <= 0 or order.size == 0:
         return order
-    c = centres[order].astype(np.float64)
-    close = np.sqrt(((c[:, None, :] - c[None, :, :]) ** 2).sum(-1)) < radius
+    c = centres[order].astype(np.float32)
+    dx, dy = c[:, None, 0] - c[None, :, 0], c[:, None, 1] - c[None, :, 1]
+    close = np.sqrt(dx * dx + dy * dy) < radius  # [M, M], as torch.cdist < radius
     keep = np.ones(len(order), dtype=bool)
     for i in range(len(order)):
         if keep[i]:
-            later = close[i].copy()
-            later[: i + 1] = False
-            keep &= ~later
+            keep[i + 1:] &= ~close[i, i + 1:]
     return order[keep]
 
 

@@ -12,7 +12,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "udga"
-LAYERS = ("config", "utils", "geometry", "ops", "data", "models", "losses", "adapters", "evaluation", "drawing",
+LAYERS = ("config", "utils", "portable", "geometry", "ops", "data", "models", "losses", "adapters", "evaluation", "drawing",
           "diagnostics", "deploy", "engine", "results", "experiments", "benchmarks")
 
 

@@ -13,10 +13,13 @@ import sys
 from pathlib import Path
 from typing import Callable, Optional, Sequence
 
+import torch
+
 from udga.config import ConfigError, OVERRIDE_USAGE
 from udga.data.formats.io import DataFileError
 from udga.engine.checkpoint import CheckpointError
 from udga.engine.trainer import NonFiniteLossError, TrainingInterrupted
+from udga.portable import apply_torch
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_SUFFIXES = (".yaml", ".yml")
@@ -126,6 +129,7 @@ def run_cli(main: Callable[[Sequence[str]], Optional[int]], argv: Optional[Seque
 
     user_errors = (ConfigError, ValueError, CheckpointError, DataFileError, FileNotFoundError, FileExistsError,
                    IsADirectoryError, NotADirectoryError)
+    apply_torch(torch)  # UDGA_PORTABLE=1: deterministic algorithms, one thread, no oneDNN
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     args = [a for a in args if a != "--debug"]

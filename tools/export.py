@@ -37,10 +37,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", required=True, metavar="DIR", help="rig_log root of the rig to export for")
     p.add_argument("--split", help="a splits.yaml key of the root (default: every log)")
     p.add_argument("--out", default="work_dirs/export/model.onnx", help="ONNX file to write (default work_dirs/export/model.onnx)")
-    p.add_argument("--opset", type=int, default=17, help="ONNX opset (>= 16: ScatterND's reduction; default 17)")
+    p.add_argument("--opset", type=int, help="ONNX opset (>= 16: ScatterND's reduction; default udga.engine.export.OPSET, 17)")
     p.add_argument("--ignore-base-mismatch", action="store_true", help="load adapters trained on another base (a warning)")
-    p.add_argument("--max-diff", type=float, default=1e-4,
-                   help="largest |ONNX Runtime - PyTorch| over the head maps to keep the file (default 1e-4); above: exit 2, no file")
+    p.add_argument("--max-diff", type=float,
+                   help="largest |ONNX Runtime - PyTorch| over the head maps to keep the file (default udga.engine.export.MAX_DIFF, "
+                        "1e-4); above: exit 2, no file")
     p.add_argument("--no-check", action="store_true", help="do not compare ONNX Runtime with PyTorch after writing")
     return p
 
@@ -49,9 +50,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_intermixed_args(argv)
     config, overrides = config_and_overrides(parser, args)
-    if args.opset < 16:
-        parser.error(f"--opset {args.opset}: the scatter-add (ScatterND with reduction) needs opset 16 or newer")
-    if not args.max_diff >= 0:
+    if args.max_diff is not None and not args.max_diff >= 0:
         parser.error(f"--max-diff {args.max_diff}: a threshold >= 0")
     setup_logging()
     from udga.engine.export import export_onnx

@@ -55,10 +55,12 @@ from udga.utils.files import sha256_file
 logger = get_logger(__name__)
 
 __all__ = ["ExportSummary", "ExportMismatchError", "NormalisedInput", "export_detector", "rig_batch", "write_onnx",
-           "export_onnx", "max_difference", "keep_if_agrees", "camera_recipes", "decode_settings", "MAX_DIFF", "OPSET"]
+           "export_onnx", "max_difference", "keep_if_agrees", "camera_recipes", "decode_settings", "MAX_DIFF", "OPSET",
+           "MIN_OPSET"]
 
 INPUT_NAME = "imgs"
-OPSET = 17  # ScatterND's reduction needs 16
+OPSET = 17  # the one default opset (tools/export.py --opset, the latency benchmark's export)
+MIN_OPSET = 16  # ScatterND's reduction (the scatter-add)
 MAX_DIFF = 1e-4  # the largest |ONNX Runtime - PyTorch| over the head maps an export may have (tools/export.py --max-diff)
 
 
@@ -201,15 +203,19 @@ def _sources(checkpoint: str, base: Optional[str], root: str, frame: str) -> dic
 
 def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str, base: Optional[str] = None,
                 overrides: Sequence[str] = (), split: Optional[str] = None, ignore_base_mismatch: bool = False,
-                check: bool = True, opset: int = OPSET, max_diff: float = MAX_DIFF) -> ExportSummary:
+                check: bool = True, opset: Optional[int] = None, max_diff: Optional[float] = None) -> ExportSummary:
     """``tools/export.py``: the checkpoint (whole model, or ``adapter.pt`` with its ``base``) for the rig of the
     rig_log ``root`` as an ONNX file ``out`` (module docstring).
 
     ``check``: the file is written beside ``out`` first and run in ONNX Runtime on the rig's first frame; it
     becomes ``out`` only when its largest difference to the PyTorch model is <= ``max_diff``
     (:func:`keep_if_agrees`), else an :class:`ExportMismatchError` and no file (an older ``out`` is left as it was).
+    ``opset`` / ``max_diff``: None for :data:`OPSET` / :data:`MAX_DIFF`; an opset below :data:`MIN_OPSET` is a ValueError.
     """
     start = time.perf_counter()
+    opset, max_diff = OPSET if opset is None else int(opset), MAX_DIFF if max_diff is None else float(max_diff)
+    if opset < MIN_OPSET:
+        raise ValueError(f"opset {opset}: the scatter-add (ScatterND with reduction) needs opset {MIN_OPSET} or newer")
     cfg = load_config(config, overrides)
     check_consistency(cfg, training=False)
     batch, names, frame, recipes = rig_batch(cfg, root, split)  # a bad root fails before the model is loaded

@@ -127,7 +127,8 @@ class ResidentBank:
     """The models of an adapter bank with one base resident: memory grows with the adapters, not the bases.
 
     The base model is loaded once. Each adapter configuration of the bank gets one injected copy of it whose
-    base parameters *are* the base's (shared tensors; only the small BatchNorm buffers are copied), and an entry's
+    base parameters and constant buffers *are* the base's (shared tensors; only the BatchNorm statistics, which a
+    recalibrated entry replaces, are copied), and an entry's
     adapters (and recalibrated statistics, if it has them) are copied into that copy when it is asked for; the
     previous entry's statistics are put back to the base's first. The adapter files are read once and kept
     (CPU tensors, a few MB each). The outputs are those of loading each ``adapter.pt`` into a fresh base.
@@ -150,7 +151,10 @@ class ResidentBank:
     def _copy_for(self, config: dict[str, Any]) -> tuple[str, nn.Module]:
         key = repr(sorted(config.items()))
         if key not in self._copies:
-            shared = {id(t): t for t in self.base.parameters()}  # deepcopy leaves these as they are: shared
+            shared = {id(t): t for t in self.base.parameters()}  # deepcopy leaves these as they are: shared ...
+            for module in self.base.modules():  # ... and the constant buffers (frustum, bins); BatchNorm's are copied
+                if not isinstance(module, nn.modules.batchnorm._BatchNorm):
+                    shared.update({id(b): b for b in module.buffers(recurse=False)})
             model = copy.deepcopy(self.base, memo=shared)
             inject_adapters(model, config_from_dict(config))
             self._copies[key] = model.to(self.device).eval()

@@ -250,8 +250,10 @@ def test_one_base_stays_resident_for_ten_rigs(world, bank, tmp_path):
         held = _storage_bytes(returned)  # every model the ten rigs and the base were given
         hand = ModelSet(cfg, torch.device("cpu"), str(tmp_path / "rig0" / "adapter.pt"), BASE).get("checkpoint")(batch)
     one = _storage_bytes([base])
-    print(f"resident for 10 rigs: {held} bytes, the base alone {one} bytes")
-    assert held > one  # the adapters (1.48 MB here) and the copy's BatchNorm statistics are there    assert held < 1.2 * one  # the base once, plus adapters and BatchNorm buffers (ten separate models: 10x)
+    adapters = sum(t.numel() * t.element_size() for t in torch.load(tmp_path / "rig0" / "adapter.pt",
+                                                                     weights_only=True)["tensors"].values())
+    # the base once, one set of adapters and the copy's BatchNorm statistics (ten separate models: 10x the base)
+    assert one + adapters < held < one + adapters + 0.05 * one, (held, one, adapters)
     assert torch.equal(outs["rig0"][0], outs["rig0"][1])  # swapped out and back in: the same output
     assert torch.equal(outs["rig0"][0], hand["task_outputs"][0]["heatmap"])  # = loading adapter.pt into a fresh base
     assert torch.equal(outs["rig2"][0], outs["rig0"][0]) and not torch.equal(outs["rig1"][0], outs["rig0"][0])

@@ -316,3 +316,55 @@ def test_copy_images_keeps_logs_apart_and_refuses_a_collision(tmp_path):
     with pytest.raises(FileExistsError, match=r"would both be copied to .*images/log0/CAM_A/0.png; nothing was written"):
         write_rig_log({"all": RigLogReader(str(src2)).frames()}, str(tmp_path / "out2"), copy_images=True)
     assert not (tmp_path / "out2" / "rig.yaml").exists() and not (tmp_path / "out2" / "images").exists()
+
+
+def _yaw_pose(x: float, yaw_deg: float) -> list:
+    a = np.radians(yaw_deg)
+    return [[np.cos(a), -np.sin(a), 0.0, x], [np.sin(a), np.cos(a), 0.0, 2.0], [0.0, 0.0, 1.0, 0.0], [0, 0, 0, 1]]
+
+
+def test_per_camera_exposures_compose_into_cam2ego(tmp_path):
+    """A camera exposed at its own ego pose (given, or interpolated at its timestamp) is mounted in the key frame's
+    ego frame through inv(ego2global_key) @ ego2global_camera @ cam2ego, as the nuScenes reader composes."""
+    mount = np.eye(4)
+    mount[:3, :3], mount[:3, 3] = FORWARD, [1.5, 0.0, 1.6]
+    frames = [_frame(frame="f0", timestamp=0, ego_pose=_yaw_pose(0.0, 0.0),
+                     cameras={"CAM_A": {"ego_pose": _yaw_pose(0.5, 0.0)}}),
+              _frame(frame="f1", timestamp=100_000, ego_pose=_yaw_pose(10.0, 10.0),
+                     cameras={"CAM_A": {"timestamp": 150_000}}),
+              _frame(frame="f2", timestamp=200_000, ego_pose=_yaw_pose(20.0, 20.0), cameras={"CAM_A": {"timestamp": 200_000}}),
+              _frame(frame="f3", timestamp=300_000, ego_pose=_yaw_pose(30.0, 30.0))]
+    root = _write(tmp_path / "r", rig={"cameras": [_camera()], "ego_z_offset": 0.3}, frames=frames, labels=[])
+    got = {f.frame_id: f.cameras[0].cam2ego for f in RigLogReader(str(root)).frames()}
+    shift = np.eye(4)
+    shift[2, 3] = 0.3
+    given = np.linalg.inv(_yaw_pose(0.0, 0.0)) @ np.array(_yaw_pose(0.5, 0.0)) @ mount  # the camera's own pose
+    np.testing.assert_allclose(got["f0"], shift @ given, atol=1e-12)
+    np.testing.assert_allclose(got["f0"][:3, 3], [2.0, 0.0, 1.9], atol=1e-12)  # exposed 0.5 m further along x
+    halfway = np.linalg.inv(_yaw_pose(10.0, 10.0)) @ np.array(_yaw_pose(15.0, 15.0)) @ mount  # 150 ms: between f1 and f2
+    np.testing.assert_allclose(got["f1"], shift @ halfway, atol=1e-9)
+    np.testing.assert_allclose(got["f2"], shift @ mount, atol=1e-12)  # at its own frame's time: the rig's mount
+    np.testing.assert_allclose(got["f3"], shift @ mount, atol=1e-12)  # no entry: at the key frame
+
+
+BAD_CAMERAS = {  # name: (frames, field, message)
+    "outside the log": ([_frame(ego_pose=_yaw_pose(0, 0), cameras={"CAM_A": {"timestamp": 5}})],
+                        "cameras.CAM_A.timestamp", "outside its log"),
+    "no frame pose": ([_frame(cameras={"CAM_A": {"timestamp": 0}})], "cameras", "need the frame's own ego_pose"),
+    "unknown camera": ([_frame(ego_pose=_yaw_pose(0, 0), cameras={"CAM_B": {"timestamp": 0}})], "cameras.CAM_B",
+                       "camera not in rig.yaml"),
+    "unknown key": ([_frame(ego_pose=_yaw_pose(0, 0), cameras={"CAM_A": {"exposure": 3}})], "cameras.CAM_A.exposure",
+                    "unknown field"),
+    "bad pose": ([_frame(ego_pose=_yaw_pose(0, 0), cameras={"CAM_A": {"ego_pose": [[1, 0], [0, 1]]}})],
+                 "cameras.CAM_A.ego_pose", "expected shape [4, 4]"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD_CAMERAS))
+def test_bad_per_camera_exposures_are_one_line(tmp_path, name):
+    frames, field, message = BAD_CAMERAS[name]
+    root = _write(tmp_path, frames=frames, labels=[])
+    with pytest.raises(RigLogError) as info:
+        RigLogReader(str(root)).frames()
+    text = str(info.value)
+    assert "\n" not in text and text.startswith(f"{root / 'frames.jsonl'}:1: field '{field}'") and message in text, text

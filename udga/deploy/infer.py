@@ -3,8 +3,8 @@
     python tools/infer.py [CONFIG] --onnx model.onnx --root DIR [DIR ...] [--split NAME] [--out DIR]
         [--score-threshold 0.3] [--threads N] [--no-progress]
 
-Each root's ``rig.yaml`` must be the calibration the file was exported for (:meth:`Runtime.check_rig`, exact;
-else exit 2, naming the camera and the difference). Its frames go through :class:`udga.deploy.runtime.Runtime`
+Every frame of each root must have the calibration the file was exported for (:meth:`Runtime.check_rig`, exact;
+else exit 2, naming the frame, the camera and the difference). Its frames go through :class:`udga.deploy.runtime.Runtime`
 (the evaluation's preprocessing, ONNX Runtime, the head's decoding). Outputs, as ``udga.engine.infer`` writes
 them, per root in ``<out>/<root folder name>/``: ``detections.jsonl`` (one line per frame, log then time order:
 ``frame``, ``log``, ``timestamp``, ``model`` (``onnx``), ``boxes`` in the ego frame of ``rig.yaml``, ``scores``,
@@ -109,7 +109,8 @@ def infer_onnx(onnx: str | os.PathLike, roots: Sequence[str], out_dir: str | os.
         in_rig = {c.name for c in read_rig(os.path.join(str(root), RIG_FILE)).cameras}
         reader = RigLogReader(str(root), cameras=list(runtime.names) if set(runtime.names) <= in_rig else None)
         frames = reader.frames(split)
-        check_root(runtime, frames[0], str(root))
+        for fr in frames:  # every frame: per-camera exposures (rig_log "cameras") move a camera from frame to frame
+            check_root(runtime, fr, f"{root} frame {fr.frame_id}")
         sets.append((root, reader, frames))
     out = Path(out_dir)
     record: dict[str, Any] = {"onnx": str(onnx), "source": runtime.source, "roots": {}}

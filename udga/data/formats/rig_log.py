@@ -10,7 +10,8 @@ A root holds (docs/datasets.md, "Rig and log"):
 - ``frames.jsonl``: one JSON object per line, ``frame`` (id), ``log`` (scene id), ``timestamp``
   (microseconds), ``images`` (camera name -> path relative to the root), optional ``ego_pose``
   (ego -> global: a 4x4 matrix, or ``translation`` with ``quaternion`` (w, x, y, z) or ``rotation`` (3x3),
-  as in ``rig.yaml``);
+  as in ``rig.yaml``), optional ``cameras`` (per camera its own ``timestamp`` and / or ``ego_pose`` for
+  staggered exposures, composed into cam -> ego: :mod:`udga.data.formats.rig_log_poses`);
 - ``labels.jsonl`` (optional): one box per line, ``frame``, ``box`` (x, y, z, l, w, h, yaw; ego
   frame, geometric centre), ``class``, optional ``instance``, ``id``, ``velocity`` (vx, vy m/s,
   ego frame; null = unknown), ``num_points`` (-1 = unknown) and ``attribute``;
@@ -27,12 +28,13 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Hashable, Iterator, Optional, Sequence
 
 import numpy as np
 import yaml
 
+from udga.data.formats.rig_log_poses import CameraTime, camera_pose, compose_cam2ego, parse_cameras
 from udga.data.formats.splits_io import read_scene_list
 from udga.data.records import CameraRecord, FrameRecord
 from udga.geometry import invert_transform, make_transform, quat_to_rotmat
@@ -51,7 +53,7 @@ _QUAT_TOL = 1e-3  # max | |q| - 1 | of a quaternion (then normalised), as the nu
 _RIG_KEYS = ({"cameras"}, {"ego_z_offset", "label_range"})  # (required, optional)
 _CAMERA_KEYS = ({"name", "width", "height", "translation"},
                 {"fx", "fy", "cx", "cy", "K", "rotation", "quaternion", "distortion"})
-_FRAME_KEYS = ({"frame", "log", "timestamp", "images"}, {"ego_pose"})
+_FRAME_KEYS = ({"frame", "log", "timestamp", "images"}, {"ego_pose", "cameras"})
 _LABEL_KEYS = ({"frame", "box", "class"}, {"instance", "id", "velocity", "num_points", "attribute"})
 _POSE_KEYS = ({"translation"}, {"rotation", "quaternion"})
 _PINHOLE = ("fx", "fy", "cx", "cy")
@@ -267,15 +269,15 @@ def read_jsonl(path: str) -> Iterator[tuple[str, Any]]:
             yield where, obj
 
 
-def _ego_pose(value: Any, where: str) -> np.ndarray:
+def _ego_pose(value: Any, where: str, name: str = "ego_pose") -> np.ndarray:
     """ego -> global [4, 4] from a 4x4 matrix, or ``translation`` [3] with ``quaternion`` (w, x, y, z) or ``rotation`` [3, 3]."""
     if isinstance(value, dict):
-        return _rigid(_check_keys(value, _POSE_KEYS, where, "ego_pose"), where, "ego_pose.")
-    T = _array(value, (4, 4), where, "ego_pose")
+        return _rigid(_check_keys(value, _POSE_KEYS, where, name), where, f"{name}.")
+    T = _array(value, (4, 4), where, name)
     if not np.array_equal(T[3], [0.0, 0.0, 0.0, 1.0]):
-        raise _fail(where, "ego_pose", f"the last row of a 4x4 pose must be (0, 0, 0, 1), got {T[3].tolist()}")
+        raise _fail(where, name, f"the last row of a 4x4 pose must be (0, 0, 0, 1), got {T[3].tolist()}")
     T = T.copy()
-    T[:3, :3] = _rotation_matrix(T[:3, :3], where, "ego_pose")  # the nearest rotation, as the dict form
+    T[:3, :3] = _rotation_matrix(T[:3, :3], where, name)  # the nearest rotation, as the dict form
     return T
 
 
@@ -289,6 +291,7 @@ class _FrameRow:
     timestamp: int  # microseconds
     images: dict[str, str]  # camera name -> absolute image path
     ego2global: Optional[np.ndarray]  # [4, 4] ego -> global as written (before ego_z_offset), None = no pose
+    cameras: dict[str, CameraTime] = field(default_factory=dict)  # per-camera exposure times / poses (optional)
 
 
 def _frame_row(row: Any, where: str, root: str, rig_cameras: Sequence[str]) -> _FrameRow:
@@ -308,9 +311,14 @@ def _frame_row(row: Any, where: str, root: str, rig_cameras: Sequence[str]) -> _
             raise _fail(where, f"images.{cam}", f"image paths are relative to the root, got the absolute path {rel}")
         paths[cam] = os.path.abspath(os.path.join(root, rel))
     pose = row.get("ego_pose")
+    cams = {}
+    if row.get("cameras") is not None:
+        if pose is None:
+            raise _fail(where, "cameras", "per-camera times and poses need the frame's own ego_pose")
+        cams = parse_cameras(row["cameras"], where, rig_cameras, _check_keys, _ego_pose, _integer, _fail)
     return _FrameRow(where=where, frame_id=_string(row["frame"], where, "frame"), log=_string(row["log"], where, "log"),
                      timestamp=_integer(row["timestamp"], where, "timestamp", 0), images=paths,
-                     ego2global=None if pose is None else _ego_pose(pose, where))
+                     ego2global=None if pose is None else _ego_pose(pose, where), cameras=cams)
 
 
 @dataclass
@@ -482,11 +490,21 @@ class RigLogReader:
         """One FrameRecord per frame of the split's logs, in log then time order."""
         return [self._record(row) for log in self.split_logs(split) for row in self._logs[log]]
 
+    def _cam2ego(self, row: _FrameRow, name: str) -> np.ndarray:
+        """Camera ``name`` -> the key frame's ego frame (rig.yaml's, before ego_z_offset): the rig's mount, composed
+        with the camera's own ego pose where the row gives its exposure (:mod:`udga.data.formats.rig_log_poses`)."""
+        mount = next(c.cam2ego for c in self.rig.cameras if c.name == name)
+        if name not in row.cameras:
+            return mount
+        log = self._logs[row.log]
+        pose = camera_pose(row.cameras[name], [r.timestamp for r in log], [r.ego2global for r in log], row.where, name, _fail)
+        return compose_cam2ego(mount, row.ego2global, pose)
+
     def _record(self, row: _FrameRow) -> FrameRecord:
         shift = make_transform(np.eye(3), np.array([0.0, 0.0, self.ego_z_offset]))
         ego2global = (row.ego2global if row.ego2global is not None else np.eye(4)) @ invert_transform(shift)
         by_name = {c.name: c for c in self.rig.cameras}
-        cams = [CameraRecord(name=n, image_path=row.images[n], K=by_name[n].K, cam2ego=shift @ by_name[n].cam2ego,
+        cams = [CameraRecord(name=n, image_path=row.images[n], K=by_name[n].K, cam2ego=shift @ self._cam2ego(row, n),
                              width=by_name[n].width, height=by_name[n].height, distortion=by_name[n].distortion)
                 for n in self.cameras]
         boxes = self._boxes.get(row.frame_id, [])

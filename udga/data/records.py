@@ -23,7 +23,8 @@ class CameraRecord:
     cam2ego: np.ndarray  # [4, 4] OpenCV camera frame -> key-frame ego frame
     width: int  # image width, pixels
     height: int  # image height, pixels
-    distortion: Optional[np.ndarray] = None  # [5] OpenCV (k1, k2, p1, p2, k3) of the stored image; None = already undistorted
+    distortion: Optional[np.ndarray] = None  # OpenCV coefficients of the stored image, their count the lens model
+    # (udga.data.formats.io.LENS_MODELS): [5] (k1, k2, p1, p2, k3), [8] rational, [4] fisheye; None = already undistorted
 
 
 @dataclass

@@ -71,7 +71,7 @@ class CameraRecipe:
     width: int  # stored image, pixels
     height: int
     K: np.ndarray  # [3, 3] of the stored image
-    distortion: Optional[np.ndarray]  # [5] OpenCV (k1, k2, p1, p2, k3), None: pinhole
+    distortion: Optional[np.ndarray]  # OpenCV coefficients: [5] radtan5, [8] rational8, [4] fisheye4; None: pinhole
     resize: tuple[int, int]  # (width, height) after cv2.resize
     interpolation: str  # "area" or "linear"
     warp: np.ndarray  # [2, 3] resized image -> network input (cv2.warpAffine, bilinear, zeros outside)
@@ -81,7 +81,7 @@ class CameraRecipe:
     def from_dict(cls, d: Mapping[str, Any]) -> "CameraRecipe":
         dist = d.get("distortion")
         return cls(str(d["name"]), int(d["width"]), int(d["height"]), np.asarray(d["K"], np.float64).reshape(3, 3),
-                   None if dist is None else np.asarray(dist, np.float64).reshape(5), (int(d["resize"][0]), int(d["resize"][1])),
+                   None if dist is None else np.asarray(dist, np.float64).reshape(-1), (int(d["resize"][0]), int(d["resize"][1])),
                    str(d["interpolation"]), np.asarray(d["warp"], np.float64).reshape(2, 3), int(d.get("reduce", 1)))
 
     def to_dict(self) -> dict[str, Any]:
@@ -94,12 +94,15 @@ _MAPS: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}  # undistortion tables, o
 
 
 def _undistort(img: np.ndarray, K: np.ndarray, dist: np.ndarray) -> np.ndarray:
-    """``img`` undistorted keeping ``K`` (the tables of ``udga.data.formats.io.undistort_image``)."""
+    """``img`` undistorted keeping ``K`` (the tables of ``udga.data.formats.io.undistort_image``; 4 coefficients:
+    the fisheye4 model of ``cv2.fisheye``, 5 or 8: OpenCV's radtan5 / rational8)."""
     if not np.any(dist):
         return img
     key = K.tobytes() + dist.tobytes() + np.asarray(img.shape[:2]).tobytes()
     if key not in _MAPS:
-        _MAPS[key] = cv2.initUndistortRectifyMap(K, dist, None, K, (img.shape[1], img.shape[0]), cv2.CV_16SC2)
+        size = (img.shape[1], img.shape[0])
+        _MAPS[key] = (cv2.fisheye.initUndistortRectifyMap(K, dist, np.eye(3), K, size, cv2.CV_16SC2) if dist.size == 4
+                      else cv2.initUndistortRectifyMap(K, dist, None, K, size, cv2.CV_16SC2))
     map1, map2 = _MAPS[key]
     return cv2.remap(img, map1, map2, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT)
 
@@ -239,9 +242,10 @@ class Runtime:
                                    f"{', '.join(names)}")
         for n, name in enumerate(names):
             cam = mine[name]
-            dist = np.zeros(5) if distortions[n] is None else np.asarray(distortions[n], np.float64).reshape(5)
+            dist = np.zeros(5) if distortions[n] is None else np.asarray(distortions[n], np.float64).reshape(-1)
             ref = np.zeros(5) if cam.distortion is None else cam.distortion
-            if tuple(sizes[n]) != (cam.width, cam.height) or np.any(np.abs(dist - ref) > EXACT * np.maximum(1.0, np.abs(ref))):
+            if tuple(sizes[n]) != (cam.width, cam.height) or dist.shape != ref.shape or np.any(
+                    np.abs(dist - ref) > EXACT * np.maximum(1.0, np.abs(ref))):
                 raise RigMismatchError(f"{self.path} was built for another camera {name} than {where}'s: stored image "
                                        f"{tuple(sizes[n])} (the export's {(cam.width, cam.height)}), distortion "
                                        f"{np.round(dist, 6).tolist()} (the export's {np.round(ref, 6).tolist()})")

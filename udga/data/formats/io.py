@@ -15,13 +15,19 @@ import numpy as np
 
 from udga.utils import get_logger
 
-__all__ = ["DataFileError", "LIDAR_DIMS", "REDUCTIONS", "load_image", "decode_image", "load_lidar_points", "undistort_image"]
+__all__ = ["DataFileError", "LIDAR_DIMS", "REDUCTIONS", "LENS_MODELS", "load_image", "decode_image", "load_lidar_points",
+           "undistort_image"]
 
 _LOG = get_logger(__name__)
 
 LIDAR_DIMS = 5  # floats per point in a .pcd.bin / Lyft .bin file: x, y, z, intensity, ring
 # decoding at 1/r of the stored size (JPEG DCT scaling): r -> OpenCV's flag
 REDUCTIONS = {1: cv2.IMREAD_COLOR, 2: cv2.IMREAD_REDUCED_COLOR_2, 4: cv2.IMREAD_REDUCED_COLOR_4, 8: cv2.IMREAD_REDUCED_COLOR_8}
+
+
+# a camera record's distortion coefficients name their lens model by their count (OpenCV's orders):
+# 5 radtan5 (k1, k2, p1, p2, k3), 8 rational8 (k1, k2, p1, p2, k3, k4, k5, k6), 4 fisheye4 (k1..k4, cv2.fisheye)
+LENS_MODELS = {5: "radtan5", 8: "rational8", 4: "fisheye4"}
 
 
 class DataFileError(OSError):
@@ -35,21 +41,26 @@ def _require_file(path: str, what: str) -> None:
 
 @functools.lru_cache(maxsize=64)
 def _undistort_maps(K_bytes: bytes, dist_bytes: bytes, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """OpenCV remap tables of one camera (undistorted pixel -> stored pixel), computed once per process."""
+    """OpenCV remap tables of one camera (undistorted pixel -> stored pixel), computed once per process; the lens
+    model is the coefficient count (:data:`LENS_MODELS`)."""
     K = np.frombuffer(K_bytes, dtype=np.float64).reshape(3, 3)
     dist = np.frombuffer(dist_bytes, dtype=np.float64)
+    if LENS_MODELS[dist.shape[0]] == "fisheye4":
+        return cv2.fisheye.initUndistortRectifyMap(K, dist, np.eye(3), K, (width, height), cv2.CV_16SC2)
     return cv2.initUndistortRectifyMap(K, dist, None, K, (width, height), cv2.CV_16SC2)
 
 
 def undistort_image(img: np.ndarray, K: np.ndarray, distortion: np.ndarray) -> np.ndarray:
-    """Undistort an image [H, W, 3] with OpenCV (k1, k2, p1, p2, k3), keeping the same K.
+    """Undistort an image [H, W, 3] with OpenCV, keeping the same K; ``distortion``: 5 (radtan5), 8 (rational8) or
+    4 (fisheye4, ``cv2.fisheye``) coefficients (:data:`LENS_MODELS`).
 
     The remap tables are computed once per (K, distortion, image size), i.e. once per camera,
     and reused for every later image of that camera (bilinear, black outside the stored image).
     """
     dist = np.asarray(distortion, dtype=np.float64).reshape(-1)
-    if dist.shape[0] != 5:
-        raise ValueError(f"distortion must have 5 coefficients (k1, k2, p1, p2, k3), got {dist.shape[0]}")
+    if dist.shape[0] not in LENS_MODELS:
+        raise ValueError(f"distortion must have 5 (radtan5: k1, k2, p1, p2, k3), 8 (rational8: ..., k4, k5, k6) or 4 "
+                         f"(fisheye4: k1..k4) coefficients, got {dist.shape[0]}")
     if not np.any(dist):
         return img
     K64 = np.ascontiguousarray(K, dtype=np.float64)

@@ -4,7 +4,8 @@ A root holds (docs/datasets.md, "Rig and log"):
 
 - ``rig.yaml``: ``cameras`` (per camera ``name``, ``width``, ``height``, intrinsics ``fx, fy, cx, cy``
   or a 3x3 ``K``, cam -> ego pose as ``rotation`` (3x3) or ``quaternion`` (w, x, y, z) plus
-  ``translation`` (metres), optional OpenCV ``distortion`` (k1, k2, p1, p2, k3)), optional
+  ``translation`` (metres), optional OpenCV ``distortion`` of ``distortion_model`` ``radtan5`` (default: k1, k2, p1,
+  p2, k3), ``rational8`` (k1, k2, p1, p2, k3, k4, k5, k6) or ``fisheye4`` (k1..k4, ``cv2.fisheye``)), optional
   ``ego_z_offset`` (the ego origin's height above the road, added to every ego z) and optional
   ``label_range`` (xmin, ymin, zmin, xmax, ymax, zmax: label centres outside it are an error);
 - ``frames.jsonl``: one JSON object per line, ``frame`` (id), ``log`` (scene id), ``timestamp``
@@ -40,7 +41,7 @@ from udga.data.records import CameraRecord, FrameRecord
 from udga.geometry import invert_transform, make_transform, quat_to_rotmat
 from udga.utils import get_logger
 
-__all__ = ["RigLogError", "RigCamera", "Rig", "RigLogReader", "read_rig", "read_jsonl",
+__all__ = ["RigLogError", "RigCamera", "Rig", "RigLogReader", "read_rig", "read_jsonl", "DISTORTION_MODELS",
            "RIG_FILE", "FRAMES_FILE", "LABELS_FILE", "SPLITS_FILE", "DEFAULT_LABEL_RANGE"]
 
 _LOG = get_logger(__name__)
@@ -52,7 +53,8 @@ _QUAT_TOL = 1e-3  # max | |q| - 1 | of a quaternion (then normalised), as the nu
 
 _RIG_KEYS = ({"cameras"}, {"ego_z_offset", "label_range"})  # (required, optional)
 _CAMERA_KEYS = ({"name", "width", "height", "translation"},
-                {"fx", "fy", "cx", "cy", "K", "rotation", "quaternion", "distortion"})
+                {"fx", "fy", "cx", "cy", "K", "rotation", "quaternion", "distortion", "distortion_model"})
+DISTORTION_MODELS = {"radtan5": 5, "rational8": 8, "fisheye4": 4}  # model -> coefficients (OpenCV's order)
 _FRAME_KEYS = ({"frame", "log", "timestamp", "images"}, {"ego_pose", "cameras"})
 _LABEL_KEYS = ({"frame", "box", "class"}, {"instance", "id", "velocity", "num_points", "attribute"})
 _POSE_KEYS = ({"translation"}, {"rotation", "quaternion"})
@@ -150,7 +152,7 @@ class RigCamera:
     height: int  # pixels
     K: np.ndarray  # [3, 3] intrinsics, pixels
     cam2ego: np.ndarray  # [4, 4] OpenCV camera -> ego frame, before ego_z_offset
-    distortion: Optional[np.ndarray] = None  # [5] OpenCV (k1, k2, p1, p2, k3) of the stored images
+    distortion: Optional[np.ndarray] = None  # OpenCV coefficients of the stored images: [5] radtan5, [8] rational8, [4] fisheye4
 
 
 @dataclass
@@ -195,9 +197,14 @@ def _rig_camera(row: Any, where: str, index: int) -> RigCamera:
     width = _integer(row["width"], where, f"{p}width", 1)
     height = _integer(row["height"], where, f"{p}height", 1)
     K = _intrinsics(row, where, p)
+    model = row.get("distortion_model", "radtan5")
+    if model not in DISTORTION_MODELS:
+        raise _fail(where, f"{p}distortion_model", f"unknown lens model {model!r} (one of {sorted(DISTORTION_MODELS)})")
     dist = None
     if row.get("distortion") is not None:
-        dist = _array(row["distortion"], (5,), where, f"{p}distortion")
+        dist = _array(row["distortion"], (DISTORTION_MODELS[model],), where, f"{p}distortion")  # its count: the model
+    elif "distortion_model" in row:
+        raise _fail(where, f"{p}distortion", f"missing: distortion_model {model} needs its coefficients")
     return RigCamera(name=name, width=width, height=height, K=K, cam2ego=_rigid(row, where, p), distortion=dist)
 
 

@@ -18,6 +18,7 @@ import numpy as np
 import yaml
 
 from udga.data.formats import read_frames
+from udga.data.formats.io import LENS_MODELS
 from udga.data.formats.rig_log import FRAMES_FILE, LABELS_FILE, RIG_FILE, SPLITS_FILE
 from udga.data.records import CameraRecord, FrameRecord
 from udga.utils import get_logger
@@ -29,7 +30,8 @@ CALIBRATION_TOL = 1e-6  # max abs difference (pixels, metres, unitless) of a cam
 
 
 def _distortion(cam: CameraRecord) -> np.ndarray:
-    return np.zeros(5) if cam.distortion is None else np.asarray(cam.distortion, dtype=np.float64).reshape(5)
+    """The camera's coefficients (their count the lens model, ``udga.data.formats.io.LENS_MODELS``); none: radtan5 zeros."""
+    return np.zeros(5) if cam.distortion is None else np.asarray(cam.distortion, dtype=np.float64).reshape(-1)
 
 
 def check_fixed_rig(frames: Sequence[FrameRecord], tol: float = CALIBRATION_TOL) -> list[CameraRecord]:
@@ -50,6 +52,9 @@ def check_fixed_rig(frames: Sequence[FrameRecord], tol: float = CALIBRATION_TOL)
             if (a.width, a.height) != (b.width, b.height):
                 raise ValueError(f"frame {fr.frame_id} camera {b.name}: image size {b.width}x{b.height} differs from "
                                  f"frame {ref.frame_id}'s {a.width}x{a.height}; rig_log has one rig.yaml per root")
+            if _distortion(a).shape != _distortion(b).shape:
+                raise ValueError(f"frame {fr.frame_id} camera {b.name}: lens model {LENS_MODELS.get(_distortion(b).size)} "
+                                 f"differs from frame {ref.frame_id}'s {LENS_MODELS.get(_distortion(a).size)}")
             for what, x, y in (("K", a.K, b.K), ("cam2ego", a.cam2ego, b.cam2ego), ("distortion", _distortion(a), _distortion(b))):
                 diff = float(np.abs(np.asarray(x) - np.asarray(y)).max())
                 if diff > tol:
@@ -67,6 +72,9 @@ def _rig_dict(cameras: Sequence[CameraRecord], ego_z_offset: float) -> dict[str,
                                "translation": np.asarray(c.cam2ego[:3, 3], dtype=float).tolist()}
         if c.distortion is not None:
             row["distortion"] = _distortion(c).tolist()
+            model = LENS_MODELS[len(row["distortion"])]
+            if model != "radtan5":
+                row["distortion_model"] = model
         cams.append(row)
     return {"ego_z_offset": float(ego_z_offset), "cameras": cams}
 

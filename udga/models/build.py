@@ -57,7 +57,7 @@ def build_bevdepth(cfg: ModelConfig, input_size: Sequence[int]) -> BEVDepthDetec
     dn = cfg.depthnet
     depthnet = DepthNet(encoder.out_channels, dn.mid_channels, cfg.context_channels, D, dn.num_res_blocks,
                         dn.aspp_channels, dn.aspp_dilations, dn.aspp_dropout, dn.camera_norm, dn.camera_frame,
-                        checkpointing=dn.checkpointing)
+                        checkpointing=dn.checkpointing, geometry_maps=dn.geometry_maps)
     lift = LiftSplat((H // bb.out_stride, W // bb.out_stride), bb.out_stride, cfg.depth_bins, cfg.bev_range,
                      cfg.bev_resolution, cfg.z_range)
     be = cfg.bev_encoder

@@ -31,6 +31,7 @@ class DepthNetConfig:
     camera_norm: Literal["batchnorm", "scaled"] = "batchnorm"  # camera vector: batchnorm (BEVDepth; its statistics pin the source rig) or scaled (unit-free input intrinsics, no statistics; docs/results.md)
     camera_frame: Literal["sensor", "augmented"] = "sensor"  # extrinsics in the camera vector: sensor (BEVDepth: cam2ego, the BEV augmentation as its own 5 values) or augmented (bev_aug @ cam2ego: the released code, whose yaw copies rotate the extrinsics the DepthNet sees)
     checkpointing: bool = False  # activation checkpointing of the depth branch's residual blocks (as model.backbone.checkpointing)
+    geometry_maps: tuple[Literal["ground_depth", "inverse_focal", "plucker"], ...] = ()  # per-cell geometry concatenated to the DepthNet's input (udga/models/geometry_maps.py): ground_depth (the road's depth along the ray, bin units, + below-horizon), inverse_focal (W / fx', H / fy'), plucker (ray direction and moment, ego frame); empty: BEVDepth's
 
 
 @dataclass

@@ -9,6 +9,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from udga.models.blocks import conv_bn_relu, residual_stage, run_checkpointed
+from udga.models.geometry_maps import geometry_channels
 
 __all__ = ["DepthNet", "camera_vector", "CAMERA_VECTOR_DIM", "CAMERA_VECTOR_NAMES", "CAMERA_NORMS"]
 
@@ -104,19 +105,24 @@ class DepthNet(nn.Module):
         camera_frame: ``sensor`` (the vector's extrinsics are cam2ego) or ``augmented`` (bev_aug @ cam2ego);
             read by the detector, which builds the vector.
         checkpointing: recompute the residual blocks' activations in backward (``model.depthnet.checkpointing``).
+        geometry_maps: the per-cell maps of :mod:`udga.models.geometry_maps` concatenated to the image features
+            before the shared reduce conv (``model.depthnet.geometry_maps``; empty: none, the BEVDepth DepthNet);
+            built by the detector.
     """
 
     def __init__(self, in_channels: int, mid_channels: int, context_channels: int, depth_channels: int,
                  num_res_blocks: int = 3, aspp_channels: int = 256, aspp_dilations: Sequence[int] = (6, 12, 18),
                  aspp_dropout: float = 0.5, camera_norm: str = "batchnorm", camera_frame: str = "sensor",
-                 checkpointing: bool = False) -> None:
+                 checkpointing: bool = False, geometry_maps: Sequence[str] = ()) -> None:
         super().__init__()
         if camera_norm not in CAMERA_NORMS:
             raise ValueError(f"model.depthnet.camera_norm must be one of {CAMERA_NORMS}, got {camera_norm!r}")
         if camera_frame not in ("sensor", "augmented"):
             raise ValueError(f"model.depthnet.camera_frame must be 'sensor' or 'augmented', got {camera_frame!r}")
         self.camera_norm, self.camera_frame, self.checkpointing = camera_norm, camera_frame, checkpointing
-        self.reduce = conv_bn_relu(in_channels, mid_channels)
+        self.geometry_maps = tuple(geometry_maps)
+        self.geometry_channels = geometry_channels(self.geometry_maps)
+        self.reduce = conv_bn_relu(in_channels + self.geometry_channels, mid_channels)
         # batchnorm (BEVDepth): running statistics of the source rig(s); a camera parameter that is
         # constant there (every cx of one rig) gets a near-zero variance, so another rig's value is
         # thousands of standard deviations out. scaled: unit-free input intrinsics, no statistics.
@@ -132,9 +138,16 @@ class DepthNet(nn.Module):
         )
         self.depth_out = nn.Conv2d(mid_channels, depth_channels, 1)
 
-    def forward(self, feats: torch.Tensor, cam_vec: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """feats [BN, Cin, h, w], cam_vec [BN, 27] -> (depth logits [BN, D, h, w], context [BN, C, h, w])."""
-        x = self.reduce(feats)
+    def forward(self, feats: torch.Tensor, cam_vec: torch.Tensor,
+                geometry: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """feats [BN, Cin, h, w], cam_vec [BN, 27], geometry [BN, G, h, w] (with ``geometry_maps``) ->
+        (depth logits [BN, D, h, w], context [BN, C, h, w])."""
+        if (geometry is None) != (self.geometry_channels == 0) or (
+                geometry is not None and geometry.shape[1] != self.geometry_channels):
+            got = None if geometry is None else tuple(geometry.shape)
+            raise ValueError(f"DepthNet built with geometry maps {list(self.geometry_maps)} "
+                             f"({self.geometry_channels} channels) was given geometry {got}")
+        x = self.reduce(feats if geometry is None else torch.cat([feats, geometry.to(feats.dtype)], 1))
         v = self.cam_bn(cam_vec.to(x.dtype))  # [BN, 27]
         ctx_gate_in = self.context_mlp(v)[..., None, None]  # [BN, mid, 1, 1]
         depth_gate_in = self.depth_mlp(v)[..., None, None]

@@ -17,6 +17,7 @@ from udga.geometry import wrap_angle
 from udga.models.backbone import ImageEncoder
 from udga.models.bev_encoder import BEVEncoder
 from udga.models.depthnet import DepthNet, camera_vector
+from udga.models.geometry_maps import geometry_maps
 from udga.models.head import CenterPointHead
 from udga.models.view_transform import LiftSplat, focal_depth_scale
 
@@ -140,13 +141,26 @@ class BEVDepthDetector(nn.Module):
         given), so ``batch["prev"]`` works too.
         """
         B, N = batch["imgs"].shape[:2]
-        bev_aug = batch["bev_aug"] if bev_aug is None else bev_aug
         feats = self.image_encoder(batch["imgs"].flatten(0, 1))  # [BN, Cf, h, w]
+        cam, geometry = self.depth_conditions(batch, tuple(feats.shape[-2:]), bev_aug)
+        depth, context = self.depthnet(feats, cam, geometry)
+        return depth.unflatten(0, (B, N)), context.unflatten(0, (B, N))
+
+    def depth_conditions(self, batch: dict[str, Any], feat_size: tuple[int, int],
+                         bev_aug: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, Optional[torch.Tensor]]:
+        """What the DepthNet conditions on besides the image: the camera vector [BN, 27] and, with
+        ``model.depthnet.geometry_maps``, the maps [BN, G, h, w] of the ``feat_size`` depth cells (else None)."""
+        bev_aug = batch["bev_aug"] if bev_aug is None else bev_aug
         size = self.input_size if self.depthnet.camera_norm == "scaled" else None
         cam2ego = batch["cam2ego"] if self.depthnet.camera_frame == "sensor" else bev_aug[:, None] @ batch["cam2ego"]
         cam = camera_vector(batch["intrinsics"], batch["img_aug"], bev_aug, cam2ego, size).flatten(0, 1)  # [BN, 27]
-        depth, context = self.depthnet(feats, cam)
-        return depth.unflatten(0, (B, N)), context.unflatten(0, (B, N))
+        if not self.depthnet.geometry_maps:
+            return cam, None
+        # rays of the network-input cells; the road's depth in the bins' units (the sensor frame's z = 0)
+        geometry = geometry_maps(self.depthnet.geometry_maps, batch["intrinsics"], batch["img_aug"], batch["cam2ego"],
+                                 self.input_size, feat_size, self.depth_bins[1], self.depth_scale(batch),
+                                 None if self.depthnet.camera_frame == "sensor" else cam2ego)
+        return cam, geometry.flatten(0, 1)
 
     def expected_depth(self, depth_logits: torch.Tensor, depth_scale: Optional[torch.Tensor] = None) -> tuple[torch.Tensor, torch.Tensor]:
         """[B, N, D, h, w] logits -> (probabilities fp32 [B, N, D, h, w], sum(softmax * centres) [B, N, h, w] metres;

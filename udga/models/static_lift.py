@@ -22,7 +22,6 @@ from typing import Any, Optional, Sequence
 import torch
 from torch import nn
 
-from udga.models.depthnet import camera_vector
 from udga.models.detector import BEVDepthDetector
 from udga.ops import flat_cell_index
 
@@ -137,18 +136,17 @@ class StaticBEVDepth(nn.Module):
             if detector.mask_padding_context:
                 keep = detector.image_cells(batch, tuple(points.shape[3:5]))[0]  # [N, h, w]
             self.lift = StaticLiftSplat.from_points(detector.lift_splat, points, keep)
-            dn = detector.depthnet
-            size = detector.input_size if dn.camera_norm == "scaled" else None
-            cam2ego = batch["cam2ego"] if dn.camera_frame == "sensor" else batch["bev_aug"][:, None] @ batch["cam2ego"]
-            cam = camera_vector(batch["intrinsics"], batch["img_aug"], batch["bev_aug"], cam2ego, size)  # [1, N, 27]
-        self.register_buffer("camera", cam.flatten(0, 1).float())  # [N, 27]
+            cam, geometry = detector.depth_conditions(batch, tuple(points.shape[3:5]))  # [N, 27], [N, G, h, w]
+        self.register_buffer("camera", cam.float())
+        # the geometry maps of this calibration: constants of the exported graph (None: the DepthNet takes none)
+        self.register_buffer("geometry", None if geometry is None else geometry.float())
         self.names = output_names(detector)
 
     def forward(self, imgs: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """imgs [1, N, 3, H, W] (normalised) -> the head maps [1, c, Y, X] in :func:`output_names` order."""
         det = self.detector
         feats = det.image_encoder(imgs.flatten(0, 1))  # [N, Cf, h, w]
-        depth, context = det.depthnet(feats, self.camera)  # [N, D, h, w], [N, C, h, w]
+        depth, context = det.depthnet(feats, self.camera, self.geometry)  # [N, D, h, w], [N, C, h, w]
         probs = depth.float().softmax(1)
         bev = self.lift(probs[None], context[None])
         outputs = det.head(det.bev_encode(bev))

@@ -88,3 +88,18 @@ def test_rig_yaml_names_the_lens_model_and_its_coefficients(tmp_path):
                          ({"distortion_model": "rational8"}, "needs its coefficients")):
         with pytest.raises(RigLogError, match=message):
             read_rig(_rig(tmp_path, **cam))
+
+
+def test_the_converter_writes_the_lens_model_back(tmp_path):
+    import json
+
+    from udga.data.formats.rig_log import RigLogReader
+    from udga.data.formats.rig_log_write import write_rig_log
+
+    src = tmp_path / "src"
+    src.mkdir()
+    _rig(src, distortion=LENSES["fisheye4"].tolist(), distortion_model="fisheye4")
+    (src / "frames.jsonl").write_text(json.dumps({"frame": "f0", "log": "a", "timestamp": 0, "images": {"CAM_A": "x.png"}}) + "\n")
+    write_rig_log({"all": RigLogReader(str(src)).frames()}, str(tmp_path / "out"))
+    (cam,) = read_rig(str(tmp_path / "out" / "rig.yaml")).cameras
+    np.testing.assert_array_equal(cam.distortion, LENSES["fisheye4"])

@@ -142,12 +142,13 @@ def test_a_lever_is_the_row_with_it_minus_the_row_without_it_at_equal_steps() ->
     missing are left out."""
     rows = [record(DG_REL, s, 0.25, steps=1440) for s in range(5)]
     rows += [record("released recipe without L_d", s, 0.22, abs_rel=0.1, steps=1440) for s in range(5)]
-    rows += [record("released recipe without yaw copies", s, 0.22, steps=720) for s in range(5)]
+    rows += [record("released recipe without yaw copies, as many steps", s, 0.22, steps=720) for s in range(5)]
     got = lever_rows(rows)
     assert [g[:4] for g in got[:3]] == [["LiDAR depth L_d", "target NDS*", "1440 / 1440", "reproduced (5 seeds)"],
                                         ["LiDAR depth L_d", "source NDS*", "1440 / 1440", "not resolved (5 seeds)"],
                                         ["LiDAR depth L_d", "target depth AbsRel", "1440 / 1440", "reversed (5 seeds)"]]
-    assert got[3][:3] == ["yaw copies", "target NDS*", "refused: steps differ (1440 / 720)"] and len(got) == 6
+    assert got[3][:3] == ["yaw copies (against the row without them, at equal steps)", "target NDS*",
+                          "refused: steps differ (1440 / 720)"] and len(got) == 6
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     assert "| LiDAR depth L_d | target NDS* | 1440 / 1440 | reproduced (5 seeds) | +0.030 ± 0.000 |" in text
 

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Sequence
 
 from udga.results.report import aggregate, depth_ratio_means
-from udga.results.rows import (ADAPT_ROWS, DG_PAPER, DG_RELEASED, DG_ROBUST, DT, DT_FOCAL, DT_FOCAL_SCALED,
-                               DT_FOCAL_SCALED_LONG, DT_LONG, NO_FOCAL, NO_LD, NO_OV, NO_YAW, ORACLE, OV_EXPECTED, Row,
-                               row_named)
+from udga.results.rows import (ADAPT_ROWS, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
+                               DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, MAPS_ALL, MAPS_GROUND, MAPS_INVF,
+                               MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
 from udga.utils.markdown import markdown_table
 
@@ -58,15 +58,22 @@ CLAIMS = (
 GAP_GOALS = (50.0, 90.0)  # % of the gap UDGA 5 % closes: the released-recipe issue's goal, the rig-geometry issue's
 UDGA, ADAPTER = ADAPT_ROWS["udga_5pct"], ADAPT_ROWS["adapter_5pct"]
 RATIO_GOAL = 0.10  # the depth goal: per camera, target / source median depth ratio within 10 % of 1
-RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV)  # rows the goal is read on
+RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV, DG_SCALED, DG_OV_TRUTH,
+              MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
     ("L_ov (the chosen λ_ov against 0)", DG_RELEASED, NO_OV),
     ("LiDAR depth L_d", DG_RELEASED, NO_LD),
     ("focal normalisation", DG_RELEASED, NO_FOCAL),
     ("the logits form of L_ov (against the paper text's)", DG_RELEASED, OV_EXPECTED),
-    ("yaw copies", DG_RELEASED, NO_YAW),
+    ("yaw copies (against the row without them, at equal steps)", DG_RELEASED, NO_YAW_LONG),
+    ("the scaled camera vector, in the released recipe", DG_SCALED, DG_RELEASED),
+    ("the truth-minimal L_ov, in place of the logits form", DG_OV_TRUTH, DG_RELEASED),
     ("focal normalisation, in DT", DT_FOCAL, DT),
     ("the scaled camera vector, in DT + focal", DT_FOCAL_SCALED, DT_FOCAL),
+    ("the ground-depth map, in the strongest DT", MAPS_GROUND, DT_FOCAL_SCALED_LONG),
+    ("the inverse-focal map, in the strongest DT", MAPS_INVF, DT_FOCAL_SCALED_LONG),
+    ("the Plücker map, in the strongest DT", MAPS_PLUCKER, DT_FOCAL_SCALED_LONG),
+    ("all three geometry maps, in the strongest DT", MAPS_ALL, DT_FOCAL_SCALED_LONG),
 )
 LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
                  ("target depth AbsRel", "depth_abs_rel", "target", False))

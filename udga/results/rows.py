@@ -14,7 +14,8 @@ from typing import Sequence
 
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
-           "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
+           "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
+           "GEOMETRY_SCREEN", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -82,8 +83,33 @@ NO_OV = Row("dg_official_no_ov", "released recipe without L_ov", "dg_official", 
 # the strongest DT at equal steps
 DT_FOCAL_SCALED_LONG = Row("dt_focal_scaled_long", "DT + focal, scaled camera vector, the released recipe's steps",
                            "dt", ("model.depthnet.camera_norm=scaled", "train.epochs=20"), focal=True)
+# the yaw-copies lever at equal steps: without the copies an epoch is half as long, so twice the epochs
+NO_YAW_LONG = Row("dg_official_no_yaw_long", "released recipe without yaw copies, as many steps", "dg_official",
+                  ("data.augment.yaw_copies=0", "train.epochs=20"), chosen_ov=True)
+DG_SCALED = Row("dg_official_scaled", "released recipe + scaled camera vector", "dg_official",
+                ("model.depthnet.camera_norm=scaled",), chosen_ov=True)
+# the truth-minimal L_ov (methods/ovrobust.yaml's residual and masks on the paper text's form) in place of the logits form
+DG_OV_TRUTH = Row("dg_official_ovtruth", "released recipe with the truth-minimal L_ov", "dg_official",
+                  ("loss.overlap.form=expected", "loss.overlap.residual=rel", "loss.overlap.robust=log",
+                   "loss.overlap.robust_scale=0.02", "loss.overlap.static_temporal=true", "loss.overlap_weight=5.0"))
+
+
+def _maps(*names: str) -> str:
+    return f"model.depthnet.geometry_maps=[{','.join(names)}]"
+
+
+_STRONGEST = ("model.depthnet.camera_norm=scaled", "train.epochs=20")  # the strongest DT at the released recipe's steps
+MAPS_GROUND = Row("dt_maps_ground", "strongest DT + ground-depth map", "dt", (*_STRONGEST, _maps("ground_depth")), focal=True)
+MAPS_INVF = Row("dt_maps_invfocal", "strongest DT + inverse-focal map", "dt", (*_STRONGEST, _maps("inverse_focal")),
+                focal=True)
+MAPS_PLUCKER = Row("dt_maps_plucker", "strongest DT + Plücker map", "dt", (*_STRONGEST, _maps("plucker")), focal=True)
+MAPS_ALL = Row("dt_maps_all", "strongest DT + all geometry maps", "dt",
+               (*_STRONGEST, _maps("ground_depth", "inverse_focal", "plucker")), focal=True)
+GEOMETRY_SCREEN = (MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # chosen among on the source val, seed 0
+
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
-            DT_FOCAL_SCALED_LONG)  # the released stage's rows: the recipe first, then the rows beside it
+            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN)  # the released stage's rows:
+# the recipe first, then the rows beside it
 
 ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row
 ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct", "udga", "UDGA 5%"), AdaptRow("adapter_5pct", "adapter", "Adapter 5%"))}

@@ -13,7 +13,7 @@
 # The console shows one line per stage (bars on a terminal, a progress line a minute without one); every tool's
 # output goes to $WORK/quickstart.log (--verbose: to the console too). Reruns reuse every finished stage (and say
 # so); --fresh deletes $WORK and redoes everything.
-# Environment: PYTHON, WORK (work_dirs/quickstart_shipped, or work_dirs/quickstart with --from-scratch), DATA
+# Environment: PYTHON, WORK (work_dirs/quickstart_shipped, or work_dirs/quickstart_scratch with --from-scratch), DATA
 # (data/synthetic), PRESET (demo; tiny for tests), TASK (lyft2nusc), RELEASES (results/synthetic/checkpoints),
 # EXTRA (config overrides for every run, e.g. "train.max_iters=2"). Steps 2-6: `python tools/reproduce.py quickstart`.
 set -euo pipefail

@@ -107,6 +107,8 @@ def _assert_own_rig_inference(work: Path, proc: subprocess.CompletedProcess) -> 
     assert len(pictures) == 6 and all(cv2.imread(str(p)) is not None for p in pictures)  # multi-view + BEV per frame
     own = next(line for line in proc.stdout.splitlines() if line.startswith("your own rig"))
     assert str(work / "infer" / "nusc" / "pictures") in own and str(video) in own
+    overview = cv2.imread(str(work / "infer" / "overview.png"))  # the README's picture: views and BEV side by side
+    assert str(work / "infer" / "overview.png") in own and overview.shape[0] == 2 * cv2.imread(str(pictures[1])).shape[0]
 
 
 @pytest.mark.slow

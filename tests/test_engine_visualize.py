@@ -46,3 +46,17 @@ def test_glb_holds_points_boxes_and_frustums(tmp_path):
     scene = trimesh.load(path, file_type="glb")
     assert {"lidar", "gt_boxes", "pred_boxes", "camera_0"} <= set(scene.geometry)
     assert len(scene.geometry["lidar"].vertices) == 50
+
+
+def test_the_legend_names_each_colour_and_the_bev_rings_carry_metres():
+    from udga.drawing.frame import legend_strip
+
+    strip = legend_strip(300, [("ground truth", GT_COLOR), ("predictions (score >= 0.3)", PRED_COLOR)])
+    assert strip.shape == (16, 300, 3)
+    gx = np.argwhere((strip == GT_COLOR).all(-1))[:, 1]
+    rx = np.argwhere((strip == PRED_COLOR).all(-1))[:, 1]
+    assert len(gx) and len(rx) and gx.max() < rx.min()  # one swatch each, in the order given
+    plain = np.full((256, 256, 3), 24, dtype=np.uint8)
+    img = draw_bev(np.zeros((0, 7)), None, bev_range=25.6, size=256)
+    text = np.argwhere((img > 90).all(-1) & (img < 200).all(-1))  # the rings' grey labels ("10 m", "20 m")
+    assert len(text) > 20 and text[:, 1].min() >= 128 and (img != plain).any()

@@ -50,7 +50,7 @@ def test_a_stage_is_one_line_its_progress_periodic_and_the_tool_output_in_the_lo
     with steps.console.stage("3/6 DT: trained again", "step"):
         steps.tool("fake", "0")
     lines = stream.getvalue().splitlines()
-    progress = [line for line in lines if "... 3/6 DT: trained: step" in line]
+    progress = [line for line in lines if "... 3/6 DT: step" in line]
     assert [p.split("step ")[1].split(",")[0] for p in progress[:5]] == [f"{i}/5 ({20 * i} %)" for i in range(1, 6)]
     assert lines[6].endswith(": target NDS* 0.2") and "3/6 DT: trained (0 s)" in lines[6]
     warnings = [line for line in lines if "depth collapse" in line]

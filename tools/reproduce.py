@@ -54,7 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--train-scenes", type=int, default=18, help="train scenes of the preset (a budget of m adds (m - 1) x this many)")
     q = p.add_argument_group("quickstart")
     q.add_argument("--task", default="lyft2nusc", help="lyft2nusc or nusc2nusc_height")
-    q.add_argument("--work", default=None, help="work dir (default work_dirs/quickstart_shipped, or work_dirs/quickstart from scratch)")
+    q.add_argument("--work", default=None, help="work dir (default work_dirs/quickstart_shipped, or work_dirs/quickstart_scratch from scratch)")
     q.add_argument("--releases", default="results/synthetic/checkpoints", help="shipped checkpoints")
     q.add_argument("--from-scratch", action="store_true", help="train DT, Oracle and DG here instead of the shipped ones")
     q.add_argument("--fresh", action="store_true", help="delete the work dir and regenerate the worlds first")

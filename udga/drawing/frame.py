@@ -22,7 +22,7 @@ from udga.geometry import box_corners, invert_transform, project_points, transfo
 from udga.utils.tensors import denormalize
 
 __all__ = ["GT_COLOR", "PRED_COLOR", "uint8_images", "draw_multiview", "draw_bev", "draw_depth",
-           "export_glb", "tile", "sample_pictures", "side_by_side", "render_sample"]
+           "export_glb", "tile", "legend_strip", "sample_pictures", "side_by_side", "render_sample"]
 
 GT_COLOR = (0, 200, 0)  # green (RGB)
 PRED_COLOR = (230, 0, 0)  # red (RGB)
@@ -108,8 +108,10 @@ def draw_bev(gt_boxes: np.ndarray, pred_boxes: Optional[np.ndarray], bev_range: 
     def to_px(xy: np.ndarray) -> np.ndarray:  # ego (x, y) -> pixel (col, row)
         return np.stack([(bev_range - xy[..., 1]) * scale, (bev_range - xy[..., 0]) * scale], -1)
 
-    for r in range(10, int(bev_range) + 1, 10):
+    for r in range(10, int(bev_range) + 1, 10):  # range rings every 10 m, labelled in metres
         cv2.circle(img, (size // 2, size // 2), int(r * scale), (60, 60, 60), 1)
+        cv2.putText(img, f"{r} m", (size // 2 + 3, size // 2 - int(r * scale) + 12), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    (150, 150, 150), 1, cv2.LINE_AA)
     if points is not None and len(points):
         px = to_px(points[:, :2]).astype(int)
         ok = (px >= 0).all(1) & (px < size).all(1)
@@ -188,11 +190,26 @@ def export_glb(path: str | os.PathLike, points: Optional[np.ndarray], gt_boxes: 
     return path
 
 
+def legend_strip(width: int, entries: Sequence[tuple[str, tuple[int, int, int]]], height: int = 16) -> np.ndarray:
+    """A dark strip ``[height, width, 3]`` that says what the colours of a picture mean: per entry a swatch of its
+    colour and its text, left to right."""
+    img = np.full((height, width, 3), 24, dtype=np.uint8)
+    x = 4
+    for text, color in entries:
+        cv2.rectangle(img, (x, height // 2 - 4), (x + 8, height // 2 + 4), color, -1)
+        cv2.putText(img, text, (x + 12, height // 2 + 4), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (230, 230, 230), 1, cv2.LINE_AA)
+        x += 12 + cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.35, 1)[0][0] + 12
+    return img
+
+
 def sample_pictures(batch: dict, pred_boxes: np.ndarray, img_mean: Sequence[float], img_std: Sequence[float],
-                    bev_range: float, b: int = 0, names: Optional[Sequence[str]] = None) -> dict[str, np.ndarray]:
+                    bev_range: float, b: int = 0, names: Optional[Sequence[str]] = None,
+                    score_threshold: Optional[float] = None) -> dict[str, np.ndarray]:
     """The pictures of sample ``b`` of a batch with given predictions ``[M, 7]`` (key-frame ego frame):
-    ``multiview`` (top row GT green, bottom row predictions red; ``names`` written in each tile) and
-    ``bev`` (GT and predictions). GT is drawn through the batch's ``bev_aug``."""
+    ``multiview`` (the cameras twice, ``names`` written in each tile: above with the ground truth in green, below
+    with the predictions in red) and ``bev`` (both, range rings in metres, the ego a yellow triangle, forward up),
+    each with a legend strip below it (``score_threshold``: the predictions' score cut, named in the legends). GT
+    is drawn through the batch's ``bev_aug``."""
     cpu = lambda t: t.detach().float().cpu().numpy()  # noqa: E731
     images = uint8_images(batch["imgs"][b], img_mean, img_std)
     K, c2e, aug, bev = cpu(batch["intrinsics"][b]), cpu(batch["cam2ego"][b]), cpu(batch["img_aug"][b]), cpu(batch["bev_aug"][b])
@@ -202,10 +219,15 @@ def sample_pictures(batch: dict, pred_boxes: np.ndarray, img_mean: Sequence[floa
     gt_ego = gt.copy()  # GT boxes to the key-frame ego frame for the BEV plot (centres only; yaw kept)
     if len(gt):
         gt_ego[:, :3] = transform_points(ego_from_aug, gt[:, :3].astype(np.float64))
+    kept = "predictions" + ("" if score_threshold is None else f" (score >= {score_threshold:g})")
+    views = np.concatenate([draw_multiview(images, K, c2e, aug, bev, gt, None, names),
+                            draw_multiview(images, K, c2e, aug, np.eye(4), np.zeros((0, 7)), pred, names)], 0)
+    top = draw_bev(gt_ego, pred, bev_range)
     return {
-        "multiview": np.concatenate([draw_multiview(images, K, c2e, aug, bev, gt, None, names),
-                                     draw_multiview(images, K, c2e, aug, np.eye(4), np.zeros((0, 7)), pred)], 0),
-        "bev": draw_bev(gt_ego, pred, bev_range),
+        "multiview": np.concatenate([views, legend_strip(views.shape[1], [("ground truth (upper rows)", GT_COLOR),
+                                                                          (f"{kept} (lower rows)", PRED_COLOR)])], 0),
+        "bev": np.concatenate([top, legend_strip(top.shape[1], [("ground truth", GT_COLOR), (kept, PRED_COLOR),
+                                                                ("ego, forward up", (255, 255, 0))])], 0),
     }
 
 

@@ -95,6 +95,11 @@ class Stage:
     bar: Optional[tqdm] = None
     last_line: float = field(default_factory=time.monotonic)
 
+    @property
+    def short(self) -> str:
+        """The label up to its first colon (``3/6 DT``): the progress lines' and the bar's name."""
+        return self.label.split(":")[0]
+
 
 class Console:
     """The stage lines and progress of one quickstart. ``tty``: draw bars (default: whether stderr is a terminal);
@@ -123,7 +128,7 @@ class Console:
         domains of ``total``); empty: no progress, only the end line."""
         stage = Stage(label, unit, total)
         if self.tty and unit:
-            stage.bar = tqdm(total=total, desc=f"  {label[:60]}", unit=unit, leave=False, dynamic_ncols=True,
+            stage.bar = tqdm(total=total, desc=f"  {stage.short}", unit=unit, leave=False, dynamic_ncols=True,
                              file=sys.stderr)
         self.stage_now = stage
         try:
@@ -153,7 +158,7 @@ class Console:
         elif time.monotonic() - stage.last_line >= PROGRESS_EVERY_S:
             stage.last_line = time.monotonic()
             share = f" ({100 * stage.done / stage.total:.0f} %)" if stage.total else ""
-            self.line(f"  ... {stage.label}: {stage.unit} {stage.done}/{stage.total or '?'}{share}, "
+            self.line(f"  ... {stage.short}: {stage.unit} {stage.done}/{stage.total or '?'}{share}, "
                       f"{time.monotonic() - stage.t0:.0f} s")
 
     def run(self, cmd: list[str], cwd: Path) -> tuple[int, list[str]]:

@@ -23,6 +23,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional, Sequence
 
+import numpy as np
+
 from udga.engine.schema import load_config
 from udga.experiments.console import Console, ConsoleSteps, compact_table, wide_table
 from udga.experiments.steps import RIGS_OF, Steps, finished, wall, world_ready
@@ -80,13 +82,14 @@ def shipped_available(releases: str | os.PathLike, task: str) -> list[str]:
 
 def quickstart_work(task: str, work: str | os.PathLike | None, releases: str | os.PathLike,
                     scratch: bool) -> tuple[Path, bool, list[str]]:
-    """The work dir (default ``work_dirs/quickstart_shipped``, or ``work_dirs/quickstart`` from scratch), whether it
+    """The work dir (default ``work_dirs/quickstart_shipped``, or ``work_dirs/quickstart_scratch`` from scratch: not the
+    reproduction's ``work_dirs/quickstart``, whose seed-0 runs train the full schedules), whether it
     trains from scratch (also when a shipped checkpoint is missing) and the missing files."""
     if task not in RIGS_OF:
         raise ValueError(f"quickstart: unknown task {task!r} (known: {sorted(RIGS_OF)})")
     missing = [] if scratch else shipped_available(releases, task)
     scratch = scratch or bool(missing)
-    return Path(work or ("work_dirs/quickstart" if scratch else "work_dirs/quickstart_shipped")), scratch, missing
+    return Path(work or ("work_dirs/quickstart_scratch" if scratch else "work_dirs/quickstart_shipped")), scratch, missing
 
 
 def base_model_overrides(task: str, config: str) -> list[str]:
@@ -289,7 +292,22 @@ def infer_own_rig(steps: Steps, console: Console, task: str, work: Path, base: P
                        "--root", str(root), "--out", str(out), "--pictures", "--video", "--no-progress", *steps.extra,
                        *model)
         stamp.write_text(sha + "\n", encoding="utf-8")
-    return _outputs_line(out / "infer.json")
+    return f"{_outputs_line(out / 'infer.json')}; overview: {_overview(out, tgt)}"
+
+
+def _overview(out: Path, rig: str) -> Path:
+    """``<out>/overview.png``: the first inferred frame's camera views (twice their size, pixels kept) and its BEV side
+    by side at one height (the README's picture)."""
+    import cv2
+
+    first = json.loads((out / rig / "detections.jsonl").read_text(encoding="utf-8").splitlines()[0])["frame"]
+    views, bev = (cv2.imread(str(out / rig / "pictures" / f"{first}_{kind}.png")) for kind in ("multiview", "bev"))
+    views = cv2.resize(views, (2 * views.shape[1], 2 * views.shape[0]), interpolation=cv2.INTER_NEAREST)
+    width = round(bev.shape[1] * views.shape[0] / bev.shape[0])
+    path = out / "overview.png"
+    cv2.imwrite(str(path), np.concatenate([views, cv2.resize(bev, (width, views.shape[0]), interpolation=cv2.INTER_AREA)], 1),
+                [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    return path
 
 
 def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) -> str:
@@ -299,6 +317,7 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
     order = [r.row for r in quick_rows(task)] + [UDGA]
     src, tgt = RIGS_OF[task]
     noad = next((r.get("source_no_adapters") for r in data["rows"] if r["row"] == UDGA), None)
+    tgt_nds = {r["row"]: r["target"]["nds_star"] for r in data["rows"]}
     lines = [f"quickstart: done ({plan.mode}; stages reused from an earlier call said so above).",
              f"Synthetic {src} -> {tgt}, val splits, seed 0, every number from {plan.work}:", "",
              *(wide_table if wide else compact_table)(data, order), "",
@@ -306,7 +325,9 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
              "Oracle's target NDS*); AbsRel: expected depth against LiDAR" + ("" if wide else "; --wide: every column") + ".",
              f"{DG_CHOICE} is the DG recipe that the source val split chose (results/synthetic/relselect_{task}.json "
              f"for its λ_ov, released_{task}.json; docs/results.md, \"The released recipe\"); {UDGA} adapts it.",
-             f"{DG_PAPER} is the paper text's recipe, which that choice rejected. Three seeds of both: docs/results.md.",
+             f"{DG_PAPER} is the paper text's recipe, which that choice rejected. Here, on one seed, {DG_CHOICE} minus DT "
+             f"on the target: {tgt_nds[DG_CHOICE] - tgt_nds['Direct Transfer']:+.3f} ({DG_PAPER}: "
+             f"{tgt_nds[DG_PAPER] - tgt_nds['Direct Transfer']:+.3f}); three seeds of each: README, docs/results.md.",
              f"{UDGA}'s source column is measured with its adapters" + (
                  f"; removed (the frozen {DG_CHOICE}): source NDS* {noad['nds_star']:.3f}." if noad else "."),
              "",

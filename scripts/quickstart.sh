@@ -5,7 +5,7 @@
 # 2. generates the synthetic `demo` worlds;  3. Direct Transfer (BEVDepth + L_d), Oracle (trained on the target),
 #    DG in the recipe the source val split chose (the released recipe) and DG in the paper text's recipe: by default
 #    the shipped checkpoints of results/synthetic/checkpoints (SHA-256 checked) are evaluated; --from-scratch trains
-#    all four here, each at 270 steps (about 20 min on 2 cores);  4. adapts the chosen DG with 5 % of the target
+#    all four here, each at 360 steps (about 17 min on 2 cores);  4. adapts the chosen DG with 5 % of the target
 #    labels (UDGA: LEDA adapters on the frozen base);  5. evaluates every model on source val and target val and
 #    prints the table (Closed Gap against DT and Oracle; --wide: every column);  6. your own rig in miniature: one
 #    target val scene as a rig log (tools/convert.py) and tools/infer.py over it with an adapter bank holding the

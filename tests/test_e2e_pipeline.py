@@ -15,6 +15,7 @@ from pathlib import Path
 
 import pytest
 
+from udga.experiments.quickstart import SCRATCH_STEPS
 from udga.results.store import read_results_file
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -82,7 +83,7 @@ def _assert_a_readable_console(work: Path, proc: subprocess.CompletedProcess) ->
     assert not [line for line in lines if "step 1/" in line or "retired" in line or "map to no class" in line]
     assert len(set(lines)) == len(lines)
     trained = [line for line in lines if "3/6" in line and "trained (python tools/train.py" in line]
-    assert len(trained) == 4 and all("train.max_iters=270" in line and "target NDS*" in line for line in trained)
+    assert len(trained) == 4 and all(f"train.max_iters={SCRATCH_STEPS}" in line and "target NDS*" in line for line in trained)
     assert any("lyft2nusc_dg_official.yaml loss.overlap_weight=1" in line for line in trained)
     log = (work / "quickstart.log").read_text()
     assert "step 2/2" in log and "$ " in log and "tools/adapt.py" in log  # the tools' lines, in the log

@@ -41,7 +41,7 @@ DG_CHOICE, DG_PAPER, UDGA = "DG (released recipe)", "DG (paper text)", "UDGA 5%"
 # The source val split's choice of DG recipe and of its λ_ov (relselect_<task>.json: λ 1 on lyft2nusc, 5 on
 # nusc2nusc_height; released_<task>.json: "UDGA 5% on DG (released recipe)"); tests/test_quickstart_plan.py reads both.
 SOURCE_VAL_DG = {"lyft2nusc": ("loss.overlap_weight=1",), "nusc2nusc_height": ("loss.overlap_weight=5",)}
-SCRATCH_STEPS = 270  # --from-scratch: steps of every trained row (schedule scaled to them), about 20 min for four on 2 cores
+SCRATCH_STEPS = 360  # --from-scratch: steps of every trained row, its schedule scaled to them (the four: about 17 min on 2 cores)
 BASE_MODEL_KEYS = ("depth_normalization", "depth_focal_constant", "depthnet.camera_frame")  # a DG base's model keys the adaptation takes
 
 

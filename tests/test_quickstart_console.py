@@ -109,3 +109,15 @@ def test_the_adaptation_takes_the_released_bases_model_keys() -> None:
     assert base_model_overrides("lyft2nusc", "dg_official") == [
         "model.depth_normalization=focal", "model.depth_focal_constant=62", "model.depthnet.camera_frame=augmented"]
     assert base_model_overrides("lyft2nusc", "dg") == []
+
+
+def test_on_a_terminal_a_stage_draws_a_bar_and_prints_no_progress_lines(screen, capsys) -> None:
+    steps, stream, _ = screen
+    steps.console.tty = True
+    with steps.console.stage("4/6 UDGA 5%: adapted", "step") as st:
+        steps.tool("fake", "0")
+        bar = st.bar
+        assert (bar.n, bar.total) == (5, 5)  # the tool's last "step 5/5"
+    lines = stream.getvalue().splitlines()
+    assert not [line for line in lines if "... 4/6" in line] and "4/6 UDGA 5%: adapted (" in lines[-1]
+    assert "4/6 UDGA 5%" in capsys.readouterr().err  # the bar itself, on stderr, named by the stage

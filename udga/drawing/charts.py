@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping, Sequence
 
-__all__ = ["draw_scatter", "draw_curves"]
+__all__ = ["draw_scatter", "draw_curves", "draw_heatmap"]
 
 
 def draw_scatter(points: Sequence[tuple[str, float, float]], xlabel: str, ylabel: str, title: str,
@@ -86,6 +86,36 @@ def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]
             cv2.circle(img, (px(xv), py(yv)), 5, c, -1, cv2.LINE_AA)
         for n, part in enumerate(_wrap(name, 20)):  # the legend, wrapped into the right margin
             cv2.putText(img, part, (x1 + 8, y0 + 20 + 44 * k + 16 * n), font, 0.42, c, 1, cv2.LINE_AA)
+    return img
+
+
+def draw_heatmap(values: Sequence[Sequence[float]], rows: Sequence[str], cols: Sequence[str], title: str,
+                 cell: tuple[int, int] = (84, 34)) -> Any:
+    """A table of numbers coloured from red (the lowest) to green (the highest), each cell printed (NaN: grey,
+    blank), as a ``[H, W, 3]`` uint8 BGR image (OpenCV). ``values`` is [len(rows)][len(cols)]."""
+    import cv2
+    import numpy as np
+
+    v = np.asarray(values, dtype=float).reshape(len(rows), len(cols))
+    finite = v[np.isfinite(v)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    font, cw, ch = cv2.FONT_HERSHEY_SIMPLEX, cell[0], cell[1]
+    left = 12 + max((cv2.getTextSize(r, font, 0.42, 1)[0][0] for r in rows), default=0)
+    top = 70
+    img = np.full((top + ch * len(rows) + 10, left + cw * len(cols) + 10, 3), 255, np.uint8)
+    cv2.putText(img, title, (5, 18), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    for j, name in enumerate(cols):
+        cv2.putText(img, name, (left + cw * j + 3, top - 8 - 14 * (j % 2)), font, 0.38, (0, 0, 0), 1, cv2.LINE_AA)
+    for i, name in enumerate(rows):
+        y = top + ch * i
+        cv2.putText(img, name, (5, y + ch // 2 + 5), font, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
+        for j in range(len(cols)):
+            x, val = left + cw * j, v[i, j]
+            t = 0.5 if not np.isfinite(val) or hi == lo else (val - lo) / (hi - lo)
+            colour = (200, 200, 200) if not np.isfinite(val) else (60, int(80 + 160 * t), int(220 - 160 * t))
+            cv2.rectangle(img, (x, y), (x + cw - 2, y + ch - 2), colour, -1)
+            if np.isfinite(val):
+                cv2.putText(img, f"{val:.3f}", (x + 10, y + ch // 2 + 5), font, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
     return img
 
 

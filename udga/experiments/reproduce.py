@@ -22,6 +22,7 @@ from typing import Callable, Sequence
 from udga.experiments.plan import CMD, Plan
 from udga.experiments.quickstart import four_runs
 from udga.experiments.released import chosen_weight, source_choice
+from udga.experiments.rigmatrix import rigmatrix_stage
 from udga.experiments.steps import RIGS_OF, finished, wall
 from udga.experiments.studies import STUDIES
 from udga.results.files import add_pending, add_run, render_results
@@ -218,10 +219,10 @@ def render_stage(plan: Plan) -> None:
 
 STAGES: dict[str, Callable[[Plan], None]] = {
     "main": main_stage, "carla": carla_stage, "ablation": ablation_stage, "budget": budget_stage,
-    "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, **STUDIES,
+    "camnorm": camnorm_stage, "ship": ship_stage, "render": render_stage, "rigmatrix": rigmatrix_stage, **STUDIES,
 }
-ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "released", "zerolabel", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "ship",
-              "render")
+ALL_STAGES = ("main", "carla", "ablation", "budget", "ovfix", "released", "zerolabel", "resolution", "camnorm", "orientation", "dgselect", "bfselect", "bevformer", "rigmatrix",
+              "ship", "render")
 
 
 def run_stages(plan: Plan, stages: Sequence[str]) -> None:

@@ -9,16 +9,17 @@ import os
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from udga.drawing.charts import draw_curves, draw_scatter
+from udga.drawing.charts import draw_curves, draw_heatmap, draw_scatter
 from udga.results.report import DT, ORACLE, aggregate, curve_points
+from udga.results.rigmatrix import matrix
 
 __all__ = ["write_plots"]
 
 
 def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike) -> list[Path]:
     """Per main table: source vs target NDS* (the paper's Fig. 1) and target NDS* vs trainable
-    parameters (Fig. 5); per budget table: target NDS* and target depth AbsRel against the budget;
-    PNGs in ``out_dir``; returns the files."""
+    parameters (Fig. 5); per budget table: target NDS* and target depth AbsRel against the budget; per rig
+    matrix: the NDS* heatmap; PNGs in ``out_dir``; returns the files."""
     import cv2
 
     out_dir = Path(out_dir)
@@ -27,6 +28,8 @@ def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike)
     for t in tables:
         if t.get("kind") == "budget" and t["rows"]:
             files += _write_budget_plots(t, out_dir)
+        if t.get("kind") == "rigmatrix" and t["rows"]:
+            files.append(_write_heatmap(t, out_dir))
         if t.get("kind") != "main" or not t["rows"]:
             continue
         groups = [g for g in aggregate(t["rows"]) if "source" in g and "target" in g]
@@ -60,3 +63,19 @@ def _write_budget_plots(table: Mapping[str, Any], out_dir: Path) -> list[Path]:
             raise OSError(f"could not write {path}")
         files.append(path)
     return files
+
+
+def _write_heatmap(table: Mapping[str, Any], out_dir: Path) -> Path:
+    """The rig matrix's target NDS* per model (and train rig) and test rig."""
+    import cv2
+
+    m = matrix(table["rows"])
+    rigs = list(dict.fromkeys(r["rig"] for r in table["rows"]))
+    keys = sorted(m)
+    values = [[m[k][rig]["nds"] if rig in m[k] else float("nan") for rig in rigs] for k in keys]
+    img = draw_heatmap(values, [f"{model} ({train})"[:48] for train, model in keys], rigs,
+                       f"{table.get('title', table['table'])}: target NDS*"[:90])
+    path = out_dir / f"{table['table']}_fig_heatmap.png"
+    if not cv2.imwrite(str(path), img):
+        raise OSError(f"could not write {path}")
+    return path

@@ -15,6 +15,7 @@ from udga.results.claims import claims_markdown
 from udga.results.figures import write_plots
 from udga.results.release import read_manifest
 from udga.results.report import add_record, load_tables, releases_markdown, render_markdown, run_record
+from udga.results.rigmatrix import rigmatrix_markdown
 from udga.results.store import read_results_file, write_results_file
 from udga.results.truth import truth_markdown
 from udga.utils import get_logger
@@ -74,8 +75,9 @@ def render_results(results: str | os.PathLike, md: str | os.PathLike, img: str |
     qual = sorted(img_dir.glob("qualitative*.png"))
     links += [str(p.resolve().relative_to(md_dir)) for p in qual if p.resolve().is_relative_to(md_dir)]
     rel_dir = Path(results) / "checkpoints"
-    text = render_markdown(tables, header, links, releases_markdown(read_manifest(rel_dir), rel_dir.as_posix()),
-                           claims_markdown(tables) + truth_markdown(Path(results) / "truth"))
+    plain = [t for t in tables if t.get("kind") != "rigmatrix"]  # the rig matrix has its own section
+    text = render_markdown(plain, header, links, releases_markdown(read_manifest(rel_dir), rel_dir.as_posix()),
+                           claims_markdown(tables) + rigmatrix_markdown(tables) + truth_markdown(Path(results) / "truth"))
     if check:
         old = Path(md).read_text(encoding="utf-8") if Path(md).is_file() else ""
         if old != text:

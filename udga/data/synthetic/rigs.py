@@ -160,15 +160,23 @@ def load_rig(name_or_path: Union[str, Path], _depth: int = 0) -> Rig:
     tree = yaml.safe_load(path.read_text(encoding="utf-8"))
     if not isinstance(tree, dict) or "name" not in tree:
         raise ValueError(f"rig file {path}: expected a mapping with 'name' and 'cameras' (or 'base' and 'shift')")
-    unknown = [k for k in tree if k not in ("name", "cameras", "base", "shift")]
+    unknown = [k for k in tree if k not in ("name", "cameras", "base", "shift", "keep")]
     if unknown:
-        raise ValueError(f"rig file {path}: unknown keys {unknown}; valid: name, cameras, base, shift")
+        raise ValueError(f"rig file {path}: unknown keys {unknown}; valid: name, cameras, base, shift, keep")
     if "base" in tree:
         if _depth > 4:
             raise ValueError(f"rig file {path}: 'base' chain too deep (a cycle?)")
         base = load_rig(tree["base"], _depth + 1)
         shift = tree.get("shift") or {}
         cams = tuple(_apply_shift(c, shift, str(path)) for c in base.cameras)
+        if "keep" in tree:  # a subset of the base rig's cameras
+            keep = list(tree["keep"] or [])
+            missing = [k for k in keep if k not in {c.name for c in cams}]
+            if missing or not keep:
+                raise ValueError(f"rig file {path}: keep names cameras the base rig lacks {missing} (or none)")
+            cams = tuple(c for c in cams if c.name in keep)
+    elif "keep" in tree:
+        raise ValueError(f"rig file {path}: keep needs a base rig")
     else:
         items = tree.get("cameras")
         if not isinstance(items, list) or not items:

@@ -48,8 +48,9 @@ def draw_scatter(points: Sequence[tuple[str, float, float]], xlabel: str, ylabel
 
 
 def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]], xlabel: str, ylabel: str, title: str,
-                log2_x: bool = True, size: tuple[int, int] = (640, 480)) -> Any:
-    """Lines with interval bars, ``{name: [(x, y, lo, hi), ...]}``, as a ``[H, W, 3]`` uint8 BGR image (OpenCV)."""
+                log2_x: bool = True, size: tuple[int, int] = (640, 480), x_format: str = "{:g}x") -> Any:
+    """Lines with interval bars, ``{name: [(x, y, lo, hi), ...]}``, as a ``[H, W, 3]`` uint8 BGR image (OpenCV);
+    ``x_format``: the x ticks' labels."""
     import cv2
     import numpy as np
 
@@ -69,7 +70,7 @@ def draw_curves(series: Mapping[str, Sequence[tuple[float, float, float, float]]
     cv2.rectangle(img, (x0, y0), (x1, y1), (0, 0, 0), 1)
     font = cv2.FONT_HERSHEY_SIMPLEX
     for xv in sorted({p[0] for p in pts}):
-        cv2.putText(img, f"{xv:g}x", (px(xv) - 8, y1 + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(img, x_format.format(xv), (px(xv) - 8, y1 + 18), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)
     for k in range(5):
         vy = lo_y + (hi_y - lo_y) * k / 4
         cv2.putText(img, f"{vy:.3f}", (x0 - 50, py(vy) + 4), font, 0.4, (0, 0, 0), 1, cv2.LINE_AA)

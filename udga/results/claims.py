@@ -21,6 +21,7 @@ from udga.results.report import aggregate, depth_ratio_means
 from udga.results.rows import (ADAPT_ROWS, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
                                DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, MAPS_ALL, MAPS_GROUND, MAPS_INVF,
                                MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
+from udga.results.schedule import schedule_markdown
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
 from udga.utils.markdown import markdown_table
 
@@ -258,6 +259,9 @@ def _task_section(t: Mapping[str, Any]) -> list[str]:
         changed = changed_verdicts(body)
         parts.append(f"Verdicts that the two-level rule changes ({title}s):" + (
             " none.\n" if not changed else "\n\n" + "\n".join(f"- {c}" for c in changed) + "\n"))
+    curve = schedule_markdown(t)
+    if curve:
+        parts.append(curve)
     ratios = ratio_goal_rows(rows)
     if ratios:
         parts.append(f"Depth scale across the rigs (goal: every camera's target / source median depth ratio within "

@@ -12,6 +12,7 @@ from typing import Any, Mapping, Sequence
 from udga.drawing.charts import draw_curves, draw_heatmap, draw_scatter
 from udga.results.report import DT, ORACLE, aggregate, curve_points
 from udga.results.rigmatrix import matrix
+from udga.results.schedule import curve_series
 
 __all__ = ["write_plots"]
 
@@ -30,6 +31,8 @@ def write_plots(tables: Sequence[Mapping[str, Any]], out_dir: str | os.PathLike)
             files += _write_budget_plots(t, out_dir)
         if t.get("kind") == "rigmatrix" and t["rows"]:
             files.append(_write_heatmap(t, out_dir))
+        if t["table"].startswith("released_") and any(len(v) > 1 for v in curve_series(t).values()):
+            files.append(_write_steps_curve(t, out_dir))
         if t.get("kind") != "main" or not t["rows"]:
             continue
         groups = [g for g in aggregate(t["rows"]) if "source" in g and "target" in g]
@@ -78,4 +81,21 @@ def _write_heatmap(table: Mapping[str, Any], out_dir: Path) -> Path:
     path = out_dir / f"{table['table']}_fig_heatmap.png"
     if not cv2.imwrite(str(path), img):
         raise OSError(f"could not write {path}")
+    return path
+
+
+def _write_steps_curve(table: Mapping[str, Any], out_dir: Path) -> Path:
+    """NDS* against optimizer steps, source and target, per series of the steps curve (mean ± sd over seeds), and
+    the points as ``<png stem>.json`` beside it."""
+    import json
+
+    import cv2
+
+    series = curve_series(table)
+    path = out_dir / f"{table['table']}_fig_steps.png"
+    img = draw_curves(series, "optimizer steps (log2)", "NDS* [mean ± sd over seeds]",
+                      f"{table.get('title', table['table'])}"[:70], x_format="{:g}")
+    if not cv2.imwrite(str(path), img):
+        raise OSError(f"could not write {path}")
+    path.with_suffix(".json").write_text(json.dumps({"table": table["table"], "series": series}, indent=1) + "\n")
     return path

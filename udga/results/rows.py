@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
+           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -107,8 +107,19 @@ MAPS_ALL = Row("dt_maps_all", "strongest DT + all geometry maps", "dt",
                (*_STRONGEST, _maps("ground_depth", "inverse_focal", "plucker")), focal=True)
 GEOMETRY_SCREEN = (MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # chosen among on the source val, seed 0
 
+# the steps curve: the strongest DT and the released recipe at half and twice the released recipe's 1440 steps
+DT_STRONGEST_2880 = Row("dt_focal_scaled_2880", "DT + focal, scaled camera vector, 2880 steps", "dt",
+                        ("model.depthnet.camera_norm=scaled", "train.epochs=40"), focal=True)
+DG_RELEASED_720 = Row("dg_official_720", "DG (released recipe), 720 steps", "dg_official", ("train.epochs=5",),
+                      chosen_ov=True)
+DG_RELEASED_2880 = Row("dg_official_2880", "DG (released recipe), 2880 steps", "dg_official", ("train.epochs=20",),
+                       chosen_ov=True)
+CURVE = (("strongest DT", (DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_STRONGEST_2880)),
+         ("DG (released recipe)", (DG_RELEASED_720, DG_RELEASED, DG_RELEASED_2880)))  # series, its rows by steps
+
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
-            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN)  # the released stage's rows:
+            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, DT_STRONGEST_2880,
+            DG_RELEASED_720, DG_RELEASED_2880)  # the released stage's rows:
 # the recipe first, then the rows beside it
 
 ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row

@@ -1,11 +1,14 @@
 """The training loop on a small real module: resume equals an uninterrupted run, NaN guard,
-accumulation, schedules, atomic and incompatible checkpoints."""
+accumulation, schedules, atomic (folder fsynced) and incompatible checkpoints."""
 
 from __future__ import annotations
 
+import errno
 import json
 import logging
 import math
+import os
+import stat
 import subprocess
 import sys
 import textwrap
@@ -15,7 +18,8 @@ import pytest
 import torch
 from torch import nn
 
-from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state, save_checkpoint
+from udga.engine.checkpoint import (CheckpointError, fsync_folder, keep_copy, load_checkpoint, load_model_state,
+                                   save_checkpoint)
 from udga.engine.config import OptimConfig, TrainConfig
 from udga.engine.distributed import DistContext, resolve_device
 from udga.engine.optim import build_optimizer, lr_factor
@@ -199,6 +203,61 @@ def test_kill_during_checkpoint_write_never_corrupts_latest(tmp_path):
     assert ckpt["model"]["w"][0].item() == ckpt["step"] >= 2
     save_checkpoint({"step": -1}, tmp_path / "latest.pt")  # the next write removes a torn temporary file
     assert [p.name for p in tmp_path.iterdir()] == ["latest.pt"]
+
+
+
+def _fsync_spy(monkeypatch, fail_on_folder: int = 0) -> list[tuple[int, bool]]:
+    """os.fsync recorded as (inode, is a directory) per call, the real fsync run; with ``fail_on_folder`` an errno,
+    a directory's fsync raises it instead (what a filesystem that cannot sync folders answers)."""
+    real, calls = os.fsync, []
+
+    def fsync(fd: int) -> None:
+        st = os.fstat(fd)
+        calls.append((st.st_ino, stat.S_ISDIR(st.st_mode)))
+        if fail_on_folder and stat.S_ISDIR(st.st_mode):
+            raise OSError(fail_on_folder, os.strerror(fail_on_folder))
+        real(fd)
+
+    monkeypatch.setattr(os, "fsync", fsync)
+    return calls
+
+
+@pytest.mark.skipif(os.name == "nt", reason="Windows cannot open a directory to fsync it")
+def test_checkpoint_write_fsyncs_the_file_then_its_folder(tmp_path, monkeypatch):
+    calls = _fsync_spy(monkeypatch)
+    path = save_checkpoint({"step": 3}, tmp_path / "run" / "latest.pt")
+    folder = os.stat(tmp_path / "run").st_ino
+    assert calls == [(calls[0][0], False), (folder, True)]  # the temporary file's data, then the rename's folder
+    assert calls[0][0] == os.stat(path).st_ino  # the file fsynced is the one renamed into place
+    calls.clear()
+    copy = keep_copy(path, 3, keep=2)  # the kept copy's rename is synced too
+    assert copy.name == "iter_0000003.pt" and calls[-1] == (folder, True)
+
+
+@pytest.mark.skipif(os.name == "nt", reason="Windows cannot open a directory to fsync it")
+@pytest.mark.parametrize("code", [errno.EINVAL, errno.ENOTSUP, errno.EBADF])
+def test_a_folder_that_cannot_be_fsynced_is_skipped_quietly(tmp_path, monkeypatch, caplog, code):
+    _fsync_spy(monkeypatch, fail_on_folder=code)
+    with caplog.at_level(logging.DEBUG):
+        save_checkpoint({"step": 5}, tmp_path / "latest.pt")
+    assert load_checkpoint(tmp_path / "latest.pt")["step"] == 5
+    assert not [r for r in caplog.records if r.levelno >= logging.WARNING]
+    assert [p.name for p in tmp_path.iterdir()] == ["latest.pt"]
+
+
+@pytest.mark.skipif(os.name == "nt", reason="Windows cannot open a directory to fsync it")
+def test_a_folder_fsync_io_error_is_raised(tmp_path, monkeypatch):
+    _fsync_spy(monkeypatch, fail_on_folder=errno.EIO)
+    with pytest.raises(OSError) as err:
+        save_checkpoint({"step": 5}, tmp_path / "latest.pt")
+    assert err.value.errno == errno.EIO
+
+
+@pytest.mark.skipif(os.name == "nt", reason="Windows cannot open a directory to fsync it")
+def test_fsync_folder_syncs_a_real_folder_and_names_a_missing_one(tmp_path):
+    assert fsync_folder(tmp_path) is True  # this filesystem syncs directories
+    with pytest.raises(FileNotFoundError):
+        fsync_folder(tmp_path / "missing")
 
 
 def test_cuda_without_cuda_is_a_clear_error():

@@ -1,4 +1,5 @@
-"""L_ov (Eq. 3-4) on the synthetic renderer's true depth: consistency, gradients, masks, bad input."""
+"""L_ov (Eq. 3-4) on the synthetic renderer's true depth: consistency, gradients, masks (far_tolerance), the robust
+residuals (values, bounded influence, gradient signs), bad input."""
 
 from __future__ import annotations
 
@@ -217,13 +218,164 @@ def test_logits_form_under_focal_normalisation_moves_bins_in_metres():
     assert float(metric[0, 0].reshape(3, 5)[1, 2]) > 0.05
 
 
-def test_robust_residuals_by_hand():
+# ----------------------------------------------------------------------------- robust residuals, far_tolerance
+
+E = 2.718281828459045  # e, so that c log(1 + r / c) is c at r = c (e - 1) and 2c at r = c (e^2 - 1)
+LN2 = 0.6931471805599453
+
+
+def test_robust_residuals_at_known_residuals():
+    """Values worked out by hand (not through the formula the code uses): c = 0.1."""
     from udga.losses.overlap import robust_residual
 
-    r = torch.tensor([0.0, 0.05, 0.1, 0.4])
+    r = torch.tensor([0.0, 0.05, 0.1, 0.4, 0.1 * (E - 1), 0.1 * (E * E - 1)])
     torch.testing.assert_close(robust_residual(r, "none", 0.1), r)
-    torch.testing.assert_close(robust_residual(r, "huber", 0.1), torch.tensor([0.0, 0.0125, 0.05, 0.35]))
-    torch.testing.assert_close(robust_residual(r, "log", 0.1), 0.1 * torch.log1p(r / 0.1))
-    torch.testing.assert_close(robust_residual(r, "truncated", 0.1), torch.tensor([0.0, 0.05, 0.1, 0.1]))
-    with pytest.raises(ValueError, match="robust_scale"):
-        robust_residual(r, "log", 0.0)
+    torch.testing.assert_close(robust_residual(r, "huber", 0.1), torch.tensor([0.0, 0.0125, 0.05, 0.35, 0.1218282, 0.5889056]))
+    torch.testing.assert_close(robust_residual(r, "log", 0.1), torch.tensor([0.0, 0.0405465, 0.1 * LN2, 0.1609438, 0.1, 0.2]))
+    torch.testing.assert_close(robust_residual(r, "truncated", 0.1), torch.tensor([0.0, 0.05, 0.1, 0.1, 0.1, 0.1]))
+    for kind in ("huber", "log", "truncated"):
+        with pytest.raises(ValueError, match="robust_scale"):
+            robust_residual(r, kind, 0.0)
+    with pytest.raises(ValueError, match="'none', 'huber', 'log' or 'truncated'"):
+        robust_residual(r, "cauchy", 0.1)
+
+
+def test_log_residual_has_bounded_influence_and_grows_sublinearly():
+    """The derivative of c log(1 + r / c) is 1 / (1 + r / c): 1 at 0, 1/2 at c, 1/10 at 9c, 1/1000 at 999c, so
+    relative to the plain residual's (1) a gross outlier's pull tends to 0; the value grows like log r."""
+    from udga.losses.overlap import robust_residual
+
+    c = 0.02
+    r = torch.tensor([0.0, c, 9 * c, 99 * c, 999 * c], dtype=torch.float64, requires_grad=True)
+    robust_residual(r, "log", c).sum().backward()
+    torch.testing.assert_close(r.grad, torch.tensor([1.0, 0.5, 0.1, 0.01, 0.001], dtype=torch.float64))
+    plain = torch.autograd.grad(robust_residual(r, "none", c).sum(), r)[0]
+    assert plain.tolist() == [1.0] * 5
+    ratio = (r.grad / plain).tolist()
+    assert all(a > b for a, b in zip(ratio, ratio[1:])) and ratio[-1] < 1e-2  # the influence falls towards 0
+    grid = torch.logspace(-4, 2, 61, dtype=torch.float64)
+    f = robust_residual(grid, "log", c)
+    assert bool((f <= grid).all()) and bool((f[1:] > f[:-1]).all())  # below the residual, still increasing
+    per_unit = f / grid
+    assert bool((per_unit[1:] < per_unit[:-1]).all())  # f(r) / r falls: sublinear growth
+    assert float(robust_residual(torch.tensor(100 * c), "log", c)) == pytest.approx(c * math.log(101), rel=1e-6)
+    assert float(robust_residual(torch.tensor(10000 * c), "log", c)) < 2.1 * float(robust_residual(torch.tensor(100 * c), "log", c))
+    x = torch.tensor([0.05, 0.5, 5.0], requires_grad=True)  # huber: influence capped at 1; truncated: 0 beyond c
+    robust_residual(x, "huber", 0.1).sum().backward()
+    torch.testing.assert_close(x.grad, torch.tensor([0.5, 1.0, 1.0]))
+    x.grad = None
+    robust_residual(x, "truncated", 0.1).sum().backward()
+    assert x.grad.tolist() == [1.0, 0.0, 0.0]
+
+
+def _pair(depth_src: torch.Tensor, depth_dst: torch.Tensor, s: int = 8):
+    """Two views of one camera (same K, T = identity) on h x w cells: each cell of i lands on the same cell of j,
+    at depth D* = depth_src there, so the residual of a cell is depth_dst - depth_src at that cell."""
+    from udga.losses.overlap import PairBatch
+
+    h, w = depth_src.shape
+    K = torch.tensor([[20.0, 0, (w // 2) * s + (s - 1) / 2], [0, 20.0, (h // 2) * s + (s - 1) / 2], [0, 0, 1]])
+    ones = torch.ones(1, 1, h, w, dtype=torch.bool)
+    return PairBatch(depth_src[None, None], depth_dst[None, None], ones, ones, K[None, None], K[None, None],
+                     torch.eye(4)[None, None], torch.ones(1, 1, dtype=torch.bool), float(s))
+
+
+@pytest.mark.parametrize("kind", ["none", "huber", "log", "truncated"])
+def test_robust_gradients_pull_both_depths_together(kind):
+    """Residual signs per column: view i 1 m behind, 0.5 m, right, 0.5 m and 1 m in front of view j (10 m). The
+    gradient on i's depth has the sign of its error (a descent step moves it towards j), the one on j's depth the
+    opposite sign; the log function pulls a 1 m error less than a 0.5 m one relative to the plain residual."""
+    from udga.losses.overlap import expected_residuals
+
+    err = torch.tensor([1.0, 0.5, 0.0, -0.5, -1.0])
+    src = (10.0 + err).expand(5, 5).clone().requires_grad_(True)
+    dst = torch.full((5, 5), 10.0, requires_grad=True)
+    res, mask = expected_residuals(_pair(src, dst), "abs", 0.0, 0.0, 0.0, robust=kind, robust_scale=2.0)
+    assert bool(mask[0, 0].reshape(5, 5)[1:-1, 1:-1].all())
+    res[mask].sum().backward()
+    g_src, g_dst = src.grad[1:-1], dst.grad[1:-1]  # interior rows (a border cell may fall outside by rounding)
+    for col, e in enumerate(err.tolist()):
+        if e == 0.0:
+            continue
+        assert bool((torch.sign(g_src[:, col]) == math.copysign(1.0, e)).all()), (kind, col, g_src[:, col])
+        assert bool((torch.sign(g_dst[:, col]) == -math.copysign(1.0, e)).all()), (kind, col, g_dst[:, col])
+    expected = {"none": [1.0, 1.0], "huber": [0.5, 0.25], "log": [1 / 1.5, 1 / 1.25], "truncated": [1.0, 1.0]}[kind]
+    torch.testing.assert_close(g_src[:, [0, 1]], torch.tensor(expected).expand(3, 2), atol=1e-4, rtol=1e-4)
+
+
+def test_far_tolerance_drops_only_what_j_sees_behind_the_point():
+    """i at 10 m everywhere; j sees 9 m (closer: occlusion) in column 1, 11 m (farther: i's point in free space
+    for j) in column 3. far_tolerance drops column 3 alone, below 10 %; the occlusion test drops column 1 alone."""
+    from udga.losses.overlap import correspond, distribution_residuals, expected_residuals
+
+    src = torch.full((5, 5), 10.0)
+    dst = src.clone()
+    dst[:, 1], dst[:, 3] = 9.0, 11.0
+    inner = (slice(1, 4), slice(1, 4))
+
+    def kept(occ: float, far: float) -> list[bool]:
+        m = correspond(_pair(src, dst), occ, 0.0, far_tolerance=far).mask[0, 0].reshape(5, 5)[inner]
+        assert bool((m == m[:1]).all())  # a column's cells agree
+        return m[0].tolist()  # columns 1, 2, 3
+
+    assert kept(0.0, 0.0) == [True, True, True]
+    assert kept(0.0, 0.05) == [True, True, False]  # 11 > 1.05 * 10: dropped; 9 m is not a far violation
+    assert kept(0.0, 0.15) == [True, True, True]  # 11 <= 1.15 * 10
+    assert kept(0.05, 0.0) == [False, True, True]  # the opposite sign is the occlusion test's
+    assert kept(0.05, 0.05) == [False, True, False]
+    res, mask = expected_residuals(_pair(src, dst), "abs", 0.0, 0.0, 0.0, far_tolerance=0.05)
+    res = res[0, 0].reshape(5, 5)[inner]
+    assert res[:, 2].tolist() == [0.0] * 3 and res[:, 0].tolist() == pytest.approx([1.0] * 3, abs=1e-4)
+    probs = torch.full((1, 1, 4, 5, 5), 0.25)  # the distribution form honours it too
+    _, dmask = distribution_residuals(_pair(src, dst), probs, probs, (8.0, 12.0, 1.0), 0.0, 0.0, 0.0, far_tolerance=0.05)
+    assert dmask[0, 0].reshape(5, 5)[inner][0].tolist() == [True, True, False]
+
+
+def test_far_tolerance_on_a_rendered_frame():
+    """At the true depth far_tolerance drops few pixels (depth edges); when camera 1 claims everything twice as far,
+    the pairs into camera 1 see behind their points and are dropped, so far fewer pixels stay valid."""
+    f = render_frame()
+    farther = f["depth"].clone()
+    farther[:, 1] *= 2.0
+
+    def frac(depth: torch.Tensor, far: float) -> float:
+        return float(make_losses(photometric=False, ov={"far_tolerance": far})(depth, **geometry(f), input_hw=(128, 352))["ov_valid_frac"])
+
+    true_plain, true_far = frac(f["depth"], 0.0), frac(f["depth"], 0.15)
+    assert true_far <= true_plain and true_far > 0.9 * true_plain, (true_plain, true_far)
+    wrong_plain, wrong_far = frac(farther, 0.0), frac(farther, 0.15)
+    assert wrong_far < 0.8 * wrong_plain, (wrong_plain, wrong_far)  # measured 0.071 against 0.099
+
+
+def test_robust_overlap_keeps_every_pixel_and_tempers_an_outlier_patch():
+    """The robust L_ov on a rendered frame: no robust function drops a pixel (the valid share is the plain one's),
+    each lowers the value (f(r) <= r), with log the true depth stays far below any scale error of one camera, and a patch of camera 0
+    claimed at 0.4 x its depth (free-space violations, relative residual 1.5) pulls a far smaller share of the
+    gradient with log than without."""
+    f = render_frame()
+    kw = {"residual": "rel", "robust_scale": 0.02}
+    depth = f["depth"].clone()
+    depth[:, 0] *= 0.9
+    plain = make_losses(photometric=False, ov=kw)(depth, **geometry(f), input_hw=(128, 352))
+    for kind in ("huber", "log", "truncated"):
+        out = make_losses(photometric=False, ov={**kw, "robust": kind})(depth, **geometry(f), input_hw=(128, 352))
+        assert float(out["ov_valid_frac"]) == float(plain["ov_valid_frac"]), kind
+        assert float(out["ov_raw"]) < float(plain["ov_raw"]), kind
+    log = make_losses(photometric=False, ov={**kw, "robust": "log"})
+    values = []
+    for scale in (1.0, 0.95, 0.9, 0.8, 0.6):
+        d = f["depth"].clone()
+        d[:, 0] *= scale
+        values.append(float(log(d, **geometry(f), input_hw=(128, 352))["ov_raw"]))
+    assert values[0] < 0.01 * min(values[1:]), values  # not ordered beyond: the occlusion test drops more as it grows
+
+    def patch_share(kind: str) -> float:
+        d = f["depth"].clone()
+        d[0, 0, 4:16, 0:8] *= 0.4  # where camera 0 overlaps its left neighbour
+        d.requires_grad_(True)
+        make_losses(photometric=False, ov={**kw, "robust": kind})(d, **geometry(f), input_hw=(128, 352))["loss_ov"].backward()
+        g = d.grad.abs()
+        return float(g[0, 0, 4:16, 0:8].sum() / g.sum())
+
+    share_none, share_log = patch_share("none"), patch_share("log")
+    assert share_none > 0.01 and share_log < 0.1 * share_none, (share_none, share_log)  # measured 0.053 and 0.0007

@@ -6,11 +6,13 @@ A checkpoint is one ``dict``: ``model`` (state dict), ``optimizer``, ``scheduler
 torch CPU and CUDA generator states), ``config`` (the resolved config tree), ``finished``
 and ``meta``. It is written to a temporary file in the same folder and renamed over the
 target with :func:`os.replace`, so a kill at any moment leaves either the old or the new
-file, never a torn one.
+file, never a torn one; the folder is then fsynced (:func:`fsync_folder`), so that the rename itself survives a
+power loss.
 """
 
 from __future__ import annotations
 
+import errno
 import os
 import random
 import shutil
@@ -34,7 +36,11 @@ __all__ = [
     "capture_rng_state",
     "restore_rng_state",
     "unwrap_model",
+    "fsync_folder",
 ]
+
+# A folder that cannot be fsynced here: the platform or filesystem does not support it (skipped quietly).
+_NO_FOLDER_FSYNC = frozenset({errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP, errno.EBADF})
 
 
 class CheckpointError(RuntimeError):
@@ -71,8 +77,33 @@ def restore_rng_state(state: Mapping[str, Any]) -> None:
         torch.cuda.set_rng_state_all(cuda)
 
 
+def fsync_folder(folder: str | os.PathLike) -> bool:
+    """fsync the directory ``folder`` (POSIX: open it ``O_RDONLY``, fsync the descriptor) so that a rename into it
+    is on disk. Returns False, doing nothing, on Windows (directories cannot be opened there) and where the open or
+    the fsync fails with EINVAL / ENOTSUP / EOPNOTSUPP / EBADF (a filesystem that does not sync directories);
+    any other error is raised."""
+    if os.name == "nt":
+        return False
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError as err:
+        if err.errno in _NO_FOLDER_FSYNC:
+            return False
+        raise
+    try:
+        os.fsync(fd)
+    except OSError as err:
+        if err.errno in _NO_FOLDER_FSYNC:
+            return False
+        raise
+    finally:
+        os.close(fd)
+    return True
+
+
 def save_checkpoint(state: Mapping[str, Any], path: str | os.PathLike) -> Path:
-    """Write ``state`` to ``path`` atomically (temporary file in the same folder + ``os.replace``)."""
+    """Write ``state`` to ``path`` atomically (temporary file in the same folder, fsynced, ``os.replace``, the
+    folder fsynced)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
@@ -85,6 +116,7 @@ def save_checkpoint(state: Mapping[str, Any], path: str | os.PathLike) -> Path:
             handle.flush()
             os.fsync(handle.fileno())
         os.replace(tmp, path)
+        fsync_folder(path.parent)
     finally:
         if tmp.exists():
             tmp.unlink()
@@ -108,6 +140,7 @@ def keep_copy(latest: str | os.PathLike, step: int, keep: int) -> Path | None:
     kept = sorted(latest.parent.glob("iter_*.pt"))
     for old in kept[:-keep]:
         old.unlink()
+    fsync_folder(latest.parent)
     return copy
 
 

@@ -259,3 +259,31 @@ def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(t
         release.write_bytes(before[:-10])  # a damaged file is exported again
         ship_stage(plan)
         assert verify_release(release)["step"] == 7
+
+
+def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_path) -> None:
+    """ours_choices reads the first seed's source NDS* of the released file: the Plücker row beats the strongest DT
+    and the other maps (whatever their target NDS*), and the truth-minimal L_ov loses to the logits form, so ours gets
+    the Plücker map and λ_ov; until a candidate is there, ours is refused."""
+    from udga.experiments.released import _choices, ours_choices
+    from udga.experiments.steps import StepError
+    from udga.results.rows import DG_OV_TRUTH, DG_RELEASED, DT_FOCAL_SCALED_LONG, GEOMETRY_SCREEN, OURS
+    from udga.results.store import write_results_file
+
+    out = tmp_path / "out"
+    out.mkdir()
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 1], works=tmp_path / "w", qs_work=tmp_path / "qs", out=out)
+    source = {DT_FOCAL_SCALED_LONG.label: 0.30, **{r.label: 0.29 for r in GEOMETRY_SCREEN},
+              GEOMETRY_SCREEN[2].label: 0.33, DG_RELEASED.label: 0.32, DG_OV_TRUTH.label: 0.31}
+    rows = [{"row": label, "seed": 0, "source": {"nds_star": nds}, "target": {"nds_star": 1.0 - nds}}
+            for label, nds in source.items()]
+    rows.append({"row": DT_FOCAL_SCALED_LONG.label, "seed": 1, "source": {"nds_star": 0.9}, "target": {"nds_star": 0.9}})
+    write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows[1:]})
+    assert ours_choices(plan, "lyft2nusc", 1.0) is None
+    with pytest.raises(StepError, match="needs the first seed's rows"):
+        _choices(plan, "lyft2nusc", OURS, 1.0)
+    write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows})
+    assert ours_choices(plan, "lyft2nusc", 1.0) == ["model.depthnet.geometry_maps=[plucker]", "loss.overlap_weight=1"]
+    assert OURS.resolved_overrides([], 1.0, _choices(plan, "lyft2nusc", OURS, 1.0))[0] == "model.depthnet.camera_norm=scaled"
+    with pytest.raises(ValueError, match="chooses nothing"):
+        DG_RELEASED.resolved_overrides([], 1.0, ["x=1"])

@@ -164,3 +164,17 @@ def test_the_section_renders_from_a_released_file_only() -> None:
     assert claims_markdown([{"table": "main_lyft2nusc", "rows": rows}]) == ""
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     assert "### lyft2nusc" in text and "| indication: reversed (1 seed) | -0.020 ± 0.000 |" in text
+
+
+def test_the_best_dg_is_chosen_on_the_source_val_and_read_against_the_strongest_dt() -> None:
+    """The recipe + scaled camera vector has the higher source NDS* over the common seeds (its lower target does not
+    matter), so it is the best DG; it is compared with the strongest DT at its steps."""
+    from udga.results.claims import best_dg
+
+    scaled = "released recipe + scaled camera vector"
+    rows = [record(DG_REL, s, 0.26, source=0.30, steps=1440) for s in range(5)]
+    rows += [record(scaled, s, 0.24, source=0.31, steps=1440) for s in range(5)]
+    rows += [record("DT + focal, scaled camera vector, the released recipe's steps", s, 0.23, steps=1440) for s in range(5)]
+    assert best_dg(rows).label == scaled and best_dg(rows[:5]) is None
+    got = row_of(claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}]), "| the best DG")
+    assert got[1:4] == [f"best DG: {scaled}", "1440 / 1440", "reproduced (5 seeds)"] and got[4] == "+0.010 ± 0.000"

@@ -48,7 +48,9 @@ def test_the_committed_records_were_trained_as_the_rows_resolve() -> None:
             weights = [w for w in RELSELECT if row.run_folder(w) == folder]
             assert weights, (rec["row"], folder)
             seed_at = next(i for i, a in enumerate(argv) if a.startswith("train.seed="))
-            assert argv[seed_at + 1:-1] == row.resolved_overrides(focal, weights[0]), (path.name, rec["row"])
+            static = row.resolved_overrides(focal, weights[0])
+            got = argv[seed_at + 1:-1]
+            assert (got[:len(static)] if row.stage_chosen else got) == static, (path.name, rec["row"])
             checked += 1
     assert checked > 50
 

@@ -27,12 +27,12 @@ from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
 from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
-from udga.results.rows import (ADAPT_ROWS, DG_PAPER, DG_RELEASED, DG_ROBUST, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow,
-                               Row)
+from udga.results.rows import (ADAPT_ROWS, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DT_FOCAL_SCALED_LONG,
+                               GEOMETRY_SCREEN, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow, Row)
 from udga.results.store import read_results_file
 
-__all__ = ["RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "released_weight", "source_choice",
-           "released_stage"]
+__all__ = ["RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "ours_choices", "released_weight",
+           "source_choice", "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
 
@@ -108,6 +108,39 @@ def source_choice(plan: Plan, task: str, weight: float) -> str:
               for folder, _ in dg_candidates(weight)}
     plan.steps.say(f"released {task}: source val NDS* of the DG recipes {scores}")
     return max(scores, key=scores.get)
+
+
+def ours_choices(plan: Plan, task: str, weight: float) -> list[str] | None:
+    """The overrides that ours (:data:`udga.results.rows.OURS`) takes from the source val split, read from the first
+    seed's rows of ``released_<task>[_<tag>].json``: the geometry maps of the best source-val NDS* among the strongest
+    DT at the released recipe's steps and each row of :data:`GEOMETRY_SCREEN` (ties: fewer maps, the earlier row), and
+    the L_ov form (the truth-minimal one's overrides when its source NDS* beats the released recipe's, else the logits
+    form at λ_ov ``weight``). None while one of those rows is missing. The target val is never read."""
+    file = _file(plan, "released", task)
+    rows = read_results_file(file)["rows"] if file.is_file() else []
+    src = {r["row"]: float(r["source"]["nds_star"]) for r in rows if r.get("seed") == plan.first}
+    maps_rows, ov_rows = (DT_FOCAL_SCALED_LONG, *GEOMETRY_SCREEN), (DG_RELEASED, DG_OV_TRUTH)
+    if any(r.label not in src for r in (*maps_rows, *ov_rows)):
+        return None
+    best = max(maps_rows, key=lambda r: src[r.label])  # max keeps the first of equals
+    maps = [o for o in best.overrides if o.startswith("model.depthnet.geometry_maps=")]
+    truth = src[DG_OV_TRUTH.label] > src[DG_RELEASED.label]
+    return [*maps, *(DG_OV_TRUTH.overrides if truth else (f"loss.overlap_weight={weight:g}",))]
+
+
+def _choices(plan: Plan, task: str, row: Row, weight: float) -> list[str]:
+    """What a :attr:`Row.stage_chosen` row appends (:func:`ours_choices`); [] for another row.
+
+    Raises:
+        StepError: the source val has not chosen yet (a candidate row of the first seed is missing).
+    """
+    if not row.stage_chosen:
+        return []
+    chosen = ours_choices(plan, task, weight)
+    if chosen is None:
+        raise StepError(f"released {task}: '{row.label}' needs the first seed's rows of the strongest DT, each geometry "
+                        f"map and the truth-minimal L_ov first (--rows dt_focal_scaled_long,dt_maps_*,dg_official_ovtruth)", 2)
+    return chosen
 
 
 def _file(plan: Plan, stem: str, task: str) -> Path:
@@ -201,8 +234,9 @@ def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[Row], focal: S
     for row in rows:
         for seed in plan.seeds:
             run = plan.work_of(task, seed) / row.run_folder(weight)
+            over = row.resolved_overrides(focal, weight, _choices(plan, task, row, weight))
             s.train_unless_finished(run, f"configs/synthetic/{task}_{row.config}.yaml", *s.roots(task), f"train.seed={seed}",
-                                    *row.resolved_overrides(focal, weight), say=f"released {task} seed {seed}: {row.label}")
+                                    *over, say=f"released {task} seed {seed}: {row.label}")
             _add(file, row.label, run, table)
 
 

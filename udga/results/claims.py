@@ -18,14 +18,14 @@ from dataclasses import dataclass
 from typing import Any, Mapping, Optional, Sequence
 
 from udga.results.report import aggregate, depth_ratio_means
-from udga.results.rows import (ADAPT_ROWS, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
+from udga.results.rows import (ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
                                DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, MAPS_ALL, MAPS_GROUND, MAPS_INVF,
                                MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
 from udga.results.schedule import schedule_markdown
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
 from udga.utils.markdown import markdown_table
 
-__all__ = ["CLAIMS", "GAP_GOALS", "LEVERS", "RATIO_ROWS", "RECIPES", "Claim", "claim_rows", "claims_markdown",
+__all__ = ["BEST_CLAIM", "CLAIMS", "GAP_GOALS", "best_dg", "LEVERS", "RATIO_ROWS", "RECIPES", "Claim", "claim_rows", "claims_markdown",
            "lever_rows", "ratio_goal_rows"]
 
 
@@ -185,9 +185,28 @@ def claim_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
     recipes = [(col, dg) for col, dg in RECIPES if dg.label in present]
     body = [_claim_row(rows, claim, col, dg) for claim in CLAIMS for col, dg in recipes
             if claim.recipes is None or col in claim.recipes]
+    best = best_dg(rows)
+    if best is not None:
+        body.append(_claim_row(rows, BEST_CLAIM, f"best DG: {best.label}", best))
     for col, dg in recipes:
         body += _gap_rows(rows, col, dg)
     return body
+
+
+BEST_CLAIM = Claim("the best DG (chosen on the source val) beats the strongest DT at equal steps (target NDS*)",
+                   (DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG))
+
+
+def best_dg(rows: Sequence[Mapping[str, Any]]) -> Optional[Row]:
+    """The DG row of :data:`DG_CANDIDATES` with the highest mean source-val NDS* over the seeds every present
+    candidate has (the earlier on a tie); None with fewer than two candidates or no common seed."""
+    present = [r for r in DG_CANDIDATES if any(x["row"] == r.label for x in rows)]
+    seeds = set.intersection(*({x.get("seed") for x in rows if x["row"] == r.label} for r in present)) if present else set()
+    if len(present) < 2 or not seeds:
+        return None
+    score = {r.label: sum(float(x["source"]["nds_star"]) for x in rows if x["row"] == r.label and x.get("seed") in seeds)
+             for r in present}
+    return max(present, key=lambda r: score[r.label])
 
 
 def ratio_goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:

@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
+           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -33,16 +33,24 @@ class Row:
     overrides: tuple[str, ...] = ()  # config overrides, in this order, before the flags' own
     focal: bool = False  # add the task's focal depth (the released recipe's constant) after ``overrides``
     chosen_ov: bool = False  # add loss.overlap_weight=<the λ_ov chosen on source val> last; the folder gets its suffix
+    stage_chosen: bool = False  # the stage appends overrides it chooses on the source val (ours: maps, L_ov form)
 
     def run_folder(self, weight: float) -> str:
         """The run folder at the chosen λ_ov ``weight`` (which only a ``chosen_ov`` row's folder names)."""
         return released_folder(self.folder, weight) if self.chosen_ov else self.folder
 
-    def resolved_overrides(self, focal: Sequence[str], weight: float) -> list[str]:
+    def resolved_overrides(self, focal: Sequence[str], weight: float, chosen: Sequence[str] = ()) -> list[str]:
         """The row's overrides: :attr:`overrides`, then ``focal`` (the task's focal depth overrides) when
-        :attr:`focal`, then ``loss.overlap_weight=<weight>`` when :attr:`chosen_ov`."""
+        :attr:`focal`, then ``loss.overlap_weight=<weight>`` when :attr:`chosen_ov`, then ``chosen`` (what the stage
+        chose on the source val for a :attr:`stage_chosen` row; refused for another).
+
+        Raises:
+            ValueError: ``chosen`` for a row that chooses nothing.
+        """
+        if chosen and not self.stage_chosen:
+            raise ValueError(f"row '{self.label}' chooses nothing on the source val, got {list(chosen)}")
         return [*self.overrides, *(focal if self.focal else ()),
-                *([f"loss.overlap_weight={weight:g}"] if self.chosen_ov else [])]
+                *([f"loss.overlap_weight={weight:g}"] if self.chosen_ov else []), *chosen]
 
 
 @dataclass(frozen=True)
@@ -117,9 +125,16 @@ DG_RELEASED_2880 = Row("dg_official_2880", "DG (released recipe), 2880 steps", "
 CURVE = (("strongest DT", (DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_STRONGEST_2880)),
          ("DG (released recipe)", (DG_RELEASED_720, DG_RELEASED, DG_RELEASED_2880)))  # series, its rows by steps
 
+# ours: the released recipe + the scaled camera vector + the geometry maps the source val chose on the strongest DT
+# (GEOMETRY_SCREEN, seed 0), with the L_ov form the source val prefers (the logits form at the chosen λ_ov, or the
+# truth-minimal one); the stage appends both choices (udga.experiments.released.ours_choices)
+OURS = Row("dg_ours", "ours: released recipe + scaled camera vector + the source val's maps and L_ov", "dg_official",
+           ("model.depthnet.camera_norm=scaled",), focal=False, stage_chosen=True)
+DG_CANDIDATES = (DG_RELEASED, DG_SCALED, DG_OV_TRUTH, OURS)  # the DG rows the source val chooses the best among
+
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
             DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, DT_STRONGEST_2880,
-            DG_RELEASED_720, DG_RELEASED_2880)  # the released stage's rows:
+            DG_RELEASED_720, DG_RELEASED_2880, OURS)  # the released stage's rows:
 # the recipe first, then the rows beside it
 
 ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row

@@ -96,7 +96,7 @@ def _same(a: list[dict], b: list[dict]) -> bool:
 
 
 def test_mixed_logs_are_routed_to_their_own_adapters(world, bank, caplog):
-    from udga.engine.infer import infer
+    from udga.deploy.infer import infer
 
     roots = [str(world / r) for r in ("nusc", "lyft", "moved")]
     with caplog.at_level(logging.WARNING, logger="udga.engine.rig_bank"):
@@ -231,7 +231,7 @@ def test_one_base_stays_resident_for_ten_rigs(world, bank, tmp_path):
 
     from udga.data.dataset import collate
     from udga.engine.evaluate import ModelSet
-    from udga.engine.infer import _root_dataset
+    from udga.deploy.infer import _root_dataset
     from udga.engine.schema import load_config
 
     for k in range(10):  # ten vehicles; the rigs alternate between the two adapters

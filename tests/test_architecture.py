@@ -13,7 +13,9 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PKG = ROOT / "udga"
 LAYERS = ("config", "utils", "portable", "geometry", "ops", "data", "models", "losses", "adapters", "evaluation", "drawing",
-          "diagnostics", "deploy", "engine", "results", "experiments", "benchmarks")
+          "diagnostics", "engine", "runtime", "deploy", "results", "experiments", "benchmarks")
+# The pseudo-layer ``runtime``: the torch-free modules of udga/deploy/ (what a vehicle runs beside an exported file).
+RUNTIME_MODULES = ("udga.deploy.rig", "udga.deploy.runtime", "udga.deploy.infer_onnx")
 
 
 def parse_rules(doc: str) -> dict[str, set[str]]:
@@ -36,7 +38,8 @@ def module_name(path: Path) -> str:
 
 
 def layer_of(module: str) -> str | None:
-    """'sections' for udga/<pkg>/config.py, else the first component under udga."""
+    """'sections' for udga/<pkg>/config.py, 'runtime' for the torch-free deploy modules (``RUNTIME_MODULES``), else
+    the first component under udga."""
     parts = module.split(".")
     if parts[0] != "udga":
         return None
@@ -44,6 +47,8 @@ def layer_of(module: str) -> str | None:
         return "root"
     if len(parts) >= 3 and parts[2] == "config" and parts[1] in LAYERS:
         return "sections"
+    if ".".join(parts[:3]) in RUNTIME_MODULES:
+        return "runtime"
     return parts[1]
 
 
@@ -132,11 +137,20 @@ def tree_copy(tmp_path, monkeypatch) -> Path:
 
 
 def test_checker_catches_a_bad_import(tree_copy):
-    """The checker itself fails on a models -> data import (so the test above can fail)."""
+    """The checker itself fails on a models -> data import (so the test above can fail), on the engine importing
+    the deploy layer above it, and on a torch-free runtime module importing torch or the engine."""
     (tree_copy / "models" / "_arch_probe_tmp.py").write_text("from udga.data import dataset\nimport udga.engine\n", encoding="utf-8")
+    (tree_copy / "engine" / "_arch_probe_tmp.py").write_text("from udga.deploy import infer\nimport udga.deploy.runtime\n",
+                                                             encoding="utf-8")
+    runtime = tree_copy / "deploy" / "runtime.py"
+    runtime.write_text(runtime.read_text(encoding="utf-8") + "\nimport torch\nfrom udga.engine import build\n", encoding="utf-8")
     bad = violations()
     assert any("_arch_probe_tmp" in b and "udga.data" in b for b in bad)
-    assert any("_arch_probe_tmp" in b and "udga.engine" in b for b in bad)
+    assert any("models/_arch_probe_tmp" in b and "udga.engine" in b for b in bad)
+    assert any("engine/_arch_probe_tmp" in b and "udga.deploy.infer (deploy)" in b for b in bad)
+    assert any("engine/_arch_probe_tmp" in b and "udga.deploy.runtime (runtime)" in b for b in bad)
+    assert any("deploy/runtime.py" in b and "third-party 'torch'" in b for b in bad)
+    assert any("deploy/runtime.py" in b and "udga.engine.build (engine)" in b for b in bad)
 
 
 @pytest.mark.parametrize("tool", sorted((ROOT / "tools").glob("*.py")), ids=lambda p: p.name)
@@ -331,10 +345,11 @@ def test_every_module_is_in_the_layout_table():
     assert not missing, f"modules missing from the Layout table of docs/ARCHITECTURE.md: {missing}"
 
 
-# ----------------------------------------------------------------------------- the torch-free deploy package
+# ----------------------------------------------------------------------------- the torch-free deploy modules
 
-TORCH_FREE = "udga.deploy"  # its modules and every udga module they import at module level never import these
-HEAVY = {"torch", "torchvision", "scipy"}
+HEAVY = {"torch", "torchvision", "scipy"}  # never imported by a module the runtime modules reach
+MODEL_CODE = {"models", "losses", "adapters", "ops", "engine", "deploy", "drawing", "diagnostics", "results", "experiments",
+              "benchmarks"}  # layers the runtime modules never reach (udga's model code and everything built on it)
 RUNTIME_ONLY = {"udga/deploy/runtime.py", "udga/deploy/rig.py"}  # these import numpy, OpenCV, onnxruntime only
 RUNTIME_THIRD_PARTY = {"numpy", "cv2", "onnxruntime"}
 
@@ -363,14 +378,15 @@ def module_level_imports(path: Path) -> set[str]:
 
 
 def _with_packages(module: str) -> list[str]:
-    """``udga.a.b`` and the packages whose ``__init__`` importing it runs first (``udga.a``)."""
+    """``udga.a.b`` and the packages whose ``__init__`` importing it runs first (``udga``, ``udga.a``)."""
     parts = module.split(".")
-    return [".".join(parts[:i]) for i in range(2, len(parts) + 1)]
+    return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
 
 
-def test_the_deploy_package_never_imports_torch():
+def runtime_reach() -> set[str]:
+    """The udga modules that importing the runtime modules runs (module-level imports, package ``__init__``s)."""
     graph = module_graph()
-    todo = [m for m in graph if m == TORCH_FREE or m.startswith(TORCH_FREE + ".")]
+    todo = [m for mod in RUNTIME_MODULES for m in _with_packages(mod)]
     seen: set[str] = set()
     while todo:
         mod = todo.pop()
@@ -378,24 +394,43 @@ def test_the_deploy_package_never_imports_torch():
             continue
         seen.add(mod)
         todo.extend(m for dep in graph[mod] for m in _with_packages(dep))
+    return seen
+
+
+def test_the_runtime_modules_reach_no_torch_and_no_model_code():
+    assert {layer_of(m) for m in RUNTIME_MODULES} == {"runtime"} and all(is_module(m) for m in RUNTIME_MODULES)
+    seen = runtime_reach()
     bad = []
     for mod in sorted(seen):
         path = ROOT.joinpath(*mod.split("."))
         path = path / "__init__.py" if path.is_dir() else path.with_suffix(".py")
         heavy = sorted(m for m in module_level_imports(path) if m.split(".")[0] in HEAVY)
         if heavy:
-            bad.append(f"{path.relative_to(ROOT)} imports {heavy} (reached from {TORCH_FREE})")
-    assert not bad, "the torch-free deploy package reaches torch:\n" + "\n".join(bad)
-    assert {"udga.deploy.runtime", "udga.data.formats.rig_log", "udga.utils"} <= seen  # the walk did reach them
+            bad.append(f"{path.relative_to(ROOT)} imports {heavy} (reached from the runtime modules)")
+        if layer_of(mod) in MODEL_CODE and mod != "udga.deploy":  # the package's __init__: a docstring only (below)
+            bad.append(f"{mod} ({layer_of(mod)}) is reached from the runtime modules; they import no model code")
+    assert not bad, "the torch-free runtime modules reach torch or model code:\n" + "\n".join(bad)
+    assert {"udga", "udga.deploy", "udga.deploy.runtime", "udga.data.formats.rig_log", "udga.utils"} <= seen  # reached
+    body = ast.parse((PKG / "deploy" / "__init__.py").read_text(encoding="utf-8")).body
+    assert all(isinstance(n, ast.Expr) and isinstance(n.value, ast.Constant) for n in body), (
+        "udga/deploy/__init__.py runs before every runtime module: it holds its docstring only")
+
+
+def test_the_runtime_reach_check_catches_a_model_import(tree_copy):
+    """A data module the runtime reaches importing the model code is caught, with the chain's end named."""
+    records = tree_copy / "data" / "records.py"
+    records.write_text(records.read_text(encoding="utf-8") + "\nfrom udga.models import build\n", encoding="utf-8")
+    seen = runtime_reach()
+    assert "udga.models.build" in seen and "udga.data.records" in seen
 
 
 def test_the_runtime_imports_numpy_opencv_and_onnxruntime_only():
     stdlib = set(sys.stdlib_module_names) | {"__future__"}
+    allowed_udga = {"udga.deploy.rig", "udga.deploy.runtime"}
     for rel in sorted(RUNTIME_ONLY):
         path = ROOT / rel
         tree = ast.parse(path.read_text(encoding="utf-8"))
         mods = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
         mods += [_absolute(n, path) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)]
-        other = sorted({m for m in mods if m.split(".")[0] not in stdlib | RUNTIME_THIRD_PARTY
-                        and not (m == "udga.deploy" or m.startswith("udga.deploy."))})
-        assert not other, f"{rel} imports {other}; it may import only numpy, cv2, onnxruntime and udga.deploy"
+        other = sorted({m for m in mods if m.split(".")[0] not in stdlib | RUNTIME_THIRD_PARTY and m not in allowed_udga})
+        assert not other, f"{rel} imports {other}; it may import only numpy, cv2, onnxruntime, rig.py and runtime.py"

@@ -48,7 +48,7 @@ def _edited(src: Path, dst: Path, edit) -> Path:
 def world(tmp_path_factory) -> Path:
     """rig_log roots: ``rl`` (the nusc rig, 1 log of 2 frames), ``distorted`` (three cameras with lens distortion),
     ``yawed`` (CAM_FRONT turned by 0.9 deg: within the adapter bank's tolerance) and the export ``dg.onnx`` of rl."""
-    from udga.engine.export import export_onnx
+    from udga.deploy.export import export_onnx
 
     out = tmp_path_factory.mktemp("deploy")
     root = generate(str(out / "s"), ["nusc"], scenes=1, frames=2, seed=0, width=192, height=108, val_scenes=0)["roots"]["nusc"]
@@ -70,7 +70,7 @@ def world(tmp_path_factory) -> Path:
 
 
 def _dataset(root: Path, overrides=()):
-    from udga.engine.infer import _root_dataset
+    from udga.deploy.infer import _root_dataset
     from udga.engine.schema import load_config
 
     cfg = load_config(CONFIG, [*FAST, *overrides])
@@ -80,8 +80,8 @@ def _dataset(root: Path, overrides=()):
 @pytest.mark.parametrize("root, overrides", [("rl", ()), ("distorted", ()), ("rl", ("data.reduced_decode=true",)),
                                              ("rl", ("data.target.virtual_focal={CAM_FRONT:90.0,CAM_BACK:70.0}",))])
 def test_preprocessing_equals_the_dataset_to_the_pixel(world, root, overrides):
-    from udga.engine.export import camera_recipes
-    from udga.engine.onnx_runtime import input_images
+    from udga.deploy.export import camera_recipes
+    from udga.deploy.onnx_detector import input_images
 
     cfg, dataset = _dataset(world / root, overrides)
     for i in range(len(dataset)):
@@ -153,7 +153,7 @@ def _lines(path: Path) -> list[dict]:
 
 def test_tools_infer_onnx_writes_todays_detections(world, tmp_path, capsys):
     from udga.engine.cli import run_cli
-    from udga.engine.infer import infer
+    from udga.deploy.infer import infer
 
     infer(CONFIG, [str(world / "rl")], tmp_path / "torch", CKPT, FAST, score_threshold=THRESHOLD, progress=False)
     tool = load_tool("infer")

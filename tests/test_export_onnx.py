@@ -46,7 +46,7 @@ def world(tmp_path_factory) -> Path:
 
 
 def _batches(config: str, root: Path) -> list[dict]:
-    from udga.engine.infer import _root_dataset
+    from udga.deploy.infer import _root_dataset
     from udga.engine.schema import load_config
 
     _, dataset = _root_dataset(load_config(config, FAST), str(root), None)
@@ -62,8 +62,8 @@ def _model(config: str, checkpoint: str, base: str | None = None) -> torch.nn.Mo
 
 @pytest.fixture(scope="module")
 def exported(world):
-    from udga.engine.export import export_onnx
-    from udga.engine.onnx_runtime import OnnxDetector
+    from udga.deploy.export import export_onnx
+    from udga.deploy.onnx_detector import OnnxDetector
 
     summary = export_onnx(CONFIG, str(world / "rl"), world / "dg.onnx", CKPT, overrides=FAST)
     return summary, OnnxDetector(world / "dg.onnx", threads=1)
@@ -117,7 +117,7 @@ def test_metadata_holds_the_rig_fingerprint_of_the_bank(world, exported):
 
 
 def test_exported_file_refuses_another_calibration(world, exported):
-    from udga.engine.onnx_runtime import RigMismatchError
+    from udga.deploy.onnx_detector import RigMismatchError
 
     _, runtime = exported
     (moved,) = _batches(CONFIG, world / "moved")[:1]
@@ -144,7 +144,7 @@ def _yawed(cam2ego: torch.Tensor, camera: int, degrees: float, shift: float) -> 
 
 def test_a_calibration_within_the_bank_tolerance_is_still_refused(world, exported):
     from udga.adapters.bank import rig_distance
-    from udga.engine.onnx_runtime import RigMismatchError, calibration_fingerprint
+    from udga.deploy.onnx_detector import RigMismatchError, calibration_fingerprint
 
     _, runtime = exported
     (batch,) = _batches(CONFIG, world / "rl")[:1]
@@ -162,7 +162,7 @@ def test_a_calibration_within_the_bank_tolerance_is_still_refused(world, exporte
 
 
 def test_an_export_that_disagrees_with_pytorch_keeps_no_file(world, exported, capsys):
-    from udga.engine.export import ExportMismatchError, keep_if_agrees
+    from udga.deploy.export import ExportMismatchError, keep_if_agrees
 
     summary, _ = exported
     assert summary.max_abs_diff > 0  # so a threshold below it is a disagreement
@@ -188,7 +188,7 @@ def test_an_export_that_disagrees_with_pytorch_keeps_no_file(world, exported, ca
 def test_adapters_export_with_the_base(world, exported, capsys):
     from udga.adapters.checkpoint import save_adapter_checkpoint
     from udga.adapters.inject import inject_adapters
-    from udga.engine.onnx_runtime import OnnxDetector
+    from udga.deploy.onnx_detector import OnnxDetector
     from udga.engine.schema import load_config
 
     model = _model(UDGA, CKPT)  # the DG base

@@ -159,7 +159,7 @@ def test_the_export_holds_the_maps_as_constants_and_agrees_with_pytorch(roots, t
 
     from udga.data.dataset import collate
     from udga.engine.build import build_model
-    from udga.engine.export import export_detector, max_difference
+    from udga.deploy.export import export_detector, max_difference
     from udga.engine.schema import load_config
 
     over = [f"data.source.root={roots['nusc_height']}", f"data.target.root={roots['nusc']}", "data.num_workers=0",

@@ -46,7 +46,7 @@ def world(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def inferred(world) -> tuple[Path, object]:
-    from udga.engine.infer import infer
+    from udga.deploy.infer import infer
 
     out = world / "out"
     summary = infer(CONFIG, [str(world / "rl")], out, CKPT, FAST, split="val", pictures=True, video=True,

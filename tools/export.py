@@ -9,7 +9,7 @@ takes uint8 RGB images at the network input [1, N, H, W, 3] (it normalises insid
 CenterPoint head's maps (task<t>.heatmap, .reg, .height, .dim, .rot); the rig fingerprint, the cameras'
 preprocessing (resize, crop, undistortion), the decoding settings, the config and the sources are in the
 file's metadata. udga.deploy.runtime.Runtime runs it without torch (numpy, OpenCV, onnxruntime; also
-tools/infer.py --onnx), udga.engine.onnx_runtime.OnnxDetector on udga's batches; both
+tools/infer.py --onnx), udga.deploy.onnx_detector.OnnxDetector on udga's batches; both
 refuse any other calibration (exact to 1e-6, cameras matched by name). Needs the deploy extra:
 pip install -e ".[deploy]". The file is run once in ONNX Runtime against PyTorch on that frame before it is
 kept: a largest head-map difference above --max-diff (default 1e-4) exits 2 and leaves no file (--no-check
@@ -37,10 +37,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--root", required=True, metavar="DIR", help="rig_log root of the rig to export for")
     p.add_argument("--split", help="a splits.yaml key of the root (default: every log)")
     p.add_argument("--out", default="work_dirs/export/model.onnx", help="ONNX file to write (default work_dirs/export/model.onnx)")
-    p.add_argument("--opset", type=int, help="ONNX opset (>= 16: ScatterND's reduction; default udga.engine.export.OPSET, 17)")
+    p.add_argument("--opset", type=int, help="ONNX opset (>= 16: ScatterND's reduction; default udga.deploy.export.OPSET, 17)")
     p.add_argument("--ignore-base-mismatch", action="store_true", help="load adapters trained on another base (a warning)")
     p.add_argument("--max-diff", type=float,
-                   help="largest |ONNX Runtime - PyTorch| over the head maps to keep the file (default udga.engine.export.MAX_DIFF, "
+                   help="largest |ONNX Runtime - PyTorch| over the head maps to keep the file (default udga.deploy.export.MAX_DIFF, "
                         "1e-4); above: exit 2, no file")
     p.add_argument("--no-check", action="store_true", help="do not compare ONNX Runtime with PyTorch after writing")
     return p
@@ -53,7 +53,7 @@ def main(argv=None) -> int:
     if args.max_diff is not None and not args.max_diff >= 0:
         parser.error(f"--max-diff {args.max_diff}: a threshold >= 0")
     setup_logging()
-    from udga.engine.export import export_onnx
+    from udga.deploy.export import export_onnx
 
     summary = export_onnx(config, args.root, args.out, args.checkpoint, base=args.base, overrides=overrides,
                           split=args.split, ignore_base_mismatch=args.ignore_base_mismatch, check=not args.no_check,

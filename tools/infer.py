@@ -16,7 +16,7 @@ results_nusc.json (nuScenes results, global frame) when the logs have ego poses,
 
     python tools/infer.py [CONFIG] --onnx model.onnx --root data/my_rig [--split NAME] [--out DIR] [--threads N]
 
---onnx: the file of tools/export.py, run without torch (udga.deploy.infer: numpy, OpenCV, onnxruntime): the same
+--onnx: the file of tools/export.py, run without torch (udga.deploy.infer_onnx: numpy, OpenCV, onnxruntime): the same
 detections.jsonl and results_nusc.json (model "onnx"), no pictures or videos; a root whose rig.yaml is not the
 exported calibration (exact to 1e-6, cameras by name) exits 2, naming the camera and the difference.
 """
@@ -29,7 +29,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from udga.deploy.infer import wants_onnx  # noqa: E402  (torch-free: --onnx never imports torch)
+from udga.deploy.infer_onnx import wants_onnx  # noqa: E402  (torch-free: --onnx never imports torch)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -58,7 +58,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def onnx_main(argv) -> int:
     """The torch-free ``--onnx`` path: its line on stdout, or its error on stderr (exit code 2)."""
-    from udga.deploy.infer import run
+    from udga.deploy.infer_onnx import run
     from udga.utils import setup_logging
 
     setup_logging()
@@ -86,7 +86,7 @@ def main(argv=None) -> int:
     if args.device:
         overrides.append(f"train.device={args.device}")
     setup_logging()
-    from udga.engine.infer import infer
+    from udga.deploy.infer import infer
 
     summary = infer(config, args.root, args.out, args.checkpoint, overrides, base=args.base, bank=args.bank,
                     split=args.split, pictures=args.pictures, video=args.video, strict=args.strict,

@@ -23,7 +23,7 @@ is the distance; a rig matches the nearest entry with distance <= 1. Another set
 
 :meth:`RigFingerprint.of` is the one place a fingerprint is computed (intrinsics at the network
 input from the stored ``K`` and the image transform): the frame records' (``udga.engine.rig_bank``,
-also their calibration key), the export's (``udga.engine.onnx_runtime``) and the adaptation run's.
+also their calibration key), the export's (``udga.deploy.onnx_detector``) and the adaptation run's.
 An unreadable ``adapter.pt`` under the bank, or one that holds no dict, is a :class:`BankFileError`
 naming the file.
 """

@@ -6,9 +6,9 @@ device and the thread count in every row.
   eager is the detector as trained and evaluated (``model(batch)``: the lift-splat geometry computed per frame,
   the sparse ``voxel_pool``); ``eager_static`` is the same weights as the exported graph in PyTorch
   (:class:`udga.models.static_lift.StaticBEVDepth`: the geometry precomputed); ``onnxruntime`` runs the file of
-  :func:`udga.engine.export.export_detector` (CPU, or CUDA with ``onnxruntime-gpu``).
+  :func:`udga.deploy.export.export_detector` (CPU, or CUDA with ``onnxruntime-gpu``).
 - **post**: the head's decoding, top-k, score threshold, circle NMS and the boxes back in the ego frame
-  (``BEVDepthDetector.predict`` / :meth:`udga.engine.onnx_runtime.OnnxDetector.decode`).
+  (``BEVDepthDetector.predict`` / :meth:`udga.deploy.onnx_detector.OnnxDetector.decode`).
 - **total**: both, timed around the pair (so its median is not the sum of the medians).
 
 The backends are interleaved frame by frame (one frame of each per round), so a change of the machine's load
@@ -29,9 +29,9 @@ from typing import Any, Callable, Optional, Sequence
 import torch
 
 from udga.benchmarks.model import random_batch
-from udga.engine.export import export_detector
+from udga.deploy.export import export_detector
 from udga.deploy.runtime import Runtime
-from udga.engine.onnx_runtime import OnnxDetector, import_onnxruntime, input_images
+from udga.deploy.onnx_detector import OnnxDetector, import_onnxruntime, input_images
 from udga.engine.schema import load_config
 from udga.models.build import build_detector
 from udga.models.static_lift import StaticBEVDepth, maps_by_task

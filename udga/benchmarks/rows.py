@@ -26,7 +26,7 @@ from udga.benchmarks.training import (
 )
 from udga.config.overrides import quote
 from udga.data.synthetic import generate
-from udga.engine.onnx_runtime import import_onnxruntime
+from udga.deploy.onnx_detector import import_onnxruntime
 from udga.engine.schema import load_config
 from udga.ops.benchmark import benchmark_deform_attn, benchmark_voxel_pool
 from udga.utils import get_logger

@@ -1,154 +1,268 @@
-"""``tools/infer.py --onnx``: an exported file over rig_log roots without torch (no model code, no config).
+"""Inference on a team's own rig logs (``tools/infer.py``): a checkpoint (whole model, base + adapter,
+or base + an adapter bank) over one or more ``rig_log`` roots; no labels, LiDAR or info files.
 
-    python tools/infer.py [CONFIG] --onnx model.onnx --root DIR [DIR ...] [--split NAME] [--out DIR]
-        [--score-threshold 0.3] [--threads N] [--no-progress]
+Per root, in ``<out_dir>/<root name>/``:
 
-Every frame of each root must have the calibration the file was exported for (:meth:`Runtime.check_rig`, exact;
-else exit 2, naming the frame, the camera and the difference). Its frames go through :class:`udga.deploy.runtime.Runtime`
-(the evaluation's preprocessing, ONNX Runtime, the head's decoding). Outputs, as ``udga.engine.infer`` writes
-them, per root in ``<out>/<root folder name>/``: ``detections.jsonl`` (one line per frame, log then time order:
-``frame``, ``log``, ``timestamp``, ``model`` (``onnx``), ``boxes`` in the ego frame of ``rig.yaml``, ``scores``,
-``labels``, ``classes``; boxes below the threshold left out) and ``results_nusc.json`` for logs with ego poses
-(every box, global frame); ``<out>/infer.json`` lists them. Pictures and videos need torch (``udga.drawing``):
-run without ``--onnx`` for them. CONFIG, if given, is not read: the file's metadata holds what it needs.
+- ``detections.jsonl``: one line per frame (log, then time order) with its boxes of score >= ``score_threshold``,
+  ``{"frame", "log", "timestamp", "model", "boxes": [[x, y, z, l, w, h, yaw], ...], "scores", "labels",
+  "classes"}``; boxes in the ego
+  frame of ``rig.yaml`` (as ``labels.jsonl``: before ``ego_z_offset``), metres and radians;
+  ``model`` is ``checkpoint``, ``base`` or the bank entry used;
+- ``results_nusc.json`` when logs have ego poses: the nuScenes detection results (global frame) of
+  their frames (:func:`udga.evaluation.results_io.export_results`);
+- ``pictures/<frame>_{multiview,bev}.png`` (``pictures``) and ``videos/<log>.mp4`` (``video``:
+  multi-view predictions beside the BEV plot, OpenCV's ``mp4v``).
 
-This module imports numpy, OpenCV, onnxruntime, PyYAML and udga's torch-free readers (``udga.data.formats.rig_log``,
-``udga.evaluation.results_io``), never torch (``tests/test_deploy_runtime.py`` runs it in a fresh process).
+The frames go through the evaluation path: :func:`udga.data.build.dataset_from_frames` with
+``train=False`` (no augmentation) and ``model.predict`` (key-frame ego frame), exactly as
+``tools/eval.py`` sees them. ``<out_dir>/infer.json`` lists what was written.
 """
 
 from __future__ import annotations
 
-import argparse
+import dataclasses
 import json
 import os
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+import cv2
 import numpy as np
+import torch
+from torch.utils.data import Subset
 
-from udga.data.formats.io import DataFileError
-from udga.data.formats.rig_log import RIG_FILE, RigLogReader, read_rig
-from udga.data.records import FrameRecord
-from udga.deploy.runtime import Runtime
+from udga.data.build import build_dataloader, dataset_from_frames, reader_options
+from udga.data.config import DatasetConfig
+from udga.data.dataset import DetectionDataset, collate
+from udga.data.formats.rig_log import RigLogReader
+from udga.deploy.infer_onnx import DETECTIONS_FILE, RESULTS_FILE, SUMMARY_FILE, out_names
+from udga.drawing.frame import sample_pictures, side_by_side
+from udga.engine.build import check_consistency
+from udga.engine.distributed import resolve_device
+from udga.engine.evaluate import ModelSet, predictions_to_frames
+from udga.engine.schema import load_config
+from udga.engine.trainer import move_to_device
 from udga.evaluation.boxes import FrameBoxes
 from udga.evaluation.results_io import export_results
+from udga.utils import get_logger
 from udga.utils.files import write_json
 
-__all__ = ["infer_onnx", "check_root", "build_parser", "run", "wants_onnx", "out_names", "DETECTIONS_FILE",
-           "RESULTS_FILE", "SUMMARY_FILE"]
+logger = get_logger(__name__)
 
-DETECTIONS_FILE, RESULTS_FILE, SUMMARY_FILE = "detections.jsonl", "results_nusc.json", "infer.json"
-MODEL_NAME = "onnx"
+__all__ = ["infer", "InferSummary", "DETECTIONS_FILE", "RESULTS_FILE", "SUMMARY_FILE"]
 
 
-def wants_onnx(argv: Sequence[str]) -> bool:
-    """Whether a ``tools/infer.py`` command line asks for the torch-free path (``--onnx``)."""
-    return any(a == "--onnx" or a.startswith("--onnx=") for a in argv)
+
+@dataclass
+class InferSummary:
+    """What :func:`infer` did: counts, time, where the outputs went and which model ran how many frames."""
+
+    frames: int = 0
+    boxes: int = 0
+    seconds: float = 0.0
+    out_dir: Path = Path(".")
+    files: list[Path] = field(default_factory=list)
+    models: dict[str, int] = field(default_factory=dict)  # model name -> frames
+
+    def line(self) -> str:
+        """The one summary line of ``tools/infer.py``: counts, models, and per kind of output where it went."""
+        used = ", ".join(f"{k} {v}" for k, v in sorted(self.models.items()))
+        kinds: dict[str, int] = {}
+        for f in self.files:  # <out>/<root>/<file> or <out>/<root>/<folder>/<file>
+            rel = Path(f).relative_to(self.out_dir).parts
+            key = rel[1] if len(rel) == 2 else f"{rel[1]}/"
+            kinds[key] = kinds.get(key, 0) + 1
+        roots = sorted({Path(f).relative_to(self.out_dir).parts[0] for f in self.files})
+        where = ", ".join(f"{k} ({v})" if k.endswith("/") else k for k, v in kinds.items())
+        return (f"{self.frames} frames, {self.boxes} boxes in {self.seconds:.1f} s ({used}); wrote {where} "
+                f"under {self.out_dir}/{'{' + ','.join(roots) + '}' if len(roots) > 1 else roots[0]} "
+                f"(listed in {self.out_dir / SUMMARY_FILE})")
 
 
-def check_root(runtime: Runtime, frame: FrameRecord, where: str) -> None:
-    """:meth:`Runtime.check_rig` on the cameras of one frame record (a root's ``rig.yaml`` is one calibration)."""
-    cams = frame.cameras
-    runtime.check_rig([c.name for c in cams], np.stack([c.K for c in cams]), np.stack([c.cam2ego for c in cams]),
-                      [(int(c.width), int(c.height)) for c in cams], [c.distortion for c in cams], where)
+def _runs(names: Sequence[str]) -> list[tuple[str, list[int]]]:
+    """Consecutive indices with the same model name: [(name, indices)], in order."""
+    out: list[tuple[str, list[int]]] = []
+    for i, name in enumerate(names):
+        if out and out[-1][0] == name:
+            out[-1][1].append(i)
+        else:
+            out.append((name, [i]))
+    return out
 
 
-def out_names(roots: Sequence[str]) -> list[str]:
-    """One output folder per root: its folder name, ``_2``, ``_3`` ... when repeated (as ``udga.engine.infer``)."""
-    names: list[str] = []
-    for root in roots:
-        stem = Path(root).resolve().name or "root"
-        name, k = stem, 2
-        while name in names:
-            name, k = f"{stem}_{k}", k + 1
-        names.append(name)
-    return names
+class _RootWriter:
+    """The outputs of one root: the detection lines, the posed frames' boxes, pictures and one video per log."""
+
+    def __init__(self, out: Path, reader: RigLogReader, classes: Sequence[str], pictures: bool, video: bool,
+                 fps: float, score_threshold: float) -> None:
+        self.out, self.classes, self.pictures, self.video, self.fps = out, list(classes), pictures, video, fps
+        self.threshold = float(score_threshold)
+        self.z_offset = reader.ego_z_offset  # record ego (z = 0 on the road) -> rig.yaml's ego frame
+        self.posed = set(reader.posed_logs())
+        out.mkdir(parents=True, exist_ok=True)
+        self.files: list[Path] = [out / DETECTIONS_FILE]
+        self._lines = open(out / DETECTIONS_FILE, "w", encoding="utf-8")
+        self.results: dict[str, FrameBoxes] = {}
+        self.poses: dict[str, np.ndarray] = {}
+        self._writer: Optional[cv2.VideoWriter] = None
+        self._log: Optional[str] = None
+        self._size: tuple[int, int] = (0, 0)
+
+    def keep(self, det: dict) -> torch.Tensor:
+        """bool [M]: the boxes of ``det`` with a score >= the threshold (lines, pictures, video)."""
+        return det["scores"].reshape(-1) >= self.threshold
+
+    def add(self, det: dict, meta: dict, model_name: str, frame_boxes: FrameBoxes,
+            images: Optional[dict[str, np.ndarray]]) -> int:
+        """Write one frame (``det``: ``model.predict``'s sample, key-frame ego frame; ``frame_boxes``: all of
+        them, for the results file); returns the box count of its line."""
+        keep = self.keep(det)
+        boxes = det["boxes"][keep].detach().double().cpu().numpy().reshape(-1, 7)
+        boxes[:, 2] -= self.z_offset
+        labels = det["labels"][keep].detach().cpu().numpy().astype(int).reshape(-1).tolist()
+        line = {"frame": meta["frame_id"], "log": meta["scene_id"], "timestamp": int(meta["timestamp"]),
+                "model": model_name, "boxes": boxes.tolist(),
+                "scores": det["scores"][keep].detach().double().cpu().numpy().reshape(-1).tolist(),
+                "labels": labels, "classes": [self.classes[k] for k in labels]}
+        self._lines.write(json.dumps(line) + "\n")
+        if meta["scene_id"] in self.posed:
+            self.results[meta["frame_id"]] = frame_boxes
+            self.poses[meta["frame_id"]] = np.asarray(meta["ego2global"], dtype=np.float64)
+        if images is not None:
+            self._draw(meta, images)
+        return len(labels)
+
+    def _draw(self, meta: dict, images: dict[str, np.ndarray]) -> None:
+        if self.pictures:
+            for name, img in images.items():
+                path = self.out / "pictures" / f"{meta['frame_id']}_{name}.png"
+                path.parent.mkdir(parents=True, exist_ok=True)
+                cv2.imwrite(str(path), img[..., ::-1])
+                self.files.append(path)
+        if self.video:
+            frame = side_by_side(images["multiview"], images["bev"])
+            if meta["scene_id"] != self._log:
+                self._open_video(meta["scene_id"], frame.shape[1], frame.shape[0])
+            if (frame.shape[1], frame.shape[0]) != self._size:
+                frame = cv2.resize(frame, self._size, interpolation=cv2.INTER_AREA)
+            self._writer.write(np.ascontiguousarray(frame[..., ::-1]))
+
+    def _open_video(self, log: str, width: int, height: int) -> None:
+        self._close_video()
+        path = self.out / "videos" / f"{log}.mp4"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), self.fps, (width, height))
+        if not self._writer.isOpened():
+            raise RuntimeError(f"OpenCV cannot write the video {path} (codec mp4v)")
+        self._log, self._size = log, (width, height)
+        self.files.append(path)
+
+    def _close_video(self) -> None:
+        if self._writer is not None:
+            self._writer.release()
+            self._writer = None
+
+    def close(self) -> None:
+        """Flush the lines, finish the video and write the results file of the posed frames."""
+        self._lines.close()
+        self._close_video()
+        if self.results:
+            self.files.append(self.out / RESULTS_FILE)
+            export_results(self.results, self.poses, self.out / RESULTS_FILE)
+        elif self.posed:
+            logger.info("%s: no posed frames predicted, no %s", self.out, RESULTS_FILE)
+        else:
+            logger.info("%s: the logs have no ego poses, so no nuScenes results file (global frame) is written",
+                        self.out)
 
 
-def _run_root(runtime: Runtime, reader: RigLogReader, frames: Sequence[FrameRecord], out: Path,
-              threshold: float) -> dict[str, Any]:
-    """Predict and write one root's frames; returns its record for ``infer.json``."""
-    out.mkdir(parents=True, exist_ok=True)
-    posed, results, poses, boxes_written = set(reader.posed_logs()), {}, {}, 0
-    files = [out / DETECTIONS_FILE]
-    with open(out / DETECTIONS_FILE, "w", encoding="utf-8") as lines:
-        for fr in frames:
-            det = runtime.predict({c.name: c.image_path for c in fr.cameras})
-            keep = det["scores"] >= threshold
-            boxes = det["boxes"][keep].astype(np.float64).reshape(-1, 7)
-            boxes[:, 2] -= reader.ego_z_offset  # record ego (z = 0 on the road) -> rig.yaml's ego frame
-            labels = det["labels"][keep].astype(int).tolist()
-            lines.write(json.dumps({"frame": fr.frame_id, "log": fr.scene_id, "timestamp": int(fr.timestamp),
-                                    "model": MODEL_NAME, "boxes": boxes.tolist(),
-                                    "scores": det["scores"][keep].astype(np.float64).tolist(), "labels": labels,
-                                    "classes": [runtime.classes[k] for k in labels]}) + "\n")
-            boxes_written += len(labels)
-            if fr.scene_id in posed:
-                results[fr.frame_id] = FrameBoxes(det["boxes"].astype(np.float64), [runtime.classes[int(k)] for k in det["labels"]],
-                                                  det["scores"].astype(np.float64))
-                poses[fr.frame_id] = np.asarray(fr.ego2global, dtype=np.float64)
-    if results:
-        export_results(results, poses, out / RESULTS_FILE)
-        files.append(out / RESULTS_FILE)
-    return {"out": str(out), "frames": len(frames), "boxes": boxes_written, "models": {MODEL_NAME: len(frames)},
-            "ego_z_offset": reader.ego_z_offset, "files": [str(f) for f in files]}
+def _root_dataset(cfg: Any, root: str, split: Optional[str]) -> tuple[RigLogReader, DetectionDataset]:
+    """The reader of a rig_log root and its frames (``split``: a key of ``splits.yaml``; None: every log)
+    through the evaluation pipeline of ``cfg.data`` (with the target domain's ``virtual_focal``, if any)."""
+    if not Path(root).is_dir():
+        raise NotADirectoryError(f"rig log root not found: {root}")
+    focal = dict(cfg.data.target.virtual_focal) if cfg.data.target is not None else {}
+    ds_cfg = DatasetConfig(format="rig_log", root=str(root), virtual_focal=focal)  # every camera of rig.yaml, in order
+    reader = RigLogReader(str(root), **reader_options(ds_cfg))
+    frames = reader.frames(split)
+    data_cfg = dataclasses.replace(cfg.data, target=ds_cfg)
+    return reader, dataset_from_frames(data_cfg, frames, train=False, depth_stride=cfg.model.backbone.out_stride,
+                                       virtual_focal=focal)
 
 
-def infer_onnx(onnx: str | os.PathLike, roots: Sequence[str], out_dir: str | os.PathLike, split: Optional[str] = None,
-               score_threshold: float = 0.3, threads: Optional[int] = None) -> dict[str, Any]:
-    """Every frame of each rig_log root through the exported file (module docstring); every root is read and its
-    calibration checked before anything is written. Returns the ``infer.json`` record."""
+@torch.no_grad()
+def _predict_root(models: ModelSet, dataset: DetectionDataset, names: Sequence[str], writer: _RootWriter,
+                  bar: Any, draw: bool) -> dict[str, int]:
+    """Run each frame of ``dataset`` through its model (``names``), in order; returns boxes and frames per model."""
+    cfg = models.cfg
+    counts: dict[str, int] = {"boxes": 0}
+    cams = [c.name for c in dataset.frames[0].cameras]
+    for name, idx in _runs(names):
+        model = models.get(name)
+        loader = build_dataloader(Subset(dataset, idx), cfg.data.batch_size, cfg.data.num_workers, collate_fn=collate)
+        for batch in loader:
+            batch = move_to_device(batch, models.device)
+            dets = model.predict(batch, model(batch))
+            frames = predictions_to_frames(dets, batch, cfg.data.classes)
+            for b, det in enumerate(dets):
+                meta = batch["meta"][b]
+                images = None
+                if draw:
+                    boxes = det["boxes"][writer.keep(det)].detach().float().cpu().numpy()
+                    images = sample_pictures(batch, boxes, cfg.data.img_mean, cfg.data.img_std, cfg.model.bev_range, b, cams)
+                counts["boxes"] += writer.add(det, meta, name, frames[meta["frame_id"]], images)
+                counts[name] = counts.get(name, 0) + 1
+                bar.update(1)
+    return counts
+
+
+def infer(config: str, roots: Sequence[str], out_dir: str | os.PathLike, checkpoint: Optional[str] = None,
+          overrides: Sequence[str] = (), base: Optional[str] = None, bank: Optional[str] = None,
+          split: Optional[str] = None, pictures: bool = False, video: bool = False, strict: bool = False,
+          ignore_base_mismatch: bool = False, fps: float = 2.0, score_threshold: float = 0.0,
+          progress: bool = True) -> InferSummary:
+    """``tools/infer.py``: predict every frame of each rig_log root (module docstring for the outputs).
+
+    Args:
+        config: the run's YAML config (the model is built for its ``data.input_size``); ``overrides`` dotted.
+        roots: rig_log roots (``rig.yaml`` + ``frames.jsonl``), each written to ``<out_dir>/<its folder name>``.
+        checkpoint, base, bank: see :class:`ModelSet`. ``strict``: an unknown rig is an error, not the base.
+        split: a ``splits.yaml`` key of every root (None: all logs). ``fps``: the videos' frame rate.
+        score_threshold: boxes below it are left out of the lines, pictures and videos (not of the
+            results file, which keeps what the evaluation scores).
+        progress: a tqdm bar on stderr.
+    """
+    from tqdm import tqdm
+
     start = time.perf_counter()
-    runtime = Runtime(onnx, threads=threads)
-    sets = []
-    for root in roots:
-        if not Path(root).is_dir():
-            raise NotADirectoryError(f"rig log root not found: {root}")
-        in_rig = {c.name for c in read_rig(os.path.join(str(root), RIG_FILE)).cameras}
-        reader = RigLogReader(str(root), cameras=list(runtime.names) if set(runtime.names) <= in_rig else None)
-        frames = reader.frames(split)
-        for fr in frames:  # every frame: per-camera exposures (rig_log "cameras") move a camera from frame to frame
-            check_root(runtime, fr, f"{root} frame {fr.frame_id}")
-        sets.append((root, reader, frames))
-    out = Path(out_dir)
-    record: dict[str, Any] = {"onnx": str(onnx), "source": runtime.source, "roots": {}}
-    for (root, reader, frames), name in zip(sets, out_names(roots)):
-        record["roots"][str(root)] = _run_root(runtime, reader, frames, out / name, score_threshold)
-    record["frames"] = sum(r["frames"] for r in record["roots"].values())
-    record["boxes"] = sum(r["boxes"] for r in record["roots"].values())
-    record["seconds"] = time.perf_counter() - start
-    write_json(record, out / SUMMARY_FILE)
-    return record
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tools/infer.py --onnx", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("config", nargs="?", help="accepted for the usual command line; not read")
-    p.add_argument("--onnx", required=True, metavar="FILE", help="the file of tools/export.py")
-    p.add_argument("--root", nargs="+", required=True, metavar="DIR", help="rig_log root(s) of the exported rig")
-    p.add_argument("--split", help="a splits.yaml key of each root (default: every log)")
-    p.add_argument("--out", default="work_dirs/infer", help="output folder (default work_dirs/infer)")
-    p.add_argument("--score-threshold", type=float, default=0.3, help="boxes below it are left out of detections.jsonl")
-    p.add_argument("--threads", type=int, help="ONNX Runtime's threads (default: its own)")
-    p.add_argument("--no-progress", action="store_true", help="accepted for the usual command line")
-    return p
-
-
-def run(argv: Sequence[str]) -> tuple[int, str]:
-    """The ``--onnx`` command line -> (exit code, the line for stdout (code 0) or stderr). A bad input is one line
-    and code 2 (a rig other than the export's, a missing file, a bad root); ``--debug`` re-raises instead."""
-    args_list = list(argv)
-    debug = "--debug" in args_list
-    args = build_parser().parse_args([a for a in args_list if a != "--debug"])
-    try:
-        record = infer_onnx(args.onnx, args.root, args.out, args.split, args.score_threshold, args.threads)
-    except (ValueError, FileNotFoundError, NotADirectoryError, DataFileError, ImportError) as err:
-        if debug:
-            raise
-        return 2, f"error: {' '.join(str(err).split()) or type(err).__name__}"
-    return 0, (f"infer: {record['frames']} frames, {record['boxes']} boxes in {record['seconds']:.1f} s "
-               f"({MODEL_NAME} {record['frames']}); wrote {DETECTIONS_FILE} under {args.out} "
-               f"(listed in {Path(args.out) / SUMMARY_FILE})")
+    cfg = load_config(config, overrides)
+    check_consistency(cfg, training=False)
+    models = ModelSet(cfg, resolve_device(cfg.train.device), checkpoint, base, bank, ignore_base_mismatch)
+    sets = [(root, *_root_dataset(cfg, root, split)) for root in roots]  # every root checked before any work ...
+    routes = [models.routes(ds.frames, str(root), strict) for root, _, ds in sets]  # ... and routed (strict)
+    out, summary = Path(out_dir), InferSummary(out_dir=Path(out_dir))
+    record: dict[str, Any] = {"config": str(config), "checkpoint": checkpoint, "base": base, "bank": bank, "roots": {}}
+    bar = tqdm(total=sum(len(ds) for _, _, ds in sets), desc="infer", unit="frame", file=sys.stderr,
+               disable=not progress, dynamic_ncols=True)
+    for (root, reader, dataset), names, name in zip(sets, routes, out_names(roots)):
+        writer = _RootWriter(out / name, reader, cfg.data.classes, pictures, video, fps, score_threshold)
+        try:
+            counts = _predict_root(models, dataset, names, writer, bar, pictures or video)
+        finally:
+            writer.close()
+        boxes = counts.pop("boxes")
+        summary.frames, summary.boxes = summary.frames + len(dataset), summary.boxes + boxes
+        for k, v in counts.items():
+            summary.models[k] = summary.models.get(k, 0) + v
+        summary.files.extend(writer.files)
+        record["roots"][str(root)] = {"out": str(out / name), "frames": len(dataset), "boxes": boxes, "models": counts,
+                                      "ego_z_offset": writer.z_offset, "files": [str(f) for f in writer.files]}
+    bar.close()
+    summary.seconds = time.perf_counter() - start
+    write_json({**record, "frames": summary.frames, "boxes": summary.boxes, "seconds": summary.seconds},
+               out / SUMMARY_FILE)
+    logger.info("infer: %s", summary.line())
+    return summary

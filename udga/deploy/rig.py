@@ -1,6 +1,6 @@
 """A rig's calibration as an exported graph sees it, and its exact comparison (numpy only, no torch).
 
-An exported graph's lift-splat geometry is constant (:mod:`udga.engine.export`), so a file is right only for
+An exported graph's lift-splat geometry is constant (:mod:`udga.deploy.export`), so a file is right only for
 the calibration it was built for: per camera, the intrinsics at the network input ``K`` [3, 3] (pixels,
 ``img_aug @ K`` of the evaluation transform) and ``cam2ego`` [4, 4] (OpenCV camera -> key-frame ego frame,
 metres). :func:`calibration_mismatch` compares two such calibrations camera by camera **by name** (the order

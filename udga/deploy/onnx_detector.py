@@ -1,4 +1,4 @@
-"""An exported ONNX detector (:mod:`udga.engine.export`) on udga's batches: the file through the torch-free
+"""An exported ONNX detector (:mod:`udga.deploy.export`) on udga's batches: the file through the torch-free
 :class:`udga.deploy.runtime.Runtime` (session, metadata), the PyTorch head's decoding for the boxes, and the rig
 check of a batch (the benchmarks and the export's own check use it; a vehicle runs ``udga.deploy.runtime``).
 

@@ -7,7 +7,7 @@ The graph (format ``udga-onnx-v2``): input ``imgs`` uint8 ``[1, N, H, W, 3]``, t
 input, RGB, as the evaluation's transform leaves them before normalising (:func:`input_images`); the graph
 normalises (``(v / 255 - mean) / std`` as one multiply-add). Outputs: the head's maps ``task<t>.<map>``
 ``[1, c, Y, X]`` (BEV grid, ego frame). Preprocessing and post-processing stay outside, in the torch-free
-:class:`udga.deploy.runtime.Runtime` (or :class:`udga.engine.onnx_runtime.OnnxDetector`, the head's decoding).
+:class:`udga.deploy.runtime.Runtime` (or :class:`udga.deploy.onnx_detector.OnnxDetector`, the head's decoding).
 
 The file's metadata (``metadata_props``) holds what the runtimes need and check:
 
@@ -39,13 +39,13 @@ from torch import nn
 from udga.config import config_to_dict
 from udga.data.augment import decode_reduction, sample_image_aug, virtual_camera_aug
 from udga.data.dataset import DetectionDataset, collate
+from udga.deploy.infer import _root_dataset
+from udga.deploy.onnx_detector import OnnxDetector, calibration_fingerprint, input_images
 from udga.deploy.runtime import (
     FORMAT, META_CONFIG, META_DECODE, META_FORMAT, META_OUTPUTS, META_PREPROCESS, META_RIG, META_SOURCE, CameraRecipe,
 )
 from udga.engine.build import check_consistency
 from udga.engine.evaluate import CHECKPOINT_ROUTE, ModelSet
-from udga.engine.infer import _root_dataset
-from udga.engine.onnx_runtime import OnnxDetector, calibration_fingerprint, input_images
 from udga.engine.schema import load_config
 from udga.models.detector import BEVDepthDetector
 from udga.models.static_lift import StaticBEVDepth

@@ -123,7 +123,8 @@ def test_boxes_equal_pytorch_on_the_shipped_checkpoint(world):
 
 
 def test_importing_and_running_it_never_imports_torch(world, tmp_path):
-    """A fresh process: the runtime on the rig's images, then tools/infer.py --onnx as its __main__; no torch."""
+    """A fresh process: the runtime on the rig's images, then tools/infer.py --onnx as its __main__; no torch, and no
+    module of udga's model code or of the torch side of udga.deploy is loaded."""
     fr = _frames(world / "rl")[0]
     images = {c.name: c.image_path for c in fr.cameras}
     script = (
@@ -137,13 +138,17 @@ def test_importing_and_running_it_never_imports_torch(world, tmp_path):
         f"    runpy.run_path({str(ROOT / 'tools' / 'infer.py')!r}, run_name='__main__')\n"
         "except SystemExit as e:\n"
         "    assert not e.code, e.code\n"
+        "model_code = ('udga.models', 'udga.losses', 'udga.adapters', 'udga.ops', 'udga.engine', 'udga.drawing',\n"
+        "              'udga.deploy.infer', 'udga.deploy.export', 'udga.deploy.onnx_detector')\n"
         "print(json.dumps({'torch': 'torch' in sys.modules, 'boxes': int(len(det['boxes'])),\n"
-        "                  'heavy': sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchvision', 'scipy'))}))\n"
+        "                  'heavy': sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchvision', 'scipy')),\n"
+        "                  'model_code': sorted(m for m in sys.modules if m.startswith(model_code) and\n"
+        "                                       not m.startswith('udga.deploy.infer_onnx'))}))\n"
     )
     proc = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=ENV, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert report == {"torch": False, "boxes": report["boxes"], "heavy": []} and report["boxes"] > 0
+    assert report == {"torch": False, "boxes": report["boxes"], "heavy": [], "model_code": []} and report["boxes"] > 0
     assert (tmp_path / "o" / "rl" / "detections.jsonl").is_file()
 
 

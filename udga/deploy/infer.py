@@ -212,7 +212,8 @@ def _predict_root(models: ModelSet, dataset: DetectionDataset, names: Sequence[s
                 images = None
                 if draw:
                     boxes = det["boxes"][writer.keep(det)].detach().float().cpu().numpy()
-                    images = sample_pictures(batch, boxes, cfg.data.img_mean, cfg.data.img_std, cfg.model.bev_range, b, cams)
+                    images = sample_pictures(batch, boxes, cfg.data.img_mean, cfg.data.img_std, cfg.model.bev_range, b, cams,
+                                             writer.threshold)  # the legends name the score cut
                 counts["boxes"] += writer.add(det, meta, name, frames[meta["frame_id"]], images)
                 counts[name] = counts.get(name, 0) + 1
                 bar.update(1)

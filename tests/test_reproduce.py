@@ -287,3 +287,26 @@ def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_pat
     assert OURS.resolved_overrides([], 1.0, _choices(plan, "lyft2nusc", OURS, 1.0))[0] == "model.depthnet.camera_norm=scaled"
     with pytest.raises(ValueError, match="chooses nothing"):
         DG_RELEASED.resolved_overrides([], 1.0, ["x=1"])
+
+
+def test_the_adaptation_base_is_the_best_dg_row_on_the_source_val(tmp_path) -> None:
+    """best_base: among the DG rows trained for every seed, the highest source NDS* (the recipe + scaled camera
+    vector here; the truth-minimal row lacks seed 2 and is not a candidate, whatever its score); the adaptation then
+    takes that row's model: the recipe's focal depth and camera frame, and its own scaled camera vector."""
+    from udga.experiments.released import _base_model, _focal_overrides, best_base
+    from udga.experiments.steps import StepError
+    from udga.results.rows import DG_OV_TRUTH, DG_RELEASED, DG_SCALED
+
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs")
+    with pytest.raises(StepError, match="no DG row"):
+        best_base(plan, "lyft2nusc", 1.0)
+    for row, nds, seeds in ((DG_RELEASED, 0.30, (1, 2)), (DG_SCALED, 0.31, (1, 2)), (DG_OV_TRUTH, 0.50, (1,))):
+        for seed in seeds:
+            run = plan.work_of("lyft2nusc", seed) / row.run_folder(1.0)
+            run.mkdir(parents=True)
+            (run / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
+    assert best_base(plan, "lyft2nusc", 1.0) == DG_SCALED
+    focal = _focal_overrides("lyft2nusc")
+    assert _base_model(plan, "lyft2nusc", DG_SCALED, focal, 1.0) == [
+        *focal, "model.depthnet.camera_frame=augmented", "model.depthnet.camera_norm=scaled"]
+    assert _base_model(plan, "lyft2nusc", DG_RELEASED, focal, 1.0) == [*focal, "model.depthnet.camera_frame=augmented"]

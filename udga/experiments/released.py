@@ -27,14 +27,36 @@ from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
 from udga.experiments.steps import StepError, wall
 from udga.results.files import add_run
-from udga.results.rows import (ADAPT_ROWS, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DT_FOCAL_SCALED_LONG,
+from udga.results.rows import (ADAPT_ROWS, BEST_ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DT_FOCAL_SCALED_LONG,
                                GEOMETRY_SCREEN, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow, Row)
 from udga.results.store import read_results_file
 
-__all__ = ["RELSELECT", "chosen_weight", "committed_choice", "dg_candidates", "ours_choices", "released_weight",
+__all__ = ["RELSELECT", "best_base", "chosen_weight", "committed_choice", "dg_candidates", "ours_choices", "released_weight",
            "source_choice", "released_stage"]
 
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
+
+
+def _candidate(folder: str, weight: float) -> Row:
+    """The row of :func:`dg_candidates` trained in run folder ``folder``."""
+    return next(r for r in (DG_PAPER, DG_ROBUST, DG_RELEASED) if r.run_folder(weight) == folder)
+
+
+def best_base(plan: Plan, task: str, weight: float) -> Row:
+    """The DG row of :data:`udga.results.rows.DG_CANDIDATES` with the highest source-val NDS* averaged over
+    ``plan.seeds``, among those trained for every seed (the target val is never read).
+
+    Raises:
+        StepError: no candidate is trained for every seed.
+    """
+    done = [r for r in DG_CANDIDATES if all((plan.work_of(task, s) / r.run_folder(weight) / "metrics_source.json").is_file()
+                                            for s in plan.seeds)]
+    if not done:
+        raise StepError(f"released {task}: no DG row of {[r.folder for r in DG_CANDIDATES]} is trained for every seed "
+                        f"of {list(plan.seeds)}", 2)
+    score = {r.label: sum(_source_nds(plan.work_of(task, s) / r.run_folder(weight)) for s in plan.seeds) for r in done}
+    plan.steps.say(f"released {task}: source val NDS* (sum over the seeds) of the DG rows {score}")
+    return max(done, key=lambda r: score[r.label])
 
 
 def dg_candidates(weight: float) -> tuple[tuple[str, str], ...]:
@@ -176,7 +198,7 @@ def released_stage(plan: Plan) -> None:
         file, focal, weight = _file(plan, "released", task), _focal_overrides(task), released_weight(plan, task)
         table = _table(plan, task, weight)
         _train_rows(plan, task, file, [*PAPER_TEXT_ROWS, RELEASED[0]], focal, weight, table)
-        chosen = source_choice(plan, task, weight)
+        chosen = _candidate(source_choice(plan, task, weight), weight)
         _adapt_rows(plan, task, file, focal, weight, chosen, tuple(ADAPT_ROWS.values()), table)
         _train_rows(plan, task, file, RELEASED[1:], focal, weight, table)
 
@@ -189,10 +211,10 @@ def _wanted_rows(plan: Plan) -> None:
     rows without retraining the table; a name that is not one of them is refused. The adaptation rows adapt the base
     that :func:`committed_choice` reads (the source val's choice of the full stage), whose run must be there."""
     names = plan.rows.split(",")
-    unknown = [f for f in names if f not in ROWS and f not in ADAPT_ROWS]
+    unknown = [f for f in names if f not in ROWS and f not in ADAPT_ROWS and f not in BEST_ADAPT_ROWS]
     if unknown:
         raise StepError(f"released: --rows names no row of the stage: {unknown} (its run folders: "
-                        f"{[*ROWS, *ADAPT_ROWS]})", 2)
+                        f"{[*ROWS, *ADAPT_ROWS, *BEST_ADAPT_ROWS]})", 2)
     for task in plan.tasks:
         weight = chosen_weight(plan, task)
         if weight is None:
@@ -202,7 +224,10 @@ def _wanted_rows(plan: Plan) -> None:
         table = _table(plan, task, weight)
         for name in names:  # in the order given
             if name in ADAPT_ROWS:
-                _adapt_rows(plan, task, file, focal, weight, committed_choice(plan, task, weight), (ADAPT_ROWS[name],), table)
+                base = _candidate(committed_choice(plan, task, weight), weight)
+                _adapt_rows(plan, task, file, focal, weight, base, (ADAPT_ROWS[name],), table)
+            elif name in BEST_ADAPT_ROWS:
+                _adapt_rows(plan, task, file, focal, weight, best_base(plan, task, weight), (BEST_ADAPT_ROWS[name],), table)
             else:
                 _train_rows(plan, task, file, [ROWS[name]], focal, weight, table)
 
@@ -240,18 +265,26 @@ def _train_rows(plan: Plan, task: str, file: Path, rows: Sequence[Row], focal: S
             _add(file, row.label, run, table)
 
 
-def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float, chosen: str,
+def _base_model(plan: Plan, task: str, base: Row, focal: Sequence[str], weight: float) -> list[str]:
+    """The model overrides that make an adaptation config's model the base row's: for a row of the released
+    recipe's config its focal depth and augmented camera frame (methods/dg_official.yaml), then the row's own
+    ``model.*`` overrides (the scaled camera vector, ours' maps)."""
+    own = [o for o in base.resolved_overrides(focal, weight, _choices(plan, task, base, weight)) if o.startswith("model.")]
+    recipe = [*focal, "model.depthnet.camera_frame=augmented"] if base.config == DG_RELEASED.config else []
+    return [*recipe, *own]
+
+
+def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight: float, base: Row,
                 methods: Sequence[AdaptRow], table: dict) -> None:
-    """``methods`` of every seed on the DG recipe in run folder ``chosen`` (the adaptation configs with the chosen
-    base's model: the released recipe's focal depth and camera frame), added to ``file`` as :func:`_train_rows`."""
+    """``methods`` of every seed on the DG row ``base`` (the adaptation configs with its model,
+    :func:`_base_model`), added to ``file`` as :func:`_train_rows`."""
     s = plan.steps
-    label = dict(dg_candidates(weight))[chosen]
-    model = [*focal, "model.depthnet.camera_frame=augmented"] if chosen.startswith(DG_RELEASED.folder) else []
+    folder, model = base.run_folder(weight), _base_model(plan, task, base, focal, weight)
     for seed in plan.seeds:
         work = plan.work_of(task, seed)
         for a in methods:
-            run = work / f"{a.method}_5pct_on_{chosen}"
-            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{a.method}.yaml", "5pct", work / chosen / "latest.pt",
+            run = work / f"{a.method}_{a.split}_on_{folder}"
+            noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{a.method}.yaml", a.split, work / folder / "latest.pt",
                                            *s.roots(task), *s.extra, *model, f"train.seed={seed}",
-                                           say=f"released {task} seed {seed}: {a.label(label)}")
-            _add(file, a.label(label), run, table, no_adapters=noad)
+                                           say=f"released {task} seed {seed}: {a.label(base.label)}")
+            _add(file, a.label(base.label), run, table, no_adapters=noad)

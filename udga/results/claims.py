@@ -190,6 +190,8 @@ def claim_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
         body.append(_claim_row(rows, BEST_CLAIM, f"best DG: {best.label}", best))
     for col, dg in recipes:
         body += _gap_rows(rows, col, dg)
+    if best is not None and best not in [dg for _, dg in recipes]:  # the adaptation on the best DG base
+        body += _gap_rows(rows, f"best DG: {best.label}", best)
     return body
 
 

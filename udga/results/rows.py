@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "LABELS", "row_named"]
+           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -58,8 +58,9 @@ class AdaptRow:
     """Few-label adaptation of the source val's DG choice."""
 
     name: str  # the --rows name (``udga_5pct``)
-    method: str  # configs/synthetic/<task>_<method>.yaml; run folder ``<method>_5pct_on_<base folder>``
+    method: str  # configs/synthetic/<task>_<method>.yaml; run folder ``<method>_<split>_on_<base folder>``
     prefix: str  # label prefix: ``<prefix> on <base label>``
+    split: str = "5pct"  # the target's few-label split (tools/adapt.py --split)
 
     def label(self, base: str) -> str:
         """The row's label on the DG base labelled ``base``."""
@@ -139,6 +140,10 @@ RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV
 
 ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row
 ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct", "udga", "UDGA 5%"), AdaptRow("adapter_5pct", "adapter", "Adapter 5%"))}
+# the same on the DG base the source val chooses among DG_CANDIDATES (udga.experiments.released.best_base), and UDGA 1 %
+BEST_ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct_best", "udga", "UDGA 5%"),
+                                       AdaptRow("adapter_5pct_best", "adapter", "Adapter 5%"),
+                                       AdaptRow("udga_1pct_best", "udga", "UDGA 1%", "1pct"))}
 LABELS = {r.label: r for r in ROWS.values()}  # label -> row
 if len(LABELS) != len(ROWS):
     raise ValueError("released rows: two rows share a label")

@@ -4,10 +4,12 @@ call this; every finished run is reused, a stopped one resumes):
     python tools/reproduce.py                                   # main carla ablation budget camnorm ship render
     python tools/reproduce.py ablation budget --seeds 0 1 2     # some stages, three seeds
     python tools/reproduce.py budget --budgets 2 --budget-runs dg --seeds 2 --out work_dirs/pending
+    python tools/reproduce.py released --tasks lyft2nusc --seeds 3 4 --rows dg_official,dt_long   # rows of a stage
+    python tools/reproduce.py rigmatrix --seeds 0 1 2           # the released stage's models on every rig (eval only)
     python tools/reproduce.py quickstart [--from-scratch] [--fresh] [--verbose] [--wide] [--task lyft2nusc] [--work DIR]
 
-Stages: main, carla, ablation, budget, resolution, camnorm, orientation, dgselect, bfselect, bevformer, ship, render
-(udga.experiments.reproduce), or quickstart alone (udga.experiments.quickstart).
+Stages: main, carla, ablation, budget, ovfix, released, zerolabel, resolution, camnorm, orientation, dgselect, bfselect,
+bevformer, rigmatrix, ship, render (udga.experiments.reproduce), or quickstart alone (udga.experiments.quickstart).
 Exit codes: 0 done; a failed run's own status (2 bad input, ...), after one line naming its command.
 """
 

@@ -34,6 +34,7 @@ def test_the_curve_and_where_it_converges() -> None:
     text = schedule_markdown({"rows": ROWS})
     assert "| strongest DT | 1440 | 0.335 ± 0.007 | 0.220 ± 0.000 | +0.030 | 2 |" in text
     assert schedule_markdown({"rows": ROWS[:2]}) == ""  # one point per series: no curve yet
+    assert chosen_steps(c["strongest DT"][:1]) == (None, "no doubling of its steps run yet")
 
 
 def test_the_figure_and_its_points(tmp_path) -> None:

@@ -43,8 +43,9 @@ def chosen_steps(points: Sequence[tuple[int, Mapping[str, tuple[float, float, in
     for (a, pa), (b, pb) in zip(points, points[1:]):
         if b == 2 * a and pb["source"][0] - pa["source"][0] < CONVERGED:
             return a, f"converged at {a} steps (doubling gains {pb['source'][0] - pa['source'][0]:+.3f} source NDS*)"
-    last = points[-1][0] if points else None
-    return None, "not converged within the steps run" + (f" (up to {last})" if last else "")
+    if not any(b == 2 * a for (a, _), (b, _) in zip(points, points[1:])):
+        return None, "no doubling of its steps run yet"
+    return None, f"not converged within the steps run (up to {points[-1][0]})"
 
 
 def _fmt(s: tuple[float, float, int]) -> str:

@@ -176,3 +176,21 @@ def test_the_export_holds_the_maps_as_constants_and_agrees_with_pytorch(roots, t
     N, (h, w) = len(names), (cfg.data.input_size[0] // 8, cfg.data.input_size[1] // 8)
     shapes = [tuple(t.dims) for t in onnx.load(str(tmp_path / "geo.onnx")).graph.initializer]
     assert (N, sum(GEOMETRY_MAPS.values()), h, w) in shapes
+
+
+def test_the_channel_order_is_fixed_and_a_base_with_other_maps_is_refused() -> None:
+    """ground_depth and inverse_focal both have 2 channels: the maps are concatenated in one order whatever order the
+    config names them in, and adapting a base trained with other maps is refused before its weights load."""
+    from udga.config.errors import ConfigError
+    from udga.engine.build import check_base_model
+    from udga.engine.schema import load_config
+
+    K, cam2ego = _scene()
+    a = geometry_maps(("inverse_focal", "ground_depth"), K, torch.eye(3).view(1, 1, 3, 3), cam2ego, INPUT, (8, 16), FAR)
+    b = geometry_maps(("ground_depth", "inverse_focal"), K, torch.eye(3).view(1, 1, 3, 3), cam2ego, INPUT, (8, 16), FAR)
+    assert torch.equal(a, b)
+    cfg = load_config("configs/synthetic/lyft2nusc_dt.yaml", ["model.depthnet.geometry_maps=[inverse_focal]"]).model
+    base = {"model": {"depthnet": {"geometry_maps": ["ground_depth"]}}}
+    with pytest.raises(ConfigError, match=r"model.depthnet.geometry_maps=\[ground_depth\]"):
+        check_base_model(cfg, base, "base.pt")
+    check_base_model(cfg, {"model": {"depthnet": {"geometry_maps": ["inverse_focal"]}}}, "base.pt")

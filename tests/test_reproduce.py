@@ -262,7 +262,8 @@ def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(t
 
 
 def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_path) -> None:
-    """ours_choices reads the first seed's source NDS* of the released file: the Plücker row beats the strongest DT
+    """ours_choices reads seed 0's source NDS* of the released file, whatever seeds the run names (seed 1's far
+    better strongest DT is ignored): the Plücker row beats the strongest DT
     and the other maps (whatever their target NDS*), and the truth-minimal L_ov loses to the logits form, so ours gets
     the Plücker map and λ_ov; until a candidate is there, ours is refused."""
     from udga.experiments.released import _choices, ours_choices
@@ -272,7 +273,7 @@ def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_pat
 
     out = tmp_path / "out"
     out.mkdir()
-    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 1], works=tmp_path / "w", qs_work=tmp_path / "qs", out=out)
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[3, 4], works=tmp_path / "w", qs_work=tmp_path / "qs", out=out)  # any seeds
     source = {DT_FOCAL_SCALED_LONG.label: 0.30, **{r.label: 0.29 for r in GEOMETRY_SCREEN},
               GEOMETRY_SCREEN[2].label: 0.33, DG_RELEASED.label: 0.32, DG_OV_TRUTH.label: 0.31}
     rows = [{"row": label, "seed": 0, "source": {"nds_star": nds}, "target": {"nds_star": 1.0 - nds}}
@@ -280,7 +281,7 @@ def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_pat
     rows.append({"row": DT_FOCAL_SCALED_LONG.label, "seed": 1, "source": {"nds_star": 0.9}, "target": {"nds_star": 0.9}})
     write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows[1:]})
     assert ours_choices(plan, "lyft2nusc", 1.0) is None
-    with pytest.raises(StepError, match="needs the first seed's rows"):
+    with pytest.raises(StepError, match="needs seed 0's rows"):
         _choices(plan, "lyft2nusc", OURS, 1.0)
     write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows})
     assert ours_choices(plan, "lyft2nusc", 1.0) == ["model.depthnet.geometry_maps=[plucker]", "loss.overlap_weight=1"]
@@ -290,21 +291,24 @@ def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_pat
 
 
 def test_the_adaptation_base_is_the_best_dg_row_on_the_source_val(tmp_path) -> None:
-    """best_base: among the DG rows trained for every seed, the highest source NDS* (the recipe + scaled camera
-    vector here; the truth-minimal row lacks seed 2 and is not a candidate, whatever its score); the adaptation then
-    takes that row's model: the recipe's focal depth and camera frame, and its own scaled camera vector."""
+    """best_base: the claims' best_dg of the released file: among the DG rows trained on all of the released
+    recipe's seeds, the highest source NDS* (the recipe + scaled camera vector here; the truth-minimal row lacks seed
+    2 and is not a candidate, whatever its score or its target); the adaptation then takes that row's model: the
+    recipe's focal depth and camera frame, and its own scaled camera vector."""
     from udga.experiments.released import _base_model, _focal_overrides, best_base
     from udga.experiments.steps import StepError
     from udga.results.rows import DG_OV_TRUTH, DG_RELEASED, DG_SCALED
+    from udga.results.store import write_results_file
 
-    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs")
+    out = tmp_path / "out"
+    out.mkdir()
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs", out=out)
     with pytest.raises(StepError, match="no DG row"):
         best_base(plan, "lyft2nusc", 1.0)
-    for row, nds, seeds in ((DG_RELEASED, 0.30, (1, 2)), (DG_SCALED, 0.31, (1, 2)), (DG_OV_TRUTH, 0.50, (1,))):
-        for seed in seeds:
-            run = plan.work_of("lyft2nusc", seed) / row.run_folder(1.0)
-            run.mkdir(parents=True)
-            (run / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
+    rows = [{"row": row.label, "seed": seed, "source": {"nds_star": nds}, "target": {"nds_star": 1.0 - nds}}
+            for row, nds, seeds in ((DG_RELEASED, 0.30, (1, 2)), (DG_SCALED, 0.31, (1, 2)), (DG_OV_TRUTH, 0.50, (1,)))
+            for seed in seeds]
+    write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows})
     assert best_base(plan, "lyft2nusc", 1.0) == DG_SCALED
     focal = _focal_overrides("lyft2nusc")
     assert _base_model(plan, "lyft2nusc", DG_SCALED, focal, 1.0) == [

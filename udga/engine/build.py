@@ -127,7 +127,14 @@ def build_model(cfg: Any, device: torch.device, init: bool = True) -> nn.Module:
 
 
 BASE_MODEL_KEYS = (  # model keys that change what a base's weights mean without changing their shapes
-    "depth_normalization", "depth_focal_constant", "depthnet.camera_frame", "depthnet.camera_norm")
+    "depth_normalization", "depth_focal_constant", "depthnet.camera_frame", "depthnet.camera_norm",
+    "depthnet.geometry_maps")  # ground_depth and inverse_focal have the same 2 channels
+
+
+def _canonical(value: Any) -> Any:
+    """A config value as compared with a stored one: a list (YAML) or tuple as a sorted tuple (the geometry maps
+    are concatenated in one fixed order, whatever order the config names them in)."""
+    return tuple(sorted(value)) if isinstance(value, (list, tuple)) else value
 
 
 def _dotted(tree: Any, key: str, default: Any) -> Any:
@@ -154,12 +161,13 @@ def check_base_model(model_cfg: Any, base_config: Optional[Mapping[str, Any]], p
         return
     default = type(model_cfg)()
     diff = {key: _dotted(base_model, key, _dotted(default, key, None)) for key in BASE_MODEL_KEYS}
-    diff = {key: have for key, have in diff.items() if have != _dotted(model_cfg, key, None)}
+    diff = {key: have for key, have in diff.items() if _canonical(have) != _canonical(_dotted(model_cfg, key, None))}
     if diff.get("depth_normalization", model_cfg.depth_normalization) == "none" == model_cfg.depth_normalization:
         diff.pop("depth_focal_constant", None)  # unused without focal normalisation
     if diff:
         told = ", ".join(f"model.{k} {v!r} (this run: {_dotted(model_cfg, k, None)!r})" for k, v in diff.items())
-        fix = " ".join(f"model.{k}={v}" for k, v in diff.items())
+        fix = " ".join(f"model.{k}=[{','.join(v)}]" if isinstance(v, (list, tuple)) else f"model.{k}={v}"
+                       for k, v in diff.items())
         raise ConfigError(f"the base checkpoint {path} was trained with {told}: its weights would load and mean "
                           f"something else; adapt it with the base's values ({fix}) or another base")
 

@@ -26,6 +26,7 @@ from typing import Sequence
 from udga.engine.schema import load_config
 from udga.experiments.plan import Plan
 from udga.experiments.steps import StepError, wall
+from udga.results.claims import best_dg
 from udga.results.files import add_run
 from udga.results.rows import (ADAPT_ROWS, BEST_ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DT_FOCAL_SCALED_LONG,
                                GEOMETRY_SCREEN, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow, Row)
@@ -34,6 +35,7 @@ from udga.results.store import read_results_file
 __all__ = ["RELSELECT", "best_base", "chosen_weight", "committed_choice", "dg_candidates", "ours_choices", "released_weight",
            "source_choice", "released_stage"]
 
+SELECTION_SEED = 0  # ours' maps and L_ov form are chosen on this seed's source val, whatever --seeds a run names
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
 
 
@@ -43,20 +45,19 @@ def _candidate(folder: str, weight: float) -> Row:
 
 
 def best_base(plan: Plan, task: str, weight: float) -> Row:
-    """The DG row of :data:`udga.results.rows.DG_CANDIDATES` with the highest source-val NDS* averaged over
-    ``plan.seeds``, among those trained for every seed (the target val is never read).
+    """The DG row that the few-label adaptation on the best base adapts: :func:`udga.results.claims.best_dg` of
+    ``released_<task>[_<tag>].json`` (the claims read the same choice; the target val is never read).
 
     Raises:
-        StepError: no candidate is trained for every seed.
+        StepError: the file holds the released recipe and no other DG candidate on its seeds.
     """
-    done = [r for r in DG_CANDIDATES if all((plan.work_of(task, s) / r.run_folder(weight) / "metrics_source.json").is_file()
-                                            for s in plan.seeds)]
-    if not done:
-        raise StepError(f"released {task}: no DG row of {[r.folder for r in DG_CANDIDATES]} is trained for every seed "
-                        f"of {list(plan.seeds)}", 2)
-    score = {r.label: sum(_source_nds(plan.work_of(task, s) / r.run_folder(weight)) for s in plan.seeds) for r in done}
-    plan.steps.say(f"released {task}: source val NDS* (sum over the seeds) of the DG rows {score}")
-    return max(done, key=lambda r: score[r.label])
+    file = _file(plan, "released", task)
+    best = best_dg(read_results_file(file)["rows"] if file.is_file() else [])
+    if best is None:
+        raise StepError(f"released {task}: {file} holds no DG row of {[r.folder for r in DG_CANDIDATES]} beside the "
+                        "released recipe on all of its seeds; train them first", 2)
+    plan.steps.say(f"released {task}: the best DG base on the source val: {best.label}")
+    return best
 
 
 def dg_candidates(weight: float) -> tuple[tuple[str, str], ...]:
@@ -133,14 +134,14 @@ def source_choice(plan: Plan, task: str, weight: float) -> str:
 
 
 def ours_choices(plan: Plan, task: str, weight: float) -> list[str] | None:
-    """The overrides that ours (:data:`udga.results.rows.OURS`) takes from the source val split, read from the first
-    seed's rows of ``released_<task>[_<tag>].json``: the geometry maps of the best source-val NDS* among the strongest
+    """The overrides that ours (:data:`udga.results.rows.OURS`) takes from the source val split, read from the
+    :data:`SELECTION_SEED` rows of ``released_<task>[_<tag>].json`` (so every seed of ours trains the same recipe): the geometry maps of the best source-val NDS* among the strongest
     DT at the released recipe's steps and each row of :data:`GEOMETRY_SCREEN` (ties: fewer maps, the earlier row), and
     the L_ov form (the truth-minimal one's overrides when its source NDS* beats the released recipe's, else the logits
     form at λ_ov ``weight``). None while one of those rows is missing. The target val is never read."""
     file = _file(plan, "released", task)
     rows = read_results_file(file)["rows"] if file.is_file() else []
-    src = {r["row"]: float(r["source"]["nds_star"]) for r in rows if r.get("seed") == plan.first}
+    src = {r["row"]: float(r["source"]["nds_star"]) for r in rows if r.get("seed") == SELECTION_SEED}
     maps_rows, ov_rows = (DT_FOCAL_SCALED_LONG, *GEOMETRY_SCREEN), (DG_RELEASED, DG_OV_TRUTH)
     if any(r.label not in src for r in (*maps_rows, *ov_rows)):
         return None
@@ -160,7 +161,7 @@ def _choices(plan: Plan, task: str, row: Row, weight: float) -> list[str]:
         return []
     chosen = ours_choices(plan, task, weight)
     if chosen is None:
-        raise StepError(f"released {task}: '{row.label}' needs the first seed's rows of the strongest DT, each geometry "
+        raise StepError(f"released {task}: '{row.label}' needs seed {SELECTION_SEED}'s rows of the strongest DT, each geometry "
                         f"map and the truth-minimal L_ov first (--rows dt_focal_scaled_long,dt_maps_*,dg_official_ovtruth)", 2)
     return chosen
 

@@ -57,7 +57,10 @@ def rigmatrix_stage(plan: Plan, models: tuple[Row, ...] = MATRIX_MODELS) -> None
         train_rig = RIGS_OF[task][0]
         for seed in plan.seeds:
             for model in models:
-                run = plan.work_of(task, seed) / model.run_folder(weight if weight is not None else 1.0)
+                if weight is None and model.chosen_ov:
+                    s.say(f"rigmatrix {task}: λ_ov has not been chosen (relselect_{task}); {model.label} left out")
+                    continue
+                run = plan.work_of(task, seed) / model.run_folder(weight if weight is not None else 0.0)
                 if not finished(run):
                     s.say(f"rigmatrix {task} seed {seed}: {model.label} is not trained ({run}); left out "
                           f"(python tools/reproduce.py released --tasks {task} --seeds {seed} --rows {model.folder})")

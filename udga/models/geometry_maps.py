@@ -100,7 +100,8 @@ def _plucker(origins: torch.Tensor, dirs: torch.Tensor) -> torch.Tensor:
 def geometry_maps(names: Sequence[str], intrinsics: torch.Tensor, img_aug: torch.Tensor, cam2ego: torch.Tensor,
                   input_size: tuple[int, int], feat_size: tuple[int, int], far: float,
                   depth_scale: Optional[torch.Tensor] = None, ray_frame: Optional[torch.Tensor] = None) -> torch.Tensor:
-    """The maps ``names`` (of :data:`GEOMETRY_MAPS`, in that order of channels), concatenated.
+    """The maps ``names`` (of :data:`GEOMETRY_MAPS`), concatenated in :data:`GEOMETRY_MAPS`' order whatever the
+    order of ``names``.
 
     Args:
         names: the maps, e.g. ``("ground_depth", "plucker")``.
@@ -119,7 +120,7 @@ def geometry_maps(names: Sequence[str], intrinsics: torch.Tensor, img_aug: torch
     with torch.autocast(device_type=intrinsics.device.type, enabled=False):
         origins, dirs = cell_rays(intrinsics, img_aug, cam2ego, feat_size, stride)
         out = []
-        for name in names:
+        for name in (n for n in GEOMETRY_MAPS if n in names):  # one fixed channel order
             if name == "ground_depth":
                 out.append(_ground_depth(origins, dirs, far, depth_scale))
             elif name == "inverse_focal":

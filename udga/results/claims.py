@@ -200,11 +200,13 @@ BEST_CLAIM = Claim("the best DG (chosen on the source val) beats the strongest D
 
 
 def best_dg(rows: Sequence[Mapping[str, Any]]) -> Optional[Row]:
-    """The DG row of :data:`DG_CANDIDATES` with the highest mean source-val NDS* over the seeds every present
-    candidate has (the earlier on a tie); None with fewer than two candidates or no common seed."""
-    present = [r for r in DG_CANDIDATES if any(x["row"] == r.label for x in rows)]
-    seeds = set.intersection(*({x.get("seed") for x in rows if x["row"] == r.label} for r in present)) if present else set()
-    if len(present) < 2 or not seeds:
+    """The DG row of :data:`DG_CANDIDATES` with the highest mean source-val NDS* over the released recipe's seeds,
+    among the candidates trained for all of them (the earlier on a tie); None without the released recipe or another
+    candidate. The stage adapts the same row (:func:`udga.experiments.released.best_base`); no target value is read."""
+    seeds_of = {r.label: {x.get("seed") for x in rows if x["row"] == r.label} for r in DG_CANDIDATES}
+    seeds = seeds_of[DG_RELEASED.label]
+    present = [r for r in DG_CANDIDATES if seeds and seeds <= seeds_of[r.label]]
+    if len(present) < 2:
         return None
     score = {r.label: sum(float(x["source"]["nds_star"]) for x in rows if x["row"] == r.label and x.get("seed") in seeds)
              for r in present}
@@ -257,7 +259,10 @@ PROTOCOL = (
     "`budget:` claims compare different steps on purpose. Columns:\n\n"
     "- **verdict**: from the two-level paired 95 % interval. Each bootstrap draw resamples the seeds with replacement, "
     "then uses each drawn seed's own scene resample (paired across rows). Reproduced: the interval excludes the "
-    f"reverse ordering; reversed: it excludes the claimed one. Fewer than {MIN_SEEDS} seeds give an indication only.\n"
+    f"reverse ordering; reversed: it excludes the claimed one. Fewer than {MIN_SEEDS} seeds give an indication only. "
+    "A percentile bootstrap over n seeds shrinks their spread by sqrt((n - 1) / n) and has few distinct resamples at "
+    "small n, so with 3 to 5 seeds the interval is narrower than a t-interval: read a verdict whose seeds disagree "
+    "(the per-seed column) as weaker.\n"
     "- **mean ± sd**: the difference of the seed means, and the sd of the per-seed differences.\n"
     "- **scene-only 95 %**: the old rule's interval (the seeds fixed, their scenes pooled). It does not hold the "
     "seed-to-seed spread.\n"

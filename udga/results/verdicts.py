@@ -103,11 +103,14 @@ def _paired(*groups: Sequence[Mapping[str, Any]], domain: str, metric: str) -> O
 
 
 def compare(rows: Sequence[Mapping[str, Any]], row: str, ref: str, metric: str, domain: str) -> Optional[Comparison]:
-    """``row - ref`` on ``domain``'s ``metric`` over the seeds both labels have (None when they share none)."""
+    """``row - ref`` on ``domain``'s ``metric`` over the seeds both labels have (None when they share none, or when a
+    record lacks the metric: an older evaluation)."""
     seeds = _common_seeds(rows, (row, ref))
     if not seeds:
         return None
     a, b = _by_seed(rows, row, seeds), _by_seed(rows, ref, seeds)
+    if any(x.get(domain, {}).get(metric) is None for x in (*a, *b)):
+        return None  # a record without the metric (an older evaluation): the cell says "not run", not a wrong number
     per_seed = tuple(float(x[domain][metric]) - float(y[domain][metric]) for x, y in zip(a, b))
     means = _paired(a, b, domain=domain, metric=metric)
     two = None if means is None else percentile_interval(means[0] - means[1])

@@ -56,6 +56,8 @@ def test_the_scene_only_interval_excludes_zero_where_the_two_level_one_does_not(
     assert c.scene == pytest.approx((0.016, 0.016)) and c.point == pytest.approx(0.016)
     assert c.two_level[0] < 0 < c.two_level[1]
     assert c.sd == pytest.approx(float(np.std(diffs, ddof=1)))
+    half = 2.7764451 * float(np.std(diffs, ddof=1)) / np.sqrt(5)  # Student's t at 97.5 %, 4 degrees of freedom
+    assert c.t_interval == pytest.approx((0.016 - half, 0.016 + half))
     assert verdict(*c.two_level, True, 5) == "not resolved" and old_verdict(c, True) == "reproduced (2 of 5 agree)"
     body = claim_rows(rows)
     assert body[0][:4] == ["DG beats DT at equal steps (target NDS*)", "paper text", "720 / 720", "not resolved (5 seeds)"]
@@ -94,7 +96,7 @@ def test_the_claim_reads_the_reference_at_equal_steps_and_refuses_without_one() 
     assert got[2:5] == ["1440 / 720", "reproduced (5 seeds)", "+0.050 ± 0.000"]
     text = claims_markdown([{"table": "released_lyft2nusc", "task": "lyft2nusc", "rows": rows}])
     got = row_of(text, "| DG beats DT at equal steps")
-    assert got[2] == f"refused: no reference at equal steps ({DT} 1440 / 720)" and got[3:] == ["-"] * 6
+    assert got[2] == f"refused: no reference at equal steps ({DT} 1440 / 720)" and got[3:] == ["-"] * 7
     assert row_of(text, "| L_ov adds to the released recipe")[2] == "not run"
 
 

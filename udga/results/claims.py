@@ -78,7 +78,8 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
 )
 LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
                  ("target depth AbsRel", "depth_abs_rel", "target", False))
-HEAD = ["steps (row / ref)", "verdict", "mean ± sd", "two-level 95 %", "scene-only 95 %", "per seed", "old rule"]
+HEAD = ["steps (row / ref)", "verdict", "mean ± sd", "two-level 95 %", "seed t 95 %", "scene-only 95 %", "per seed",
+        "old rule"]
 
 
 def _check_rows(rows: Sequence[Row]) -> None:
@@ -112,7 +113,8 @@ def comparison_cells(c: Comparison, higher: bool, digits: int = 3, word: Optiona
     word = word or ("no paired draws" if c.two_level is None else verdict(*c.two_level, higher, n))
     fmt = f"{{:+.{digits}f}}"
     return [_steps(c.steps), f"{word} ({n} seed{'s' if n != 1 else ''})",
-            f"{fmt.format(c.point)} ± {c.sd:.{digits}f}", _interval(c.two_level, digits), _interval(c.scene, digits),
+            f"{fmt.format(c.point)} ± {c.sd:.{digits}f}", _interval(c.two_level, digits), _interval(c.t_interval, digits),
+            _interval(c.scene, digits),
             ", ".join(fmt.format(v) for v in c.per_seed), old or old_verdict(c, higher)]
 
 
@@ -263,6 +265,7 @@ PROTOCOL = (
     "A percentile bootstrap over n seeds shrinks their spread by sqrt((n - 1) / n) and has few distinct resamples at "
     "small n, so with 3 to 5 seeds the interval is narrower than a t-interval: read a verdict whose seeds disagree "
     "(the per-seed column) as weaker.\n"
+    "- **seed t 95 %**: the Student-t interval of the per-seed values' mean, for reference (wider at few seeds).\n"
     "- **mean ± sd**: the difference of the seed means, and the sd of the per-seed differences.\n"
     "- **scene-only 95 %**: the old rule's interval (the seeds fixed, their scenes pooled). It does not hold the "
     "seed-to-seed spread.\n"

@@ -44,6 +44,18 @@ class Comparison:
     steps: tuple[Optional[int], ...]  # each row's optimizer steps on ``seeds`` (None: unknown or mixed)
 
     @property
+    def t_interval(self) -> Optional[tuple[float, float]]:
+        """The 95 % t-interval of the per-seed values' mean (Student's t, n - 1 degrees of freedom; None for one
+        seed): the classical seed-level check beside the bootstrap's, wider at 3 to 5 seeds."""
+        n = len(self.per_seed)
+        if n < 2:
+            return None
+        from scipy.stats import t
+
+        m, half = sum(self.per_seed) / n, float(t.ppf(0.975, n - 1)) * self.sd / math.sqrt(n)
+        return m - half, m + half
+
+    @property
     def sd(self) -> float:
         """Sample sd (ddof 1) of :attr:`per_seed` (0 for one seed)."""
         if len(self.per_seed) < 2:

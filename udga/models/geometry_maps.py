@@ -23,6 +23,7 @@ from typing import Optional, Sequence
 import torch
 
 from udga.geometry import unproject_points
+from udga.models.view_transform import input_focal_lengths
 
 __all__ = ["GEOMETRY_MAPS", "geometry_channels", "cell_rays", "geometry_maps"]
 
@@ -84,7 +85,7 @@ def _inverse_focal(intrinsics: torch.Tensor, img_aug: torch.Tensor, input_size: 
                    feat_size: tuple[int, int]) -> torch.Tensor:
     """[B, N, 2, h, w]: W / fx', H / fy' of the network input (fx', fy': the column norms of ``(img_aug @ K)``'s
     2 x 2 block, as focal depth normalisation reads them), constant over the cells."""
-    f = (img_aug.float() @ intrinsics.float())[..., :2, :2].norm(dim=-2)  # [B, N, 2] (fx', fy')
+    f = input_focal_lengths(intrinsics, img_aug)  # [B, N, 2] (fx', fy')
     H, W = input_size
     inv = torch.stack([W / f[..., 0], H / f[..., 1]], -1)  # [B, N, 2]
     return inv[..., None, None].expand(*inv.shape, *feat_size)

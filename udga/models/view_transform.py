@@ -19,7 +19,7 @@ from torch import nn
 from udga.geometry import transform_points, unproject_points
 from udga.ops import voxel_pool
 
-__all__ = ["LiftSplat", "depth_bin_centres", "num_depth_bins", "focal_depth_scale"]
+__all__ = ["LiftSplat", "depth_bin_centres", "num_depth_bins", "focal_depth_scale", "input_focal_lengths"]
 
 
 def num_depth_bins(depth_bins: tuple[float, float, float]) -> int:
@@ -47,9 +47,14 @@ def focal_depth_scale(intrinsics: torch.Tensor, img_aug: torch.Tensor, constant:
         intrinsics [B, N, 3, 3] of the stored images, img_aug [B, N, 3, 3] stored -> input pixels.
     """
     with torch.autocast(device_type=intrinsics.device.type, enabled=False):
-        L = (img_aug.float() @ intrinsics.float())[..., :2, :2]  # [B, N, 2, 2]
-        f = L.norm(dim=-2)  # [B, N, 2] (fx', fy')
+        f = input_focal_lengths(intrinsics, img_aug)  # [B, N, 2] (fx', fy')
         return float(constant) * torch.sqrt((1.0 / f ** 2).sum(-1))
+
+
+def input_focal_lengths(intrinsics: torch.Tensor, img_aug: torch.Tensor) -> torch.Tensor:
+    """[B, N, 2] fx', fy' of the network input: the column norms of the 2 x 2 block of ``img_aug @ K`` (an in-plane
+    rotation or a flip leaves them unchanged), fp32."""
+    return (img_aug.float() @ intrinsics.float())[..., :2, :2].norm(dim=-2)
 
 
 class LiftSplat(nn.Module):

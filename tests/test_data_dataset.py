@@ -51,7 +51,7 @@ def test_sample_keys_shapes_and_collate(root):
     b = next(iter(loader))
     assert b["imgs"].shape == (2, 2, 3, 32, 48) and b["lidar_depth"].shape == (2, 2, 4, 6)
     assert b["bev_aug"].shape == (2, 4, 4) and b["labelled"].dtype == torch.bool and b["labelled"].shape == (2,)
-    assert len(b["gt_boxes"]) == 2 and len(b["meta"]) == 2 and set(b["meta"][0]) == {"frame_id", "scene_id", "timestamp", "ego2global"}
+    assert len(b["gt_boxes"]) == 2 and len(b["meta"]) == 2 and set(b["meta"][0]) == {"frame_id", "scene_id", "timestamp", "ego2global", "height_scale"}
     assert b["prev"]["imgs"].shape == (2, 2, 3, 32, 48) and b["prev"]["cur_from_prev"].shape == (2, 4, 4)
     assert b["prev"]["valid"].shape == (2,)
 

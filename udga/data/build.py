@@ -80,6 +80,7 @@ def dataset_from_frames(
         augment=data_cfg.augment if train else None, train=train, load_prev=data_cfg.load_prev,
         labelled=labelled, skip_missing=data_cfg.skip_missing, box_range=data_cfg.box_range,
         min_lidar_pts=data_cfg.min_lidar_pts, virtual_focal=virtual_focal, reduced_decode=data_cfg.reduced_decode,
+        camera_height=data_cfg.camera_height,
     )
 
 

@@ -22,7 +22,8 @@ One sample (``DetectionDataset[i]``), ``N`` cameras, input ``H x W``, stride ``s
 - ``moving`` (only with ``load_prev``) bool [N, H/s, W/s]: the current frame's depth cells whose ray hits an
   annotated object that moved since the previous key frame (:mod:`udga.data.motion`); all False on frames
   that are not ``labelled`` or have no previous frame (unknown there);
-- ``meta`` dict: ``frame_id``, ``scene_id``, ``timestamp``, ``ego2global`` [4, 4] float64.
+- ``meta`` dict: ``frame_id``, ``scene_id``, ``timestamp``, ``ego2global`` [4, 4] float64, ``height_scale`` (the
+  vertical scale of this sample's world, 1 unless ``data.camera_height``; see :mod:`udga.data.rig_height`).
 
 :func:`collate` stacks samples into the batch dict (``B`` leading), keeping ``gt_boxes``,
 ``gt_labels`` and ``meta`` as lists.
@@ -36,6 +37,7 @@ from collections import Counter
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any, Mapping, Optional, Sequence
 
+import cv2
 import numpy as np
 import torch
 from torch.utils.data import Dataset
@@ -47,6 +49,7 @@ from udga.data.depth import lidar_depth_maps
 from udga.data.formats.io import decode_image, load_image, load_lidar_points
 from udga.data.motion import moving_cells, moving_objects
 from udga.data.records import FrameRecord
+from udga.data.rig_height import normalise_frame, scale_frame, vertical_scaling
 from udga.geometry import invert_transform
 from udga.utils import get_logger
 
@@ -154,6 +157,8 @@ class DetectionDataset(Dataset):
             (:func:`udga.data.augment.decode_reduction`; ``data.reduced_decode``) and shrink by factors of at
             least 1/2 bilinearly (``warp_image(fast=True)``): the same geometry, pixels slightly different from a
             full decode and area resize.
+        camera_height: ``data.camera_height``: every frame's world scaled so that its rig's mean camera height is
+            this (m), each camera levelled (:mod:`udga.data.rig_height`); None = the records as read.
     """
 
     def __init__(
@@ -175,6 +180,7 @@ class DetectionDataset(Dataset):
         min_lidar_pts: int = 0,
         virtual_focal: Optional[Mapping[str, float]] = None,
         reduced_decode: bool = False,
+        camera_height: Optional[float] = None,
     ) -> None:
         self.classes = list(classes)
         self.class_map = dict(class_map)
@@ -202,7 +208,11 @@ class DetectionDataset(Dataset):
             raise ValueError("data.<domain>.virtual_focal resamples the evaluation transform; it cannot be combined with "
                              "training augmentation (set it on the evaluated domain only)")
         self.skipped: list[tuple[str, str, str]] = []  # (frame_id, path, reason) dropped or skipped in this process
-        self.frames = self._check_files(list(frames))
+        self.camera_height = camera_height
+        lo, hi = augment.height_scale if augment is not None else (1.0, 1.0)
+        if not 0 < lo <= hi:
+            raise ValueError(f"data.augment.height_scale must be a range (lo, hi) with 0 < lo <= hi, got {(lo, hi)}")
+        self.frames = [normalise_frame(fr, camera_height) for fr in self._check_files(list(frames))]
         unknown = sorted(set(self.virtual_focal) - {"*"} - {c.name for fr in self.frames for c in fr.cameras})
         if unknown:
             raise ValueError(f"data.<domain>.virtual_focal names cameras {unknown} that no frame has")
@@ -267,6 +277,8 @@ class DetectionDataset(Dataset):
         fr = self.frames[idx]
         rng = np.random.default_rng(int(torch.randint(0, 2**62, (1,)).item()))
         aug_cfg = self.augment if self.train else None
+        height = 1.0 if aug_cfg is None or tuple(aug_cfg.height_scale) == (1.0, 1.0) else float(rng.uniform(*aug_cfg.height_scale))
+        fr = fr if height == 1.0 else scale_frame(fr, height)
         params = []
         for cam in fr.cameras:
             hw = (cam.height, cam.width) if cam.height and cam.width else load_image(cam.image_path).shape[:2]
@@ -293,10 +305,11 @@ class DetectionDataset(Dataset):
             gt_labels=torch.from_numpy(labels),
             lidar_depth=torch.from_numpy(depth),
             labelled=torch.tensor(labelled),
-            meta={"frame_id": fr.frame_id, "scene_id": fr.scene_id, "timestamp": fr.timestamp, "ego2global": fr.ego2global.copy()},
+            meta={"frame_id": fr.frame_id, "scene_id": fr.scene_id, "timestamp": fr.timestamp, "ego2global": fr.ego2global.copy(),
+                  "height_scale": fr.height_scale},
         )
         if self.load_prev:
-            out["prev"] = self._prev(fr, params, views, labelled)
+            out["prev"] = self._prev(fr, params, views, labelled, height)
             out["moving"] = out["prev"].pop("cur_moving")
         return out
 
@@ -309,16 +322,19 @@ class DetectionDataset(Dataset):
         imgs = np.empty((len(fr.cameras), 3, H, W), dtype=np.float32)
         for n, (cam, (hw, p)) in enumerate(zip(fr.cameras, params)):
             known = bool(cam.height and cam.width)
-            r = decode_reduction(hw, p) if self.reduced_decode and known and cam.distortion is None else 1
+            plain = cam.distortion is None and cam.prewarp is None
+            r = decode_reduction(hw, p) if self.reduced_decode and known and plain else 1
             img = decode_image(cam.image_path, hw if known else None, cam.K, cam.distortion, reduce=r)  # BGR
             if r == 1 and tuple(img.shape[:2]) != tuple(hw):
                 raise ValueError(f"image {cam.image_path}: size {img.shape[:2]} differs from {hw}")
+            if cam.prewarp is not None:  # the stored image -> the record's camera (udga.data.rig_height)
+                img = _prewarp(img, cam.prewarp)
             warped = warp_image(img, self.input_size, p, hw if r > 1 else None, fast=self.reduced_decode)  # BGR uint8
             for c in range(3):  # RGB channel c, normalised: (v / 255 - mean) / std through a table of the 256 values
                 imgs[n, c] = self._lut[c][warped[..., 2 - c]]
         if geometry is None:
             geometry = (np.stack([image_aug_matrix(hw, self.input_size, p) for hw, p in params]).astype(np.float32),
-                        np.stack([valid_region(hw, self.input_size, p) for hw, p in params]))
+                        np.stack([self._valid(cam, hw, p) for cam, (hw, p) in zip(fr.cameras, params)]))
         return {
             "imgs": imgs,
             "intrinsics": np.stack([cam.K for cam in fr.cameras]).astype(np.float32),
@@ -326,6 +342,14 @@ class DetectionDataset(Dataset):
             "img_aug": geometry[0],
             "img_valid": geometry[1],
         }
+
+    def _valid(self, cam, hw: tuple[int, int], p: ImageAugParams) -> np.ndarray:
+        """bool [H, W]: input pixels that show the stored image (neither crop / rotation nor prewarp padding)."""
+        valid = valid_region(hw, self.input_size, p)
+        if cam.prewarp is None:
+            return valid
+        shown = _prewarp(np.ones(hw, np.float32), cam.prewarp)
+        return valid & (warp_image(shown, self.input_size, p) > 1 - 1e-3)
 
     def _targets(self, fr: FrameRecord, bev_aug: np.ndarray, labelled: bool) -> tuple[np.ndarray, np.ndarray]:
         if not labelled or fr.num_boxes == 0:
@@ -348,15 +372,21 @@ class DetectionDataset(Dataset):
         prev = self.frames[j] if j is not None else None
         return prev if prev is not None and prev.scene_id == fr.scene_id and len(prev.cameras) == len(fr.cameras) else None
 
-    def _prev(self, fr: FrameRecord, params, cur_views: dict[str, np.ndarray], labelled: bool) -> dict[str, torch.Tensor]:
-        """The previous key frame's views with the current one's image augmentation, ``cur_from_prev``, ``valid``,
+    def _prev(self, fr: FrameRecord, params, cur_views: dict[str, np.ndarray], labelled: bool,
+              height: float = 1.0) -> dict[str, torch.Tensor]:
+        """The previous key frame's views with the current one's image augmentation (and its vertical scale
+        ``height``, ``augment.height_scale``), ``cur_from_prev``, ``valid``,
         and the moving-object cells of both frames (``moving``, and ``cur_moving`` for the current frame): known
         on labelled frames only, all False elsewhere (see :mod:`udga.data.motion`)."""
         prev = self.prev_frame(self._index[fr.frame_id])
         valid = prev is not None
+        if valid and height != 1.0:
+            prev = scale_frame(prev, height)
         if valid:
             views = self._views(prev, params, (cur_views["img_aug"], cur_views["img_valid"]))
             motion = invert_transform(fr.ego2global) @ prev.ego2global  # previous ego -> current ego
+            if fr.height_scale != 1.0 or prev.height_scale != 1.0:  # between the two frames' scaled worlds
+                motion = vertical_scaling(fr.height_scale) @ motion @ vertical_scaling(1.0 / prev.height_scale)
         else:
             views, motion = cur_views, np.eye(4)
         out = {k: torch.from_numpy(np.ascontiguousarray(v)) for k, v in views.items()}
@@ -374,6 +404,13 @@ class DetectionDataset(Dataset):
         cur_m, prev_m = moving_objects(fr, prev)
         return tuple(moving_cells(r.boxes, m, v["intrinsics"], v["cam2ego"], v["img_aug"], self.input_size, self.stride)
                      for r, m, v in ((fr, cur_m, cur_views), (prev, prev_m, prev_views)))
+
+
+def _prewarp(img: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """``img`` [h, w(, 3)] through the homography ``H`` [3, 3] (same size and dtype; outside the image: 0)."""
+    h, w = img.shape[:2]
+    return cv2.warpPerspective(img, np.asarray(H, np.float64), (w, h), flags=cv2.INTER_LINEAR,
+                               borderMode=cv2.BORDER_CONSTANT, borderValue=0)
 
 
 def collate(samples: Sequence[dict[str, Any]]) -> dict[str, Any]:

@@ -25,6 +25,9 @@ class CameraRecord:
     height: int  # image height, pixels
     distortion: Optional[np.ndarray] = None  # OpenCV coefficients of the stored image, their count the lens model
     # (udga.data.formats.io.LENS_MODELS): [5] (k1, k2, p1, p2, k3), [8] rational, [4] fisheye; None = already undistorted
+    # [3, 3] homography from the undistorted image to the one the record describes (K, cam2ego), applied after
+    # decoding (udga.data.rig_height); None = the stored image itself
+    prewarp: Optional[np.ndarray] = None
 
 
 @dataclass
@@ -47,6 +50,8 @@ class FrameRecord:
     annotation_ids: list[str] = field(default_factory=list)  # [M] annotation tokens
     prev_id: Optional[str] = None  # previous key frame of the scene
     next_id: Optional[str] = None  # next key frame of the scene
+    # this record's ego frame is the real one scaled vertically by it (z -> height_scale * z; udga.data.rig_height)
+    height_scale: float = 1.0
     lidar_repair: bool = False  # pad a LiDAR file whose float count is not a multiple of 5 (Lyft) instead of failing
 
     @property

@@ -113,6 +113,9 @@ def camera_recipes(dataset: DetectionDataset, index: int = 0) -> list[CameraReci
     included."""
     if dataset.train:
         raise ValueError("camera_recipes: an evaluation dataset (train=False) has the transform an export runs")
+    if dataset.camera_height is not None:
+        raise ValueError("export: data.camera_height (the height normalisation's per-camera homography) is not in the "
+                         "ONNX runtime's preprocessing yet; evaluate and infer such a model with PyTorch")
     out = []
     for cam in dataset.frames[index].cameras:
         hw = (int(cam.height), int(cam.width))

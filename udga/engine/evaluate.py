@@ -21,6 +21,7 @@ from udga.adapters.bank import AdapterBank
 from udga.adapters.checkpoint import load_adapter_state_dict, load_bnstats_state_dict
 from udga.data.build import build_dataloader, build_dataset
 from udga.data.dataset import collate
+from udga.data.rig_height import unscale_boxes
 from udga.engine.build import build_model, check_consistency
 from udga.engine.checkpoint import CheckpointError, load_checkpoint, load_model_state
 from udga.engine.distributed import DistContext, all_gather_objects, cleanup_distributed, init_distributed
@@ -49,10 +50,11 @@ def _to_numpy(x: Any) -> np.ndarray:
 def predictions_to_frames(dets: Sequence[Mapping[str, Any]], batch: Mapping[str, Any],
                           classes: Sequence[str]) -> dict[str, FrameBoxes]:
     """``model.predict`` output, per sample ``{"boxes" [M, 7], "scores" [M], "labels" [M]}`` in the
-    key-frame ego frame -> ``{frame_id: FrameBoxes}`` (velocities unknown: NaN)."""
+    key-frame ego frame -> ``{frame_id: FrameBoxes}`` in the real ego frame (a height-normalised sample's boxes
+    scaled back, :func:`udga.data.rig_height.unscale_boxes`; velocities unknown: NaN)."""
     out = {}
     for b, det in enumerate(dets):
-        boxes = _to_numpy(det["boxes"]).astype(np.float64).reshape(-1, 7)
+        boxes = unscale_boxes(_to_numpy(det["boxes"]), float(batch["meta"][b].get("height_scale", 1.0)))
         labels = _to_numpy(det["labels"]).astype(np.int64).reshape(-1)
         out[batch["meta"][b]["frame_id"]] = FrameBoxes(boxes, [classes[int(k)] for k in labels],
                                                        _to_numpy(det["scores"]).reshape(-1))

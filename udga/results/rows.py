@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
+           "GEOMETRY_SCREEN", "HEIGHT_AUG", "HEIGHT_AUG_GROUND", "HEIGHT_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -116,6 +116,15 @@ MAPS_ALL = Row("dt_maps_all", "strongest DT + all geometry maps", "dt",
                (*_STRONGEST, _maps("ground_depth", "inverse_focal", "plucker")), focal=True)
 GEOMETRY_SCREEN = (MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # chosen among on the source val, seed 0
 
+# ours: the camera-height augmentation (udga/data/rig_height.py), each sample's world scaled vertically by a factor in
+# [0.7, 1.5], exact views of a rig mounted that much lower or higher. The range was fixed before any run, from the mount
+# heights of cars (about 1.4 to 2.3 m against the sources' 1.5 and 1.9 m), and is the same on both tasks
+_HEIGHT = "data.augment.height_scale=[0.7,1.5]"
+HEIGHT_AUG = Row("dt_height_aug", "strongest DT + camera-height augmentation", "dt", (*_STRONGEST, _HEIGHT), focal=True)
+HEIGHT_AUG_GROUND = Row("dt_height_aug_ground", "strongest DT + camera-height augmentation + ground-depth map", "dt",
+                        (*_STRONGEST, _HEIGHT, _maps("ground_depth")), focal=True)
+HEIGHT_SCREEN = (HEIGHT_AUG, HEIGHT_AUG_GROUND)
+
 # the steps curve: the strongest DT and the released recipe at half and twice the released recipe's 1440 steps
 DT_STRONGEST_2880 = Row("dt_focal_scaled_2880", "DT + focal, scaled camera vector, 2880 steps", "dt",
                         ("model.depthnet.camera_norm=scaled", "train.epochs=40"), focal=True)
@@ -134,7 +143,7 @@ OURS = Row("dg_ours", "ours: released recipe + scaled camera vector + the source
 DG_CANDIDATES = (DG_RELEASED, DG_SCALED, DG_OV_TRUTH, OURS)  # the DG rows the source val chooses the best among
 
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
-            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, DT_STRONGEST_2880,
+            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, *HEIGHT_SCREEN, DT_STRONGEST_2880,
             DG_RELEASED_720, DG_RELEASED_2880, OURS)  # the released stage's rows:
 # the recipe first, then the rows beside it
 

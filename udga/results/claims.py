@@ -19,7 +19,8 @@ from typing import Any, Mapping, Optional, Sequence
 
 from udga.results.report import aggregate, depth_ratio_means
 from udga.results.rows import (ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
-                               DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, MAPS_ALL, MAPS_GROUND, MAPS_INVF,
+                               DG_HEIGHT, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, HEIGHT_AUG, HEIGHT_AUG_GROUND,
+                               MAPS_ALL, MAPS_GROUND, MAPS_INVF,
                                MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
 from udga.results.schedule import schedule_markdown
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
@@ -60,7 +61,8 @@ GAP_GOALS = (50.0, 90.0)  # % of the gap UDGA 5 % closes: the released-recipe is
 UDGA, ADAPTER = ADAPT_ROWS["udga_5pct"], ADAPT_ROWS["adapter_5pct"]
 RATIO_GOAL = 0.10  # the depth goal: per camera, target / source median depth ratio within 10 % of 1
 RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV, DG_SCALED, DG_OV_TRUTH,
-              MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # rows the goal is read on
+              MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL, HEIGHT_AUG, HEIGHT_AUG_GROUND,
+              DG_HEIGHT)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
     ("L_ov (the chosen λ_ov against 0)", DG_RELEASED, NO_OV),
     ("LiDAR depth L_d", DG_RELEASED, NO_LD),
@@ -75,6 +77,9 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
     ("the inverse-focal map, in the strongest DT", MAPS_INVF, DT_FOCAL_SCALED_LONG),
     ("the Plücker map, in the strongest DT", MAPS_PLUCKER, DT_FOCAL_SCALED_LONG),
     ("all three geometry maps, in the strongest DT", MAPS_ALL, DT_FOCAL_SCALED_LONG),
+    ("the camera-height augmentation, in the strongest DT", HEIGHT_AUG, DT_FOCAL_SCALED_LONG),
+    ("the ground-depth map, in the strongest DT with the height augmentation", HEIGHT_AUG_GROUND, HEIGHT_AUG),
+    ("the camera-height augmentation, in the released recipe + scaled camera vector", DG_HEIGHT, DG_SCALED),
 )
 LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
                  ("target depth AbsRel", "depth_abs_rel", "target", False))

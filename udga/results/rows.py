@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "HEIGHT_AUG", "HEIGHT_AUG_GROUND", "HEIGHT_SCREEN", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
+           "GEOMETRY_SCREEN", "HEIGHT_AUG", "HEIGHT_AUG_GROUND", "HEIGHT_SCREEN", "DG_HEIGHT", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -124,6 +124,9 @@ HEIGHT_AUG = Row("dt_height_aug", "strongest DT + camera-height augmentation", "
 HEIGHT_AUG_GROUND = Row("dt_height_aug_ground", "strongest DT + camera-height augmentation + ground-depth map", "dt",
                         (*_STRONGEST, _HEIGHT, _maps("ground_depth")), focal=True)
 HEIGHT_SCREEN = (HEIGHT_AUG, HEIGHT_AUG_GROUND)
+# the same augmentation on the DG recipe with the scaled camera vector (registered before any height run had finished)
+DG_HEIGHT = Row("dg_official_height", "released recipe + scaled camera vector + camera-height augmentation", "dg_official",
+                ("model.depthnet.camera_norm=scaled", _HEIGHT), chosen_ov=True)
 
 # the steps curve: the strongest DT and the released recipe at half and twice the released recipe's 1440 steps
 DT_STRONGEST_2880 = Row("dt_focal_scaled_2880", "DT + focal, scaled camera vector, 2880 steps", "dt",
@@ -140,10 +143,10 @@ CURVE = (("strongest DT", (DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_STRONGEST_2
 # truth-minimal one); the stage appends both choices (udga.experiments.released.ours_choices)
 OURS = Row("dg_ours", "ours: released recipe + scaled camera vector + the source val's maps and L_ov", "dg_official",
            ("model.depthnet.camera_norm=scaled",), focal=False, stage_chosen=True)
-DG_CANDIDATES = (DG_RELEASED, DG_SCALED, DG_OV_TRUTH, OURS)  # the DG rows the source val chooses the best among
+DG_CANDIDATES = (DG_RELEASED, DG_SCALED, DG_OV_TRUTH, DG_HEIGHT, OURS)  # the DG rows the source val chooses the best among
 
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
-            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, *HEIGHT_SCREEN, DT_STRONGEST_2880,
+            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, *HEIGHT_SCREEN, DG_HEIGHT, DT_STRONGEST_2880,
             DG_RELEASED_720, DG_RELEASED_2880, OURS)  # the released stage's rows:
 # the recipe first, then the rows beside it
 

@@ -17,7 +17,7 @@ from udga.data.depth import true_depth_cells
 from udga.data.rig_height import normalise_frame, rig_height, scale_frame, unscale_boxes
 from udga.data.synthetic import generate
 from udga.engine.evaluate import predictions_to_frames
-from udga.geometry import camera_to_ego_from_mount, height_scaling_homography, invert_transform, level_camera
+from udga.geometry import camera_to_ego_from_mount, height_scaling_homography, invert_transform
 from udga.models.geometry_maps import geometry_maps
 
 RIGS = ("lyft", "nusc_height", "nusc_pitch")
@@ -34,7 +34,8 @@ def project(K: np.ndarray, cam2ego: np.ndarray, pts: np.ndarray) -> tuple[np.nda
 @pytest.mark.parametrize("pitch,roll,scale", [(0.0, 0.0, 0.7), (5.0, 0.0, 1.3), (-3.0, 2.0, 0.85)])
 def test_the_twin_sees_the_scaled_world_as_the_camera_sees_the_real_one(pitch, roll, scale) -> None:
     """A point's real pixel through H lands where the twin projects the scaled point; a level camera's depth is
-    unchanged; the twin is level, at the same x, y and the scaled height, with the real camera's heading."""
+    unchanged; the twin keeps the camera's orientation, x and y, at the scaled height; for a level camera H is the
+    stretch about the horizon row."""
     K = np.array([[800.0, 0, 410], [0, 790, 230], [0, 0, 1]])
     real = camera_to_ego_from_mount(1.5, 0.3, 2.1, math.radians(roll), math.radians(pitch), math.radians(40))
     twin, H = height_scaling_homography(K, real, scale)
@@ -48,16 +49,10 @@ def test_the_twin_sees_the_scaled_world_as_the_camera_sees_the_real_one(pitch, r
     np.testing.assert_allclose((warped[:2] / warped[2]).T, uv_twin, atol=1e-9)
     if pitch == roll == 0.0:
         np.testing.assert_allclose(z_twin, z, rtol=1e-12)
-    np.testing.assert_allclose(twin[:3, 1], [0.0, 0.0, -1.0], atol=1e-12)
+        stretch = np.array([[1.0, 0, 0], [0, scale, 230 * (1 - scale)], [0, 0, 1]])
+        np.testing.assert_allclose(H, stretch, atol=1e-9)
+    np.testing.assert_allclose(twin[:3, :3], real[:3, :3], atol=0)
     np.testing.assert_allclose(twin[:3, 3], [1.5, 0.3, 2.1 * scale], atol=1e-12)
-    assert math.isclose(math.atan2(twin[1, 2], twin[0, 2]), heading, abs_tol=1e-9)
-    np.testing.assert_allclose(level_camera(twin), twin, atol=1e-12)
-
-
-def test_an_optical_axis_near_vertical_is_refused() -> None:
-    down = camera_to_ego_from_mount(0.0, 0.0, 2.0, 0.0, math.radians(89.5), 0.0)
-    with pytest.raises(ValueError, match="within 1 degree of vertical"):
-        level_camera(down)
 
 
 @pytest.fixture(scope="module")
@@ -67,15 +62,16 @@ def roots(tmp_path_factory) -> dict:
 
 
 def twin_depth(cam_real, cam_twin) -> tuple[np.ndarray, np.ndarray]:
-    """The renderer's true depth [H0, W0] of the real camera converted to the twin's z (the levelling rotation), and
-    the real-pixel -> twin-pixel homography (the record's prewarp)."""
+    """The renderer's true depth [H0, W0] of the real camera converted to the twin's z (its coordinates are
+    ``R^T diag(1, 1, s) R`` of the real ones), and the real-pixel -> twin-pixel homography (the record's prewarp)."""
     depth = np.load(cam_real.image_path.replace("/samples/", "/depth/").rsplit(".", 1)[0] + ".npz")["depth"].astype(np.float64)
     H0, W0 = depth.shape
     K = np.asarray(cam_real.K, np.float64)
-    R_rel = cam_twin.cam2ego[:3, :3].T @ cam_real.cam2ego[:3, :3]
+    R = cam_real.cam2ego[:3, :3]
+    A = R.T @ np.diag([1.0, 1.0, cam_twin.cam2ego[2, 3] / cam_real.cam2ego[2, 3]]) @ R
     v, u = np.mgrid[0:H0, 0:W0]
     rays = np.linalg.inv(K) @ np.stack([u.ravel(), v.ravel(), np.ones(u.size)])
-    factor = (R_rel @ rays)[2].reshape(H0, W0)
+    factor = (A @ rays)[2].reshape(H0, W0)
     return depth * factor, cam_twin.prewarp
 
 
@@ -139,9 +135,10 @@ def test_the_lidar_depth_labels_follow_the_twin(roots, rig) -> None:
     assert lidar_misfit(ds, plain) < 1.35 * lidar_misfit(plain, plain)
 
 
-def test_a_level_rig_normalised_to_its_own_height_is_unchanged(roots) -> None:
-    """nusc_height's cameras are level: at camera_height = its rig height the samples are the plain ones."""
-    src = DatasetConfig(format="nuscenes", root=roots["nusc_height"])
+@pytest.mark.parametrize("rig", RIGS)
+def test_a_rig_normalised_to_its_own_height_is_unchanged(roots, rig) -> None:
+    """At camera_height = its rig height the samples are the plain ones (pitched rigs too)."""
+    src = DatasetConfig(format="nuscenes", root=roots[rig])
     plain = build_dataset(DataConfig(source=src, input_size=INPUT), "source", "val", train=False, depth_stride=S)
     same = build_dataset(DataConfig(source=src, input_size=INPUT, camera_height=rig_height(plain.frames[0])),
                          "source", "val", train=False, depth_stride=S)

@@ -33,7 +33,7 @@ torch = _LazyTorch()
 Array = Union[np.ndarray, "torch.Tensor"]
 
 __all__ = [
-    "level_camera", "height_scaling_homography",
+    "height_scaling_homography",
     "CV_TO_BODY",
     "wrap_angle",
     "normalize_quaternion",
@@ -269,29 +269,14 @@ def camera_to_ego_from_mount(x: float, y: float, z: float, roll: float, pitch: f
     return make_transform(R_body @ CV_TO_BODY, np.array([x, y, z], dtype=np.float64))
 
 
-def level_camera(cam2ego: np.ndarray) -> np.ndarray:
-    """The level twin [4, 4] of an OpenCV camera -> ego transform ``cam2ego`` [4, 4] (float64): the same centre, its
-    optical axis the real one's projection on the ground plane (same heading), no pitch or roll (image y = ego -z).
-
-    Raises ValueError when the optical axis is within 1 degree of vertical (no heading to keep).
-    """
-    R = np.asarray(cam2ego, dtype=np.float64)[:3, :3]
-    forward = np.array([R[0, 2], R[1, 2], 0.0])  # the optical axis (camera z) in ego, flattened
-    norm = float(np.linalg.norm(forward))
-    if norm < math.sin(math.radians(1.0)):
-        raise ValueError(f"level_camera: the optical axis {R[:, 2].round(4).tolist()} is within 1 degree of vertical")
-    z = forward / norm
-    y = np.array([0.0, 0.0, -1.0])
-    # columns: camera x (right), y (down), z (forward) in ego; right = down x forward
-    return make_transform(np.stack([np.cross(y, z), y, z], 1), np.asarray(cam2ego, dtype=np.float64)[:3, 3])
-
 
 def height_scaling_homography(K: np.ndarray, cam2ego: np.ndarray, scale: float) -> tuple[np.ndarray, np.ndarray]:
     """How a camera sees the world scaled vertically by ``scale`` (ego z -> scale * z, the road plane fixed).
 
-    A level camera at height ``scale * h`` images the scaled world exactly as the camera at height ``h`` images
-    the real one, its picture stretched about the horizon row (v -> cy + scale * (v - cy)). So the real image,
-    levelled by a rotation homography and stretched so, is a true perspective image of the scaled world.
+    The twin camera keeps the real one's orientation and x, y, at the height ``scale * z``. It sees the scaled
+    world through a linear map of the real camera's coordinates, ``A = R^T diag(1, 1, scale) R`` (R: camera -> ego
+    rotation), so its image is the real one through the homography ``K A K^-1``. For a level camera this stretches
+    the image about the horizon row (v -> cy + scale * (v - cy)) and keeps every depth.
 
     Args:
         K: [3, 3] intrinsics of the (undistorted) image; the twin keeps them.
@@ -299,13 +284,13 @@ def height_scaling_homography(K: np.ndarray, cam2ego: np.ndarray, scale: float) 
         scale: the vertical scale (> 0).
 
     Returns:
-        (twin cam2ego [4, 4]: the level camera at ``(x, y, scale * z)``, H [3, 3]: real pixel -> twin pixel).
+        (twin cam2ego [4, 4], H [3, 3]: real pixel -> twin pixel).
     """
     if not scale > 0:
         raise ValueError(f"height_scaling_homography: scale must be > 0, got {scale}")
     K = np.asarray(K, dtype=np.float64)
-    level = level_camera(cam2ego)
-    R_rel = level[:3, :3].T @ np.asarray(cam2ego, dtype=np.float64)[:3, :3]  # real camera -> level camera
-    stretch = np.array([[1.0, 0.0, 0.0], [0.0, scale, K[1, 2] * (1.0 - scale)], [0.0, 0.0, 1.0]])
-    level[2, 3] *= scale
-    return level, stretch @ K @ R_rel @ np.linalg.inv(K)
+    twin = np.array(cam2ego, dtype=np.float64, copy=True)
+    R = twin[:3, :3]
+    A = R.T @ np.diag([1.0, 1.0, float(scale)]) @ R  # real camera coordinates -> twin camera coordinates
+    twin[2, 3] *= scale
+    return twin, K @ A @ np.linalg.inv(K)

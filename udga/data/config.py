@@ -48,8 +48,8 @@ class AugmentConfig:
     # extrinsics, LiDAR points and the previous frame turn with it (all through bev_aug), the images do not; 0: off
     yaw_copies: int = 0
     # camera-height augmentation (ours; udga/data/rig_height.py): each training sample's world is scaled vertically about
-    # the road by a factor drawn from this range, its cameras levelled and their images stretched about the horizon to
-    # match: exact views of a rig mounted that much higher or lower (boxes, LiDAR and the previous frame follow);
+    # the road by a factor drawn from this range, its cameras raised or lowered with it and their images warped to
+    # match (a stretch about the horizon for a level camera): exact views of a rig mounted that much higher or lower (boxes, LiDAR and the previous frame follow);
     # (1, 1): off
     height_scale: tuple[float, float] = (1.0, 1.0)
 
@@ -88,8 +88,8 @@ class DataConfig:
     # On in the real configs (configs/tasks), off in the synthetic ones (their result tables were made without it)
     reduced_decode: bool = False
     # camera-height normalisation (ours; udga/data/rig_height.py): each frame's world is scaled vertically about the road
-    # so that its rig's mean camera height is this many metres, every camera levelled and its image stretched about the
-    # horizon to match (exact for the bird's-eye view); predictions are scaled back. Set it to the source rig's height
+    # so that its rig's mean camera height is this many metres, every camera raised or lowered with it and its image
+    # warped to match (exact for the bird's-eye view); predictions are scaled back. Set it to the source rig's height
     # to leave the source images as they are. null = off
     camera_height: Optional[float] = None
     few_label: FewLabelConfig = field(default_factory=FewLabelConfig)  # how tools/adapt.py --split draws the few-label split

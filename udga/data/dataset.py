@@ -158,7 +158,7 @@ class DetectionDataset(Dataset):
             least 1/2 bilinearly (``warp_image(fast=True)``): the same geometry, pixels slightly different from a
             full decode and area resize.
         camera_height: ``data.camera_height``: every frame's world scaled so that its rig's mean camera height is
-            this (m), each camera levelled (:mod:`udga.data.rig_height`); None = the records as read.
+            this (m), each camera raised or lowered with it (:mod:`udga.data.rig_height`); None = the records as read.
     """
 
     def __init__(

@@ -5,16 +5,17 @@ trained on one rig reads depth partly from how far below the horizon a point app
 camera's height: on a taller rig its depth falls short by about the height ratio.
 
 This module changes the world instead of the network. Each frame's world is scaled vertically about the road
-(ego z -> s * z, with s = ``camera_height`` / the rig's mean camera height). A level camera at height s * h sees
-that world exactly as the real camera sees the real one, its image stretched about the horizon row
-(:func:`udga.geometry.height_scaling_homography`). So after a levelling rotation and that stretch, each image is
-a true perspective image of the scaled world, taken by a level camera at the canonical height:
+(ego z -> s * z, with s = ``camera_height`` / the rig's mean camera height, or a random factor when training with
+``data.augment.height_scale``). A camera with the same orientation at height s * h sees that world through a linear
+map of its coordinates, so its image is the real one through a homography
+(:func:`udga.geometry.height_scaling_homography`; for a level camera, a stretch about the horizon row). Each image
+is then a true perspective image of the scaled world, taken by the camera's twin:
 
-- the bird's-eye view (x, y) is unchanged, and so is each level camera's depth (its z axis is horizontal);
+- the bird's-eye view (x, y) is unchanged, and so is a level camera's depth (its z axis is horizontal);
 - boxes' z and height, the LiDAR points and the cameras' z scale by s; every multi-view relation stays exact;
 - predictions come back to the real frame through :func:`unscale_boxes` (z and height divided by s).
 
-A rig already at the canonical height with level cameras is left exactly as it is (s = 1, identity warp).
+A rig already at the canonical height is left exactly as it is (s = 1: identity warp).
 """
 
 from __future__ import annotations
@@ -45,7 +46,7 @@ def vertical_scaling(scale: float) -> np.ndarray:
 
 
 def _twin(cam: CameraRecord, scale: float) -> CameraRecord:
-    """The level twin of ``cam`` in the world scaled by ``scale`` (its prewarp after any earlier one)."""
+    """The twin of ``cam`` in the world scaled by ``scale`` (its prewarp after any earlier one)."""
     cam2ego, H = height_scaling_homography(cam.K, cam.cam2ego, scale)
     if np.allclose(H, np.eye(3), atol=1e-12) and np.allclose(cam2ego, cam.cam2ego, atol=1e-12):
         return cam
@@ -53,7 +54,7 @@ def _twin(cam: CameraRecord, scale: float) -> CameraRecord:
 
 
 def scale_frame(fr: FrameRecord, scale: float) -> FrameRecord:
-    """``fr`` in its world scaled vertically by ``scale`` (z -> scale * z): cameras become their level twins at the
+    """``fr`` in its world scaled vertically by ``scale`` (z -> scale * z): cameras become their twins at the
     scaled height (``prewarp`` maps each stored, undistorted image to the twin's), boxes' z and h and the
     LiDAR -> ego transform scale with the world, and ``height_scale`` accumulates ``scale``."""
     if not scale > 0:
@@ -66,8 +67,8 @@ def scale_frame(fr: FrameRecord, scale: float) -> FrameRecord:
 
 
 def normalise_frame(fr: FrameRecord, camera_height: Optional[float]) -> FrameRecord:
-    """``fr`` with its world scaled so that its rig's mean camera height is ``camera_height`` (m), every camera
-    levelled (:func:`scale_frame`); None: ``fr`` itself."""
+    """``fr`` with its world scaled so that its rig's mean camera height is ``camera_height`` (m)
+    (:func:`scale_frame`); None: ``fr`` itself."""
     if camera_height is None:
         return fr
     if not camera_height > 0:

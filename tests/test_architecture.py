@@ -347,7 +347,7 @@ def test_every_module_is_in_the_layout_table():
 
 # ----------------------------------------------------------------------------- the torch-free deploy modules
 
-HEAVY = {"torch", "torchvision", "scipy"}  # never imported by a module the runtime modules reach
+HEAVY = {"torch", "torchvision", "scipy", "orjson"}  # never imported by a module the runtime modules reach
 MODEL_CODE = {"models", "losses", "adapters", "ops", "engine", "deploy", "drawing", "diagnostics", "results", "experiments",
               "benchmarks"}  # layers the runtime modules never reach (udga's model code and everything built on it)
 RUNTIME_ONLY = {"udga/deploy/runtime.py", "udga/deploy/rig.py"}  # these import numpy, OpenCV, onnxruntime only

@@ -141,7 +141,7 @@ def test_importing_and_running_it_never_imports_torch(world, tmp_path):
         "model_code = ('udga.models', 'udga.losses', 'udga.adapters', 'udga.ops', 'udga.engine', 'udga.drawing',\n"
         "              'udga.deploy.infer', 'udga.deploy.export', 'udga.deploy.onnx_detector')\n"
         "print(json.dumps({'torch': 'torch' in sys.modules, 'boxes': int(len(det['boxes'])),\n"
-        "                  'heavy': sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchvision', 'scipy')),\n"
+        "                  'heavy': sorted(m for m in sys.modules if m.split('.')[0] in ('torch', 'torchvision', 'scipy', 'orjson')),\n"
         "                  'model_code': sorted(m for m in sys.modules if m.startswith(model_code) and\n"
         "                                       not m.startswith('udga.deploy.infer_onnx'))}))\n"
     )

@@ -93,7 +93,7 @@ def test_onnx_runtime_equals_pytorch_on_the_shipped_checkpoint(world, exported):
     for batch in _batches(CONFIG, world / "rl"):
         _assert_same_outputs(runtime, model, batch)
     assert summary.max_abs_diff is not None and summary.max_abs_diff <= 1e-4
-    assert summary.input_shape == (1, 6, 3, 64, 160) and summary.outputs[0] == "task0.heatmap"
+    assert summary.input_shape == (1, 6, 64, 160, 3) and summary.outputs[0] == "task0.heatmap"
 
 
 def test_graph_is_convolutions_a_softmax_and_one_scatter_add(exported):

@@ -74,7 +74,7 @@ class ExportSummary:
 
     path: Path
     cameras: tuple[str, ...]
-    input_shape: tuple[int, ...]
+    input_shape: tuple[int, ...]  # the file's input, uint8 [B, N, H, W, 3]
     outputs: list[str]
     points: int  # frustum points inside the grid (the scatter-add's length)
     max_abs_diff: Optional[float] = None  # ONNX Runtime against PyTorch on the rig's frame (None: not checked)
@@ -86,7 +86,7 @@ class ExportSummary:
         check = "" if self.max_abs_diff is None else f"; ONNX Runtime vs PyTorch max |diff| {self.max_abs_diff:.2e}"
         ops = ", ".join(f"{k} {v}" for k, v in sorted(self.ops.items(), key=lambda kv: -kv[1])[:6])
         return (f"wrote {self.path} ({self.path.stat().st_size / 1e6:.1f} MB) for rig {', '.join(self.cameras)}: input "
-                f"{'x'.join(map(str, self.input_shape))}, {len(self.outputs)} outputs, {self.points} lifted points "
+                f"uint8 {'x'.join(map(str, self.input_shape))}, {len(self.outputs)} outputs, {self.points} lifted points "
                 f"(ops: {ops}, ...){check} in {self.seconds:.1f} s")
 
 
@@ -234,7 +234,8 @@ def export_onnx(config: str, root: str, out: str | os.PathLike, checkpoint: str,
     except BaseException:
         staging.unlink(missing_ok=True)
         raise
-    summary = ExportSummary(out, tuple(names), tuple(batch["imgs"].shape), graph.names, graph.lift.num_points, ops=ops)
+    B, N, _, H, W = batch["imgs"].shape
+    summary = ExportSummary(out, tuple(names), (B, N, H, W, 3), graph.names, graph.lift.num_points, ops=ops)
     if check:
         summary.max_abs_diff = keep_if_agrees(staging, out, model, batch, max_diff, f"frame {frame} of {root}")
     summary.seconds = time.perf_counter() - start

@@ -149,6 +149,8 @@ def run(argv: Sequence[str]) -> tuple[int, str]:
         if debug:
             raise
         return 2, f"error: {' '.join(str(err).split()) or type(err).__name__}"
+    wrote = [DETECTIONS_FILE] + ([RESULTS_FILE] if any(str(f).endswith(RESULTS_FILE) for r in record["roots"].values()
+                                                      for f in r["files"]) else [])
     return 0, (f"infer: {record['frames']} frames, {record['boxes']} boxes in {record['seconds']:.1f} s "
-               f"({MODEL_NAME} {record['frames']}); wrote {DETECTIONS_FILE} under {args.out} "
+               f"({MODEL_NAME} {record['frames']}); wrote {', '.join(wrote)} under {args.out} "
                f"(listed in {Path(args.out) / SUMMARY_FILE})")

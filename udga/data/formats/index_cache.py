@@ -21,8 +21,8 @@ from pathlib import Path
 from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
-import orjson
 
+from udga.data.formats.json_tables import orjson_module
 from udga.utils import get_logger
 
 __all__ = ["CACHE_ENV", "OFF", "cache_folder", "table_key", "entry_path", "load_entry", "store_entry"]
@@ -88,7 +88,7 @@ def load_entry(folder: Optional[Path], table_dir: Path, key: Mapping[str, Any]) 
         return None
     try:
         with np.load(path, allow_pickle=False) as z:
-            stored = orjson.loads(z[_KEY].tobytes())
+            stored = orjson_module().loads(z[_KEY].tobytes())
             if stored != dict(key):
                 _LOG.warning("frame index cache %s is stale (%s): rebuilding it", path, _changed(stored, key))
                 return None
@@ -109,7 +109,7 @@ def store_entry(folder: Optional[Path], table_dir: Path, key: Mapping[str, Any],
         folder.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=folder, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as f:
-            np.savez(f, **{_KEY: np.frombuffer(orjson.dumps(dict(key)), dtype=np.uint8)}, **arrays)
+            np.savez(f, **{_KEY: np.frombuffer(orjson_module().dumps(dict(key)), dtype=np.uint8)}, **arrays)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)

@@ -25,9 +25,8 @@ from pathlib import Path
 from typing import Any, Callable, Collection, Optional, TypeVar
 
 import numpy as np
-import orjson
 
-__all__ = ["read_table", "TableError", "BLOCK_BYTES", "Selector", "unless_false", "token_in"]
+__all__ = ["read_table", "TableError", "BLOCK_BYTES", "Selector", "unless_false", "token_in", "orjson_module"]
 
 T = TypeVar("T")
 # (piece of records as JSON text, [R] offsets of each record's "{") -> [R] bool: the records that may be needed
@@ -48,7 +47,7 @@ class _NoCut(Exception):
 
 
 def _parse(text: bytes, path: Path) -> list:
-    rows = orjson.loads(text)
+    rows = orjson_module().loads(text)
     if not isinstance(rows, list):
         raise TableError(f"table {path} must hold a JSON list of records")
     return rows
@@ -57,7 +56,7 @@ def _parse(text: bytes, path: Path) -> list:
 def _parse_whole(path: Path, convert: Callable[[list[dict]], T]) -> list[T]:
     try:
         rows = _parse(path.read_bytes(), path)
-    except orjson.JSONDecodeError as err:
+    except orjson_module().JSONDecodeError as err:
         raise TableError(f"table {path} is not valid JSON: {err}") from None
     return [convert(rows)]
 
@@ -76,8 +75,8 @@ def _last_cut(buf: bytearray) -> tuple[int, int]:
 
 def _loads(text: Any) -> list:
     try:
-        rows = orjson.loads(text)
-    except orjson.JSONDecodeError:
+        rows = orjson_module().loads(text)
+    except orjson_module().JSONDecodeError:
         raise _NoCut() from None
     if not isinstance(rows, list):
         raise _NoCut()
@@ -222,3 +221,11 @@ def read_table(path: str | Path, convert: Callable[[list[dict]], T], block_bytes
         return _parse_blocks(path, convert, block_bytes, select)
     except _NoCut:
         return _parse_whole(path, convert)
+
+
+def orjson_module():
+    """orjson, imported on first use: the torch-free runtime (udga/deploy/infer_onnx.py) loads the formats package
+    (its package ``__init__`` imports these readers) without reading any JSON table, and runs without orjson."""
+    import orjson
+
+    return orjson

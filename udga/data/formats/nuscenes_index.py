@@ -20,9 +20,8 @@ from pathlib import Path
 from typing import Any, Callable, Optional, Sequence
 
 import numpy as np
-import orjson
 
-from udga.data.formats.json_tables import read_table, token_in, unless_false
+from udga.data.formats.json_tables import orjson_module, read_table, token_in, unless_false
 from udga.geometry import make_transform, normalize_quaternion, quat_to_rotmat
 
 __all__ = ["NuScenesIndex", "build_index", "poses", "timestamp", "INDEX_FORMAT", "MAX_VEL_DT"]
@@ -101,7 +100,7 @@ class NuScenesIndex:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            out[f.name] = v if isinstance(v, np.ndarray) else np.frombuffer(orjson.dumps(v), dtype=np.uint8)
+            out[f.name] = v if isinstance(v, np.ndarray) else np.frombuffer(orjson_module().dumps(v), dtype=np.uint8)
         return out
 
     @classmethod
@@ -116,7 +115,7 @@ class NuScenesIndex:
             if f.name not in arrays:
                 raise ValueError(f"index field {f.name} is missing")
             v = np.asarray(arrays[f.name])
-            kw[f.name] = v if f.type == "np.ndarray" else orjson.loads(v.tobytes())
+            kw[f.name] = v if f.type == "np.ndarray" else orjson_module().loads(v.tobytes())
         index = cls(**kw)
         index.check()
         return index

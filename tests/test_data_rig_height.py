@@ -20,8 +20,9 @@ from udga.engine.evaluate import predictions_to_frames
 from udga.geometry import camera_to_ego_from_mount, height_scaling_homography, invert_transform
 from udga.models.geometry_maps import geometry_maps
 
+from test_models_geometry_maps import FAR, INPUT, S, road_matches
+
 RIGS = ("lyft", "nusc_height", "nusc_pitch")
-INPUT, S, FAR = (64, 128), 8, 60.0
 
 
 def project(K: np.ndarray, cam2ego: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -98,11 +99,8 @@ def test_the_twins_road_depth_is_the_true_depth_of_the_warped_image(roots, rig) 
             np.testing.assert_allclose(s["cam2ego"][n].numpy(), twin.cam2ego, atol=1e-5)
             depth, H = twin_depth(cam, twin)
             true = true_depth_cells(depth, s["img_aug"][n].numpy().astype(np.float64) @ H, INPUT, S)
-            road = g[n, 0].numpy() * FAR
-            valid = (g[n, 1].numpy() > 0) & (true > 0) & (road < 0.5 * FAR)
-            within = np.abs(road - true) <= 0.01 * true
-            assert np.all(within[valid] | (true[valid] < 1.05 * road[valid])), (rig, cam.name)
-            matched, total = matched + int(within[valid].sum()), total + int(valid.sum())
+            m, t = road_matches(g[n], true, (rig, cam.name))
+            matched, total = matched + m, total + t
     assert total > 200 and matched > 0.5 * total, (rig, matched, total)
 
 

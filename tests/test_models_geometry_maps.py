@@ -32,6 +32,19 @@ def maps_of(sample: dict, names=("ground_depth",), scale=None, frame=None) -> to
                          (INPUT[0] // S, INPUT[1] // S), FAR, scale, frame)[0]
 
 
+def road_matches(ground: torch.Tensor, true: np.ndarray, where: tuple) -> tuple[int, int]:
+    """One camera's ground-depth map ``[2, h, w]`` (depth / FAR, below-horizon channel) against the true depth
+    ``[h, w]`` of its cells within 30 m: (cells where the map is the true depth within 1 %, such cells in all). Asserts
+    that nothing lies beyond the road along a ray below the horizon (objects stand on it); 5 %: at a depth edge the
+    true depth is the nearest stored pixel's, up to half a pixel away, where the road's depth changes fast near the
+    horizon. ``where`` names the camera in the assertion."""
+    road = ground[0].numpy() * FAR
+    valid = (ground[1].numpy() > 0) & (true > 0) & (road < 0.5 * FAR)
+    within = np.abs(road - true) <= 0.01 * true
+    assert np.all(within[valid] | (true[valid] < 1.05 * road[valid])), where
+    return int(within[valid].sum()), int(valid.sum())
+
+
 @pytest.mark.parametrize("rig", RIGS)
 def test_the_ground_depth_is_the_true_depth_of_the_road(roots, rig) -> None:
     """Within 30 m, true depth never lies beyond the road along a ray below the horizon (objects stand on it); on the
@@ -48,13 +61,8 @@ def test_the_ground_depth_is_the_true_depth_of_the_road(roots, rig) -> None:
         for n, cam in enumerate(fr.cameras):
             true = true_depth_cells(np.load(cam.image_path.replace("/samples/", "/depth/").rsplit(".", 1)[0] + ".npz")["depth"],
                                     s["img_aug"][n].numpy(), INPUT, S)
-            road = g[n, 0].numpy() * FAR
-            valid = (g[n, 1].numpy() > 0) & (true > 0) & (road < 0.5 * FAR)
-            within = np.abs(road - true) <= 0.01 * true
-            # nothing beyond the road (5 %: at a depth edge the true depth is the nearest stored pixel's, up to half a
-            # pixel away, where the road's depth changes fast near the horizon)
-            assert np.all(within[valid] | (true[valid] < 1.05 * road[valid])), (rig, cam.name)
-            matched, total = matched + int(within[valid].sum()), total + int(valid.sum())
+            m, t = road_matches(g[n], true, (rig, cam.name))
+            matched, total = matched + m, total + t
     assert total > 200 and matched > 0.5 * total, (rig, matched, total)
     plain = build_dataset(cfg, "source", "val", train=False, depth_stride=S)
     s, fr = plain[0], plain.frames[0]

@@ -177,7 +177,9 @@ def cpu_step_rows(roots: Sequence[str], iters: int = 40, threads: int = 2,
             med = {k: float(statistics.median(r[k] for r in got)) for k in ("samples_per_s", "step_ms", "cpu_s_per_sample")}
             rows += [(name, k, round(v, 4)) for k, v in med.items()]
             if repeats > 1:
-                rows.append((name, "step_ms min / max", f"{min(r['step_ms'] for r in got):.0f} / {max(r['step_ms'] for r in got):.0f}"))
+                # the same rounding as the median's, so that min <= median <= max holds in the printed figures too
+                lo, hi = (round(f(r["step_ms"] for r in got), 4) for f in (min, max))
+                rows.append((name, "step_ms min / max", f"{lo} / {hi}"))
             goal = f"meets goal >= {GOALS[case]:g} samples/s" if processes == 1 else f"sum meets goal >= {GOALS[case]:g} samples/s"
             rows.append((name, goal, med["samples_per_s"] >= GOALS[case]))
     return rows

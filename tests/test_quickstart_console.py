@@ -7,6 +7,7 @@ from __future__ import annotations
 import io
 import json
 import logging
+import re
 from pathlib import Path
 
 import pytest
@@ -52,7 +53,8 @@ def test_a_stage_is_one_line_its_progress_periodic_and_the_tool_output_in_the_lo
     lines = stream.getvalue().splitlines()
     progress = [line for line in lines if "... 3/6 DT: step" in line]
     assert [p.split("step ")[1].split(",")[0] for p in progress[:5]] == [f"{i}/5 ({20 * i} %)" for i in range(1, 6)]
-    assert lines[6].endswith(": target NDS* 0.2") and "3/6 DT: trained (0 s)" in lines[6]
+    # the stage's end line: its elapsed seconds (a loaded machine takes one or two), then its note
+    assert lines[6].endswith(": target NDS* 0.2") and re.search(r"3/6 DT: trained \(\d+ s\)", lines[6])
     warnings = [line for line in lines if "depth collapse" in line]
     assert warnings == ["  WARNING udga.engine.trainer: depth collapse in epoch 0"]  # 4 printed by the tools: shown once
     assert not [line for line in lines if "INFO udga.engine.runlog" in line]  # per-step lines: the log's
@@ -121,3 +123,15 @@ def test_on_a_terminal_a_stage_draws_a_bar_and_prints_no_progress_lines(screen, 
     lines = stream.getvalue().splitlines()
     assert not [line for line in lines if "... 4/6" in line] and "4/6 UDGA 5%: adapted (" in lines[-1]
     assert "4/6 UDGA 5%" in capsys.readouterr().err  # the bar itself, on stderr, named by the stage
+
+
+def test_the_table_line_names_each_rows_seed() -> None:
+    """One seed for every row is said once; mixed seeds (a shipped DT of the median source-val seed) row by row,
+    with where the picks are recorded."""
+    from udga.experiments.quickstart import _seeds
+
+    table = {"rows": [{"row": "DT", "seed": 0}, {"row": "DG", "seed": 0}]}
+    assert _seeds(table, ["DT", "DG"], scratch=False) == "seed 0"
+    table["rows"][0]["seed"] = 1
+    assert _seeds(table, ["DT", "DG"], scratch=True) == "seeds DT 1, DG 0"
+    assert _seeds(table, ["DT", "DG"], scratch=False).endswith("results/synthetic/checkpoints/manifest.json)")

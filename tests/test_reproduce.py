@@ -223,42 +223,72 @@ def _fake_finished_run(run: Path, source: float, target: float, seed: int = 0) -
                                                                  "num_frames": 4}))
 
 
-@pytest.mark.parametrize("dg_source, shipped", [(0.30, True), (0.50, False)])
-def test_ship_releases_the_released_recipe_only_when_the_source_val_chooses_it(tmp_path, dg_source, shipped) -> None:
-    """ship: lyft2nusc_dg_official is released from the chosen λ_ov's run when its source-val NDS* beats the paper
-    text's and the robust DG; a paper-text DG ahead on the source keeps it unshipped."""
+def _finished_run(run: Path, seed: int, step: int = 7) -> None:
+    """A finished training run of ``seed`` in ``run``: status, env and a whole-model checkpoint."""
     import torch
 
     from udga.engine.checkpoint import save_checkpoint
+
+    run.mkdir(parents=True, exist_ok=True)
+    (run / "status.json").write_text(json.dumps({"finished": True, "step": step}))
+    (run / "env.json").write_text(json.dumps({"git_commit": "abc", "git_dirty": False}))
+    save_checkpoint({"model": {"w": torch.ones(2)}, "config": {"train": {"seed": seed}}, "step": step}, run / "latest.pt")
+
+
+@pytest.mark.parametrize("dg_source, shipped", [(0.30, True), (0.50, False)])
+def test_ship_releases_the_median_source_seed_of_the_chosen_recipe(tmp_path, dg_source, shipped) -> None:
+    """ship: DT and lyft2nusc_dg_official come from the seed whose recorded source-val NDS* is the median of the
+    seeds (DT 0.34, 0.30, 0.32 on seeds 0-2: seed 2; the released DG 0.41, 0.38, 0.39: seed 2 again, not the best
+    seed 0), the released DG only when its mean source NDS* beats the paper text's and the robust DG's; a paper-text
+    DG ahead on the source keeps it unshipped. The Oracle and the paper text's DG stay the first seed's."""
     from udga.experiments.released import RELSELECT
     from udga.results.rows import released_folder
     from udga.experiments.reproduce import ship_stage
     from udga.results.release import read_manifest, verify_release
+    from udga.results.store import write_results_file
 
-    plan = Plan(Steps(ROOT, tmp_path), seeds=[0], works=tmp_path / "w", qs_work=tmp_path / "qs", out=tmp_path / "out")
-    work = plan.work_of("lyft2nusc", 0)
-    source = {released_folder("dg_official", w): nds for w, nds in zip(RELSELECT, (0.38, 0.40, 0.36))}
-    source.update(dg=dg_source, dg_ovrobust=0.33)
-    for folder, nds in source.items():
-        (work / folder).mkdir(parents=True)
-        (work / folder / "metrics_source.json").write_text(json.dumps({"nds_star": nds}))
-    chosen = work / released_folder("dg_official", RELSELECT[1])  # λ_ov 0.2: the best source NDS* of the three
-    (chosen / "status.json").write_text(json.dumps({"finished": True, "step": 7}))
-    (chosen / "env.json").write_text(json.dumps({"git_commit": "abc", "git_dirty": False}))
-    save_checkpoint({"model": {"w": torch.ones(2)}, "config": {"train": {"seed": 0}}, "step": 7}, chosen / "latest.pt")
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs", out=tmp_path / "out")
+    relselect = [{"row": f"λ_ov {w:g}" + (" (released ssl_weight)" if w == RELSELECT[0] else ""), "seed": 0,
+                  "source": {"nds_star": nds}} for w, nds in zip(RELSELECT, (0.38, 0.40, 0.36))]  # λ_ov 0.2 chosen
+    write_results_file(plan.out / "relselect_lyft2nusc.json", {"rows": relselect})
+    source = {"Direct Transfer": (0.34, 0.30, 0.32), "DG (released recipe)": (0.41, 0.38, 0.39),
+              "DG": (dg_source,) * 3, "DG, L_ov static + robust": (0.33,) * 3}
+    rows = [{"row": label, "seed": seed, "source": {"nds_star": v}} for label, vs in source.items() for seed, v in enumerate(vs)]
+    write_results_file(plan.out / "released_lyft2nusc.json", {"rows": rows})
+    for seed in (0, 2):
+        _finished_run(plan.work_of("lyft2nusc", seed) / "dt", seed)
+        _finished_run(plan.work_of("lyft2nusc", seed) / released_folder("dg_official", RELSELECT[1]), seed)
     ship_stage(plan)
+    assert read_manifest(plan.out / "checkpoints")["files"]["lyft2nusc_dt"]["seed"] == 2  # the median, not the first
     release = plan.out / "checkpoints" / "lyft2nusc_dg_official.pt"
     assert release.is_file() == shipped
     if shipped:
         entry = verify_release(release)
-        assert entry["run"] == str(chosen) and "loss.overlap_weight=0.2" in entry["command"] and entry["step"] == 7
-        assert list(read_manifest(plan.out / "checkpoints")["files"]) == ["lyft2nusc_dg_official"]  # dt/oracle/dg unfinished
+        chosen = plan.work_of("lyft2nusc", 2) / released_folder("dg_official", RELSELECT[1])
+        assert entry["run"] == str(chosen) and entry["seed"] == 2 and entry["step"] == 7
+        assert "loss.overlap_weight=0.2" in entry["command"] and "median source-val NDS*" in entry["command"]
+        assert sorted(read_manifest(plan.out / "checkpoints")["files"]) == ["lyft2nusc_dg_official", "lyft2nusc_dt"]
         before, stat = release.read_bytes(), release.stat()
         ship_stage(plan)  # a second ship keeps the file as it is (an export would replace it: a new inode)
         assert (release.stat().st_ino, release.stat().st_mtime_ns) == (stat.st_ino, stat.st_mtime_ns)
         release.write_bytes(before[:-10])  # a damaged file is exported again
         ship_stage(plan)
         assert verify_release(release)["step"] == 7
+
+
+def test_median_source_seed_needs_every_seed_and_takes_the_lower_middle(tmp_path) -> None:
+    """Four seeds (0.30, 0.40, 0.35, 0.35): sorted 0 (0.30), 2 and 3 (0.35, by seed), 1: the lower middle is seed 2;
+    a seed without a row gives None."""
+    from udga.experiments.released import median_source_seed
+    from udga.results.store import write_results_file
+
+    out = tmp_path / "out"
+    rows = [{"row": "DT", "seed": s, "source": {"nds_star": v}} for s, v in enumerate((0.30, 0.40, 0.35, 0.35))]
+    write_results_file(out / "released_lyft2nusc_m.json", {"rows": rows})
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 1, 2, 3], out=out, tag="m")
+    assert median_source_seed(plan, "lyft2nusc", "DT") == 2
+    plan.seeds = [0, 1, 2, 3, 4]
+    assert median_source_seed(plan, "lyft2nusc", "DT") is None
 
 
 def test_ours_takes_the_maps_and_the_l_ov_form_that_the_source_val_chose(tmp_path) -> None:

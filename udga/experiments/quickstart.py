@@ -21,7 +21,7 @@ import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -310,6 +310,16 @@ def _overview(out: Path, rig: str) -> Path:
     return path
 
 
+def _seeds(table: Mapping[str, Any], order: Sequence[str], scratch: bool) -> str:
+    """"seed 0" when every row of ``table`` has that seed, else each row's seed, in ``order``; shipped checkpoints
+    name the manifest, which says how each seed was picked."""
+    seed = {r["row"]: r.get("seed") for r in table["rows"]}
+    if len({seed.get(row) for row in order}) == 1:
+        return f"seed {seed.get(order[0])}"
+    where = "" if scratch else " (how each shipped one was picked: results/synthetic/checkpoints/manifest.json)"
+    return "seeds " + ", ".join(f"{row} {seed.get(row)}" for row in order) + where
+
+
 def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) -> str:
     """The quickstart's closing screen: the table (compact, or every column with ``wide``), what it shows and
     where the choice of DG recipe was made, and where the table, the logs, the pictures and the video went."""
@@ -319,7 +329,7 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
     noad = next((r.get("source_no_adapters") for r in data["rows"] if r["row"] == UDGA), None)
     tgt_nds = {r["row"]: r["target"]["nds_star"] for r in data["rows"]}
     lines = [f"quickstart: done ({plan.mode}; stages reused from an earlier call said so above).",
-             f"Synthetic {src} -> {tgt}, val splits, seed 0, every number from {plan.work}:", "",
+             f"Synthetic {src} -> {tgt}, val splits, {_seeds(data, order, plan.scratch)}, every number from {plan.work}:", "",
              *(wide_table if wide else compact_table)(data, order), "",
              "[lo, hi]: 95 % scene-bootstrap intervals over the val scenes (Closed Gap: paired, between DT's and "
              "Oracle's target NDS*); AbsRel: expected depth against LiDAR" + ("" if wide else "; --wide: every column") + ".",
@@ -327,7 +337,7 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
              f"for its λ_ov, released_{task}.json; docs/results.md, \"The released recipe\"); {UDGA} adapts it.",
              f"{DG_PAPER} is the paper text's recipe, which that choice rejected. Here, on one seed, {DG_CHOICE} minus DT "
              f"on the target: {tgt_nds[DG_CHOICE] - tgt_nds['Direct Transfer']:+.3f} ({DG_PAPER}: "
-             f"{tgt_nds[DG_PAPER] - tgt_nds['Direct Transfer']:+.3f}); three seeds of each: README, docs/results.md.",
+             f"{tgt_nds[DG_PAPER] - tgt_nds['Direct Transfer']:+.3f}); the study's seeds: docs/results.md.",
              f"{UDGA}'s source column is measured with its adapters" + (
                  f"; removed (the frozen {DG_CHOICE}): source NDS* {noad['nds_star']:.3f}." if noad else "."),
              "",

@@ -32,8 +32,8 @@ from udga.results.rows import (ADAPT_ROWS, BEST_ADAPT_ROWS, DG_CANDIDATES, DG_OV
                                GEOMETRY_SCREEN, PAPER_TEXT_ROWS, RELEASED, ROWS, AdaptRow, Row)
 from udga.results.store import read_results_file
 
-__all__ = ["RELSELECT", "best_base", "chosen_weight", "committed_choice", "dg_candidates", "ours_choices", "released_weight",
-           "source_choice", "released_stage"]
+__all__ = ["RELSELECT", "best_base", "chosen_weight", "committed_choice", "dg_candidates", "median_source_seed", "ours_choices",
+           "recorded_choice", "released_weight", "source_choice", "released_stage"]
 
 SELECTION_SEED = 0  # ours' maps and L_ov form are chosen on this seed's source val, whatever --seeds a run names
 RELSELECT = (1.0, 0.2, 5.0)  # λ_ov of the released recipe's logits L_ov: the released ssl_weight first (it wins ties)
@@ -131,6 +131,35 @@ def source_choice(plan: Plan, task: str, weight: float) -> str:
               for folder, _ in dg_candidates(weight)}
     plan.steps.say(f"released {task}: source val NDS* of the DG recipes {scores}")
     return max(scores, key=scores.get)
+
+
+def _recorded_source(file: Path, label: str) -> dict[int, float]:
+    """seed -> source-val NDS* of row ``label`` in the results file ``file`` (empty when it has none)."""
+    rows = read_results_file(file)["rows"] if file.is_file() else []
+    return {r["seed"]: float(r["source"]["nds_star"]) for r in rows if r["row"] == label}
+
+
+def median_source_seed(plan: Plan, task: str, label: str) -> int | None:
+    """The seed of ``plan.seeds`` whose source-val NDS* of row ``label`` in ``released_<task>[_<tag>].json`` is the
+    median of theirs (of an even count the lower middle one; equal values order by seed): a typical run, picked
+    without the target val. None while a seed's row is missing."""
+    got = _recorded_source(_file(plan, "released", task), label)
+    if not plan.seeds or any(s not in got for s in plan.seeds):
+        return None
+    order = sorted(plan.seeds, key=lambda s: (got[s], s))
+    return order[(len(order) - 1) // 2]
+
+
+def recorded_choice(plan: Plan, task: str, weight: float) -> str | None:
+    """The row label among :func:`dg_candidates` with the highest mean source-val NDS* over its recorded seeds, read
+    from the first of ``released_<task>_<tag>.json`` and ``released_<task>.json`` that holds every candidate (a tag
+    that did not train them all takes the untagged study's choice, as :func:`chosen_weight` does); None when neither
+    file does. The target val is never read."""
+    for file in dict.fromkeys((_file(plan, "released", task), plan.out / f"released_{task}.json")):
+        got = {label: _recorded_source(file, label) for _, label in dg_candidates(weight)}
+        if all(got.values()):
+            return max(got, key=lambda label: sum(got[label].values()) / len(got[label]))
+    return None
 
 
 def ours_choices(plan: Plan, task: str, weight: float) -> list[str] | None:

@@ -8,7 +8,7 @@ reused, a stopped one resumes) and adds its rows to ``<out>/<table>.json``:
 - ``ablation``: L_d; L_d + L_ov + L_p; L_ov; L_ov + L_p; + ext aug, every seed;
 - ``budget``: DT, DG and L_ov at multiples of the main table's training frames, every seed;
 - ``camnorm``: DT, DG and UDGA 5 % with the scaled camera vector;
-- ``ship``: the first seed's lyft2nusc DT, Oracle and DG released for the quickstart;
+- ``ship``: lyft2nusc runs released for the quickstart (:func:`ship_stage`);
 - ``render``: docs/results.md and its figures;
 - ``resolution``, ``orientation``, ``dgselect``, ``bfselect``, ``bevformer`` (not in the default stages): :mod:`udga.experiments.studies`.
 """
@@ -21,7 +21,7 @@ from typing import Callable, Sequence
 
 from udga.experiments.plan import CMD, Plan
 from udga.experiments.quickstart import four_runs
-from udga.experiments.released import chosen_weight, source_choice
+from udga.experiments.released import chosen_weight, median_source_seed, recorded_choice
 from udga.experiments.rigmatrix import rigmatrix_stage
 from udga.experiments.steps import RIGS_OF, finished, wall
 from udga.experiments.studies import STUDIES
@@ -166,25 +166,39 @@ def camnorm_stage(plan: Plan) -> None:
 
 
 def ship_stage(plan: Plan) -> None:
-    """Release the lyft2nusc DT / Oracle / DG runs of the first seed for the quickstart, and the released recipe's DG
-    (``lyft2nusc_dg_official``) when the ``released`` stage's source-val choice picks it over the other DG recipes."""
-    s, work = plan.steps, plan.work_of("lyft2nusc", plan.first)
-    for name in ("dt", "oracle", "dg"):
-        if not finished(work / name):
-            s.say(f"ship: {work / name} is not a finished run (stage main makes it); not shipped")
-            continue
-        _ship(plan, work / name, "lyft2nusc_" + name, f"python tools/train.py configs/synthetic/lyft2nusc_{name}.yaml "
-              f"train.seed={plan.first} (via SEEDS={plan.first} TASKS=lyft2nusc STAGES=main {CMD})")
-    weight = chosen_weight(plan, "lyft2nusc")
-    released = None if weight is None else DG_RELEASED.run_folder(weight)
-    if released is None or not all((plan.work_of("lyft2nusc", seed) / released / "metrics_source.json").is_file()
-                                   for seed in plan.seeds):
-        s.say("ship: the released stage has not trained the released recipe's DG of every seed; not shipped")
-    elif source_choice(plan, "lyft2nusc", weight) != released:
+    """Release lyft2nusc runs for the quickstart: the Oracle and the paper text's DG of the first seed; DT and the
+    released recipe's DG (``lyft2nusc_dg_official``, when the source val chose it among the DG recipes) of the seed
+    whose source-val NDS* is the median of ``plan.seeds`` (:func:`median_source_seed`: a typical run, never picked
+    on the target)."""
+    s, task = plan.steps, "lyft2nusc"
+    dt_seed = median_source_seed(plan, task, "Direct Transfer")
+    for name, seed in (("dt", dt_seed), ("oracle", plan.first), ("dg", plan.first)):
+        pick = "" if name != "dt" else f"; the median source-val NDS* of seeds {plan.seeds}"
+        if seed is None:
+            s.say(f"ship: released_{task}.json lacks a DT row of seeds {plan.seeds}; {task}_dt not shipped")
+        else:
+            _ship_finished(plan, plan.work_of(task, seed) / name, f"{task}_{name}",
+                           f"python tools/train.py configs/synthetic/{task}_{name}.yaml train.seed={seed} "
+                           f"(via SEEDS={seed} TASKS={task} STAGES=main {CMD}{pick})")
+    weight = chosen_weight(plan, task)
+    seed = median_source_seed(plan, task, DG_RELEASED.label)
+    if weight is None or seed is None:
+        s.say(f"ship: the released stage has not trained the released recipe's DG of seeds {plan.seeds}; not shipped")
+    elif recorded_choice(plan, task, weight) != DG_RELEASED.label:
         s.say("ship: the source val chose another DG recipe than the released one; lyft2nusc_dg_official not shipped")
     else:
-        _ship(plan, work / released, "lyft2nusc_dg_official", f"python tools/train.py configs/synthetic/lyft2nusc_dg_official.yaml "
-              f"train.seed={plan.first} loss.overlap_weight={weight:g} (via SEEDS={plan.first} TASKS=lyft2nusc STAGES=released {CMD})")
+        _ship_finished(plan, plan.work_of(task, seed) / DG_RELEASED.run_folder(weight), f"{task}_dg_official",
+                       f"python tools/train.py configs/synthetic/{task}_dg_official.yaml train.seed={seed} "
+                       f"loss.overlap_weight={weight:g} (via SEEDS={' '.join(map(str, plan.seeds))} TASKS={task} "
+                       f"STAGES=released {CMD}; the median source-val NDS* of seeds {plan.seeds})")
+
+
+def _ship_finished(plan: Plan, run: Path, name: str, command: str) -> None:
+    """:func:`_ship` when ``run`` is a finished run; else say that ``name`` was not shipped."""
+    if finished(run):
+        _ship(plan, run, name, command)
+    else:
+        plan.steps.say(f"ship: {run} is not a finished run; {name} not shipped")
 
 
 def _ship(plan: Plan, run: Path, name: str, command: str) -> None:

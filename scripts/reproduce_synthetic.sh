@@ -18,8 +18,9 @@
 #   (epochs, BEV queries, lr), chosen on the source val split;
 # - stage bevformer (not in the default STAGES): UDGA on the BEVFormer-style detector, synthetic nusc -> lyft
 #   (Oracle, Direct Transfer, Full FT 100 %, Ours 50 % and 100 %: LayerNorm adapters), every seed;
-# - stage ship: the lyft2nusc DT, Oracle and DG runs of the first seed released (weights only, ~5.6 MB
-#   each, SHA-256 in results/synthetic/checkpoints/manifest.json) for scripts/quickstart.sh;
+# - stage ship: lyft2nusc runs released for scripts/quickstart.sh (weights only, ~5.6 MB each, SHA-256 in
+#   results/synthetic/checkpoints/manifest.json): the Oracle and paper-text DG of the first seed, DT and the released
+#   recipe's DG of the seed whose source-val NDS* is the median of SEEDS;
 # - results/synthetic/<table>.json (raw metrics, config, seed, commit, wall time of every row),
 #   docs/results.md and docs/img/*.png generated from them (tools/make_results.py render), and one
 #   qualitative multi-view PNG (tools/visualize.py).

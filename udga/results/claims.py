@@ -19,7 +19,8 @@ from typing import Any, Mapping, Optional, Sequence
 
 from udga.results.report import aggregate, depth_ratio_means
 from udga.results.rows import (ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
-                               DG_HEIGHT, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, HEIGHT_AUG, HEIGHT_AUG_GROUND,
+                               DG_HEIGHT, DG_RELEASED_2880, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, DT_STRONGEST_2880,
+                               HEIGHT_AUG, HEIGHT_AUG_GROUND,
                                MAPS_ALL, MAPS_GROUND, MAPS_INVF,
                                MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
 from udga.results.schedule import schedule_markdown
@@ -80,6 +81,8 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
     ("the camera-height augmentation, in the strongest DT", HEIGHT_AUG, DT_FOCAL_SCALED_LONG),
     ("the ground-depth map, in the strongest DT with the height augmentation", HEIGHT_AUG_GROUND, HEIGHT_AUG),
     ("the camera-height augmentation, in the released recipe + scaled camera vector", DG_HEIGHT, DG_SCALED),
+    # the steps curve's far point: does the DG - strongest DT ordering hold at twice the tables' steps?
+    ("the released recipe against the strongest DT, 2880 steps each", DG_RELEASED_2880, DT_STRONGEST_2880),
 )
 LEVER_METRICS = (("target NDS*", "nds_star", "target", True), ("source NDS*", "nds_star", "source", True),
                  ("target depth AbsRel", "depth_abs_rel", "target", False))

@@ -93,8 +93,10 @@ def _write_steps_curve(table: Mapping[str, Any], out_dir: Path) -> Path:
 
     series = curve_series(table)
     path = out_dir / f"{table['table']}_fig_steps.png"
-    img = draw_curves(series, "optimizer steps (log2)", "NDS* [mean ± sd over seeds]",
-                      f"{table.get('title', table['table'])}"[:70], x_format="{:g}")
+    # the task part of the table's title ("...: synthetic lyft -> nusc (cpu_tiny, ...)"), short enough to fit
+    task = str(table.get("title", table["table"])).split(": ", 1)[-1].split(" (")[0]
+    img = draw_curves(series, "optimizer steps (log2)", "NDS* [mean ± sd over seeds]", f"The steps curve: {task}",
+                      x_format="{:g}")
     if not cv2.imwrite(str(path), img):
         raise OSError(f"could not write {path}")
     path.with_suffix(".json").write_text(json.dumps({"table": table["table"], "series": series}, indent=1) + "\n")

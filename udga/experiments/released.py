@@ -133,17 +133,17 @@ def source_choice(plan: Plan, task: str, weight: float) -> str:
     return max(scores, key=scores.get)
 
 
-def _recorded_source(file: Path, label: str) -> dict[int, float]:
-    """seed -> source-val NDS* of row ``label`` in the results file ``file`` (empty when it has none)."""
+def _recorded_source(file: Path, labels: Sequence[str]) -> dict[str, dict[int, float]]:
+    """label -> seed -> source-val NDS* of each row of ``labels`` in the results file ``file`` (empty when absent)."""
     rows = read_results_file(file)["rows"] if file.is_file() else []
-    return {r["seed"]: float(r["source"]["nds_star"]) for r in rows if r["row"] == label}
+    return {label: {r["seed"]: float(r["source"]["nds_star"]) for r in rows if r["row"] == label} for label in labels}
 
 
 def median_source_seed(plan: Plan, task: str, label: str) -> int | None:
     """The seed of ``plan.seeds`` whose source-val NDS* of row ``label`` in ``released_<task>[_<tag>].json`` is the
     median of theirs (of an even count the lower middle one; equal values order by seed): a typical run, picked
     without the target val. None while a seed's row is missing."""
-    got = _recorded_source(_file(plan, "released", task), label)
+    got = _recorded_source(_file(plan, "released", task), [label])[label]
     if not plan.seeds or any(s not in got for s in plan.seeds):
         return None
     order = sorted(plan.seeds, key=lambda s: (got[s], s))
@@ -156,7 +156,7 @@ def recorded_choice(plan: Plan, task: str, weight: float) -> str | None:
     that did not train them all takes the untagged study's choice, as :func:`chosen_weight` does); None when neither
     file does. The target val is never read."""
     for file in dict.fromkeys((_file(plan, "released", task), plan.out / f"released_{task}.json")):
-        got = {label: _recorded_source(file, label) for _, label in dg_candidates(weight)}
+        got = _recorded_source(file, [label for _, label in dg_candidates(weight)])
         if all(got.values()):
             return max(got, key=lambda label: sum(got[label].values()) / len(got[label]))
     return None

@@ -177,9 +177,9 @@ def ship_stage(plan: Plan) -> None:
         if seed is None:
             s.say(f"ship: released_{task}.json lacks a DT row of seeds {plan.seeds}; {task}_dt not shipped")
         else:
-            _ship_finished(plan, plan.work_of(task, seed) / name, f"{task}_{name}",
-                           f"python tools/train.py configs/synthetic/{task}_{name}.yaml train.seed={seed} "
-                           f"(via SEEDS={seed} TASKS={task} STAGES=main {CMD}{pick})")
+            _ship(plan, plan.work_of(task, seed) / name, f"{task}_{name}",
+                  f"python tools/train.py configs/synthetic/{task}_{name}.yaml train.seed={seed} "
+                  f"(via SEEDS={seed} TASKS={task} STAGES=main {CMD}{pick})")
     weight = chosen_weight(plan, task)
     seed = median_source_seed(plan, task, DG_RELEASED.label)
     if weight is None or seed is None:
@@ -187,23 +187,19 @@ def ship_stage(plan: Plan) -> None:
     elif recorded_choice(plan, task, weight) != DG_RELEASED.label:
         s.say("ship: the source val chose another DG recipe than the released one; lyft2nusc_dg_official not shipped")
     else:
-        _ship_finished(plan, plan.work_of(task, seed) / DG_RELEASED.run_folder(weight), f"{task}_dg_official",
-                       f"python tools/train.py configs/synthetic/{task}_dg_official.yaml train.seed={seed} "
-                       f"loss.overlap_weight={weight:g} (via SEEDS={' '.join(map(str, plan.seeds))} TASKS={task} "
-                       f"STAGES=released {CMD}; the median source-val NDS* of seeds {plan.seeds})")
-
-
-def _ship_finished(plan: Plan, run: Path, name: str, command: str) -> None:
-    """:func:`_ship` when ``run`` is a finished run; else say that ``name`` was not shipped."""
-    if finished(run):
-        _ship(plan, run, name, command)
-    else:
-        plan.steps.say(f"ship: {run} is not a finished run; {name} not shipped")
+        _ship(plan, plan.work_of(task, seed) / DG_RELEASED.run_folder(weight), f"{task}_dg_official",
+              f"python tools/train.py configs/synthetic/{task}_dg_official.yaml train.seed={seed} "
+              f"loss.overlap_weight={weight:g} (via SEEDS={' '.join(map(str, plan.seeds))} TASKS={task} "
+              f"STAGES=released {CMD}; the median source-val NDS* of seeds {plan.seeds})")
 
 
 def _ship(plan: Plan, run: Path, name: str, command: str) -> None:
-    """Release ``run`` as ``name`` unless the release folder holds it already (same run and step, file verified):
-    a re-export writes other bytes, so the shipped file, its SHA-256 and the golden test stay as they are."""
+    """Release the finished ``run`` as ``name`` unless the release folder holds it already (same run and step, file
+    verified): a re-export writes other bytes, so the shipped file, its SHA-256 and the golden test stay as they are.
+    A run that is not finished is said and not shipped."""
+    if not finished(run):
+        plan.steps.say(f"ship: {run} is not a finished run; {name} not shipped")
+        return
     folder = plan.out / "checkpoints"
     have = read_manifest(folder)["files"].get(name)
     if have and have.get("run") == str(run) and have.get("step") == (read_status(run) or {}).get("step"):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from udga.data.synthetic.rigs import load_rig
-from udga.results.rigmatrix import matrix, rigmatrix_markdown, summary
+from udga.results.rigmatrix import GOAL_MODELS, goal_rows, matrix, rigmatrix_markdown, summary
 
 
 def rec(model: str, rig: str, seed: int, nds: float, ratios: list) -> dict:
@@ -48,6 +48,36 @@ def test_the_section_and_the_heatmap(tmp_path) -> None:
     img = cv2.imread(str(png))
     assert png.name == "rigmatrix_fig_heatmap.png" and img.shape[0] > 80 and img.shape[1] > 3 * 84
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 3  # coloured cells, not a blank page
+
+
+def _goal_rows(ours_worst: float, seeds=(0, 1, 2)) -> list:
+    """The four goal models on two rigs: the baselines steady at 0.3 / 0.2; ours at 0.4 and ``ours_worst``."""
+    out = []
+    for seed in seeds:
+        for m, (own, other) in zip(GOAL_MODELS, ((0.3, 0.2), (0.3, 0.25), (0.3, 0.22), (0.4, ours_worst))):
+            out += [rec(m, "lyft", seed, own, [1.0]), rec(m, "nusc", seed, other, [1.0])]
+    return out
+
+
+def test_the_goal_names_the_best_worst_rig_and_the_steadiest_model() -> None:
+    """Ours at 0.4 / 0.34: its worst 0.34 beats the baselines' best worst 0.25, but its sd (0.042) is above the
+    second model's (0.035; the others 0.071, 0.057): not both, so not met. At 0.4 / 0.38 (sd 0.014) ours wins both."""
+    (row,) = goal_rows(_goal_rows(0.38))
+    assert row[0] == "lyft" and row[1].startswith(GOAL_MODELS[3]) and row[2].startswith(GOAL_MODELS[3])
+    assert row[3:] == ["yes", "0, 1, 2"]
+    (row,) = goal_rows(_goal_rows(0.34))
+    assert row[1] == f"{GOAL_MODELS[3]} (0.340)" and row[2] == f"{GOAL_MODELS[1]} (0.035)" and row[3] == "no"
+
+
+def test_the_goal_compares_only_the_seeds_all_four_have() -> None:
+    """A seed where ours misses a rig is left out for every model; with two seeds left the verdict is an
+    indication; without ours at all the train rig is not run."""
+    rows = [r for r in _goal_rows(0.38) if not (r["model"] == GOAL_MODELS[3] and r["seed"] == 2 and r["rig"] == "nusc")]
+    rows.append(rec(GOAL_MODELS[0], "nusc", 2, 0.9, [1.0]))  # a duplicate of seed 2 that must not count either
+    (row,) = goal_rows(rows)
+    assert row[3:] == ["indication: yes", "0, 1"]
+    (row,) = goal_rows([r for r in rows if r["model"] != GOAL_MODELS[3]])
+    assert row[1] == "not run" and GOAL_MODELS[3] in row[4]
 
 
 def test_the_derived_test_rigs() -> None:

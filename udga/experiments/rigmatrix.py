@@ -17,13 +17,14 @@ from udga.experiments.plan import Plan
 from udga.experiments.released import chosen_weight
 from udga.experiments.steps import RIGS_OF, finished
 from udga.results.report import add_record, run_record
-from udga.results.rows import DG_HEIGHT, DG_RELEASED, DT, DT_FOCAL_SCALED_LONG, HEIGHT_AUG, Row
+from udga.results.rows import DG_HEIGHT, DG_RELEASED, DT, DT_FOCAL_SCALED_LONG, HEIGHT_AUG, OURS, Row
 
 __all__ = ["MATRIX_RIGS", "MATRIX_MODELS", "rigmatrix_stage"]
 
 MATRIX_RIGS = ("nusc", "lyft", "nusc_height", "nusc_pitch", "waymo", "nusc_low", "nusc_suv", "nusc_yaw10", "nusc_4cam")
-# the released stage's rows evaluated on every rig: the three, then the camera-height augmentation's two
-MATRIX_MODELS = (DT, DT_FOCAL_SCALED_LONG, DG_RELEASED, HEIGHT_AUG, DG_HEIGHT)
+# the released stage's rows evaluated on every rig: the four (udga.results.rigmatrix.GOAL_MODELS), then the
+# camera-height augmentation's two
+MATRIX_MODELS = (DT, DT_FOCAL_SCALED_LONG, DG_RELEASED, OURS, HEIGHT_AUG, DG_HEIGHT)
 
 
 def _evaluate(plan: Plan, run: Path, rig: str) -> Path:

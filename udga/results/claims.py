@@ -22,7 +22,7 @@ from udga.results.rows import (ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER,
                                DG_HEIGHT, DG_RELEASED_2880, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, DT_STRONGEST_2880,
                                HEIGHT_AUG, HEIGHT_AUG_GROUND,
                                MAPS_ALL, MAPS_GROUND, MAPS_INVF,
-                               MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OV_EXPECTED, Row, row_named)
+                               MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OURS, OV_EXPECTED, Row, row_named)
 from udga.results.schedule import schedule_markdown
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
 from udga.utils.markdown import markdown_table
@@ -63,7 +63,7 @@ UDGA, ADAPTER = ADAPT_ROWS["udga_5pct"], ADAPT_ROWS["adapter_5pct"]
 RATIO_GOAL = 0.10  # the depth goal: per camera, target / source median depth ratio within 10 % of 1
 RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV, DG_SCALED, DG_OV_TRUTH,
               MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL, HEIGHT_AUG, HEIGHT_AUG_GROUND,
-              DG_HEIGHT)  # rows the goal is read on
+              DG_HEIGHT, OURS)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
     ("L_ov (the chosen λ_ov against 0)", DG_RELEASED, NO_OV),
     ("LiDAR depth L_d", DG_RELEASED, NO_LD),
@@ -81,6 +81,8 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
     ("the camera-height augmentation, in the strongest DT", HEIGHT_AUG, DT_FOCAL_SCALED_LONG),
     ("the ground-depth map, in the strongest DT with the height augmentation", HEIGHT_AUG_GROUND, HEIGHT_AUG),
     ("the camera-height augmentation, in the released recipe + scaled camera vector", DG_HEIGHT, DG_SCALED),
+    ("ours (scaled camera vector, the chosen maps and L_ov form) against the released recipe", OURS, DG_RELEASED),
+    ("the chosen maps and L_ov form, in the released recipe + scaled camera vector", OURS, DG_SCALED),
     # the steps curve's far point: does the DG - strongest DT ordering hold at twice the tables' steps?
     ("the released recipe against the strongest DT, 2880 steps each", DG_RELEASED_2880, DT_STRONGEST_2880),
 )

@@ -1,7 +1,8 @@
 """The train-rig x test-rig matrix of docs/results.md, from ``rigmatrix[_<tag>].json`` (the ``rigmatrix`` stage,
 :mod:`udga.experiments.rigmatrix`): per train rig, each model's target NDS* and depth ratio on every test rig (means
 over seeds), and per model its mean over the rigs, its worst rig and its Rig Variance (the sample sd of its rigs'
-NDS*, as PCCR reports it).
+NDS*, as PCCR reports it). The rig-geometry issue's goal (:func:`goal_rows`): ours has the highest worst-rig NDS*
+and the lowest Rig Variance of :data:`GOAL_MODELS`, compared on the seeds all of them have.
 """
 
 from __future__ import annotations
@@ -10,9 +11,13 @@ import math
 import statistics
 from typing import Any, Mapping, Optional, Sequence
 
+from udga.results.rows import DG_RELEASED, DT, DT_FOCAL_SCALED_LONG, OURS
 from udga.utils.markdown import markdown_table
 
-__all__ = ["matrix", "summary", "rigmatrix_markdown"]
+__all__ = ["GOAL_MODELS", "GOAL_SEEDS", "matrix", "summary", "goal_rows", "rigmatrix_markdown"]
+
+GOAL_MODELS = (DT.label, DT_FOCAL_SCALED_LONG.label, DG_RELEASED.label, OURS.label)  # the goal's four; ours last
+GOAL_SEEDS = 3  # seeds per model the goal needs; fewer give an indication
 
 
 def _ratio(rec: Mapping[str, Any]) -> Optional[float]:
@@ -50,6 +55,36 @@ def summary(per_rig: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     return {"mean": sum(nds.values()) / len(nds), "worst_rig": worst, "worst": nds[worst], "rig_variance": sd}
 
 
+def _full_seeds(rows: Sequence[Mapping[str, Any]], model: str, rigs: set[str]) -> set:
+    """The seeds of ``model`` among ``rows`` that have a record on every rig of ``rigs``."""
+    seeds = {r.get("seed") for r in rows if r["model"] == model}
+    return {s for s in seeds if {r["rig"] for r in rows if r["model"] == model and r.get("seed") == s} >= rigs}
+
+
+def goal_rows(rows: Sequence[Mapping[str, Any]]) -> list[list[str]]:
+    """Per train rig: the model of :data:`GOAL_MODELS` with the highest worst-rig NDS* and the one with the lowest
+    Rig Variance, each with its value, whether ours is both, and the seeds compared. Only the seeds every one of the
+    four has on every test rig are read, so the models are compared on equal seeds; a train rig where they share
+    none is "not run", with the models that have no full seed."""
+    out = []
+    rigs = {r["rig"] for r in rows}
+    for train in sorted({r["train_rig"] for r in rows}):
+        mine = [r for r in rows if r["train_rig"] == train and r["model"] in GOAL_MODELS]
+        full = {m: _full_seeds(mine, m, rigs) for m in GOAL_MODELS}
+        seeds = set.intersection(*full.values())
+        if not seeds:
+            missing = ", ".join(m for m, got in full.items() if not got) or "none: their seeds differ"
+            out.append([train, "not run", "-", "-", f"no common seed (without one: {missing})"])
+            continue
+        stats = {m: summary(v) for (_, m), v in matrix([r for r in mine if r.get("seed") in seeds]).items()}
+        worst = max(GOAL_MODELS, key=lambda m: stats[m]["worst"])
+        steady = min(GOAL_MODELS, key=lambda m: stats[m]["rig_variance"])
+        met = "yes" if worst == steady == OURS.label else "no"
+        out.append([train, f"{worst} ({stats[worst]['worst']:.3f})", f"{steady} ({stats[steady]['rig_variance']:.3f})",
+                    met if len(seeds) >= GOAL_SEEDS else f"indication: {met}", ", ".join(str(s) for s in sorted(seeds))])
+    return out
+
+
 def _cell(c: Optional[Mapping[str, Any]]) -> str:
     if c is None:
         return "-"
@@ -76,5 +111,10 @@ def rigmatrix_markdown(tables: Sequence[Mapping[str, Any]], figures: Sequence[st
                          f"{s['worst']:.3f} ({s['worst_rig']})", f"{s['rig_variance']:.3f}",
                          "/".join(str(n) for n in seeds)])
         parts.append(markdown_table(["model", "trained on", *rigs, "mean", "worst", "Rig Variance", "seeds"], body) + "\n")
+        parts.append(f"The goal: ours has the highest worst-rig NDS* and the lowest Rig Variance of the four models "
+                     f"({'; '.join(GOAL_MODELS)}), on the seeds all four have ({GOAL_SEEDS} or more; fewer give an "
+                     "indication).\n")
+        parts.append(markdown_table(["trained on", "highest worst-rig NDS*", "lowest Rig Variance", "goal met",
+                                     "seeds compared"], goal_rows(t["rows"])) + "\n")
     parts += [f"![{link.rsplit('/', 1)[-1].rsplit('.', 1)[0]}]({link})\n" for link in figures]
     return "\n".join(parts) + ("\n" if parts else "")

@@ -21,7 +21,7 @@ from udga.results.report import aggregate, depth_ratio_means
 from udga.results.rows import (ADAPT_ROWS, DG_CANDIDATES, DG_OV_TRUTH, DG_PAPER, DG_RELEASED, DG_ROBUST, DG_SCALED, DT, DT_FOCAL,
                                DG_HEIGHT, DG_RELEASED_2880, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DT_LONG, DT_STRONGEST_2880,
                                HEIGHT_AUG, HEIGHT_AUG_GROUND,
-                               MAPS_ALL, MAPS_GROUND, MAPS_INVF,
+                               MAPS_ALL, MAPS_ALL_NO_FOCAL, MAPS_GROUND, MAPS_INVF,
                                MAPS_PLUCKER, NO_FOCAL, NO_LD, NO_OV, NO_YAW_LONG, ORACLE, OURS, OV_EXPECTED, Row, row_named)
 from udga.results.schedule import schedule_markdown
 from udga.results.verdicts import MIN_SEEDS, OLD_MIN_SEEDS, Comparison, compare, gap_comparison, old_verdict, verdict
@@ -62,7 +62,7 @@ GAP_GOALS = (50.0, 90.0)  # % of the gap UDGA 5 % closes: the released-recipe is
 UDGA, ADAPTER = ADAPT_ROWS["udga_5pct"], ADAPT_ROWS["adapter_5pct"]
 RATIO_GOAL = 0.10  # the depth goal: per camera, target / source median depth ratio within 10 % of 1
 RATIO_ROWS = (DT, DT_FOCAL, DT_FOCAL_SCALED, DT_FOCAL_SCALED_LONG, DG_RELEASED, NO_OV, DG_SCALED, DG_OV_TRUTH,
-              MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL, HEIGHT_AUG, HEIGHT_AUG_GROUND,
+              MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL, MAPS_ALL_NO_FOCAL, HEIGHT_AUG, HEIGHT_AUG_GROUND,
               DG_HEIGHT, OURS)  # rows the goal is read on
 LEVERS = (  # lever, the row with it, the row without it (the released stage's rows)
     ("L_ov (the chosen λ_ov against 0)", DG_RELEASED, NO_OV),
@@ -78,6 +78,7 @@ LEVERS = (  # lever, the row with it, the row without it (the released stage's r
     ("the inverse-focal map, in the strongest DT", MAPS_INVF, DT_FOCAL_SCALED_LONG),
     ("the Plücker map, in the strongest DT", MAPS_PLUCKER, DT_FOCAL_SCALED_LONG),
     ("all three geometry maps, in the strongest DT", MAPS_ALL, DT_FOCAL_SCALED_LONG),
+    ("focal normalisation, in the strongest DT + all three maps", MAPS_ALL, MAPS_ALL_NO_FOCAL),
     ("the camera-height augmentation, in the strongest DT", HEIGHT_AUG, DT_FOCAL_SCALED_LONG),
     ("the ground-depth map, in the strongest DT with the height augmentation", HEIGHT_AUG_GROUND, HEIGHT_AUG),
     ("the camera-height augmentation, in the released recipe + scaled camera vector", DG_HEIGHT, DG_SCALED),

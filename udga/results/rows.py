@@ -15,7 +15,7 @@ from typing import Sequence
 __all__ = ["Row", "AdaptRow", "released_folder", "DT", "ORACLE", "DG_PAPER", "DG_ROBUST", "DG_RELEASED", "DT_LONG",
            "DT_FOCAL", "DT_FOCAL_SCALED", "DT_FOCAL_SCALED_LONG", "NO_LD", "NO_FOCAL", "OV_EXPECTED", "NO_YAW", "NO_OV",
            "NO_YAW_LONG", "DG_SCALED", "DG_OV_TRUTH", "MAPS_GROUND", "MAPS_INVF", "MAPS_PLUCKER", "MAPS_ALL",
-           "GEOMETRY_SCREEN", "HEIGHT_AUG", "HEIGHT_AUG_GROUND", "HEIGHT_SCREEN", "DG_HEIGHT", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
+           "MAPS_ALL_NO_FOCAL", "GEOMETRY_SCREEN", "HEIGHT_AUG", "HEIGHT_AUG_GROUND", "HEIGHT_SCREEN", "DG_HEIGHT", "DT_STRONGEST_2880", "DG_RELEASED_720", "DG_RELEASED_2880", "CURVE", "OURS", "DG_CANDIDATES", "PAPER_TEXT_ROWS", "RELEASED", "ROWS", "ADAPT_ROWS", "BEST_ADAPT_ROWS", "LABELS", "row_named"]
 
 
 def released_folder(folder: str, weight: float) -> str:
@@ -115,6 +115,10 @@ MAPS_PLUCKER = Row("dt_maps_plucker", "strongest DT + Plücker map", "dt", (*_ST
 MAPS_ALL = Row("dt_maps_all", "strongest DT + all geometry maps", "dt",
                (*_STRONGEST, _maps("ground_depth", "inverse_focal", "plucker")), focal=True)
 GEOMETRY_SCREEN = (MAPS_GROUND, MAPS_INVF, MAPS_PLUCKER, MAPS_ALL)  # chosen among on the source val, seed 0
+# the set the source val chose on both synthetic tasks (all three maps), without focal normalisation: does the ground
+# depth, in metres, replace the focal-normalised bins? (a fixed row, so its label stays true whatever a rerun chooses)
+MAPS_ALL_NO_FOCAL = Row("dt_maps_all_no_focal", "strongest DT + all geometry maps, without focal normalisation", "dt",
+                        MAPS_ALL.overrides)
 
 # ours: the camera-height augmentation (udga/data/rig_height.py), each sample's world scaled vertically by a factor in
 # [0.7, 1.5], exact views of a rig mounted that much lower or higher. The range was fixed before any run, from the mount
@@ -146,9 +150,9 @@ OURS = Row("dg_ours", "ours: released recipe + scaled camera vector + the source
 DG_CANDIDATES = (DG_RELEASED, DG_SCALED, DG_OV_TRUTH, DG_HEIGHT, OURS)  # the DG rows the source val chooses the best among
 
 RELEASED = (DG_RELEASED, DT_LONG, DT_FOCAL, DT_FOCAL_SCALED, NO_LD, NO_FOCAL, OV_EXPECTED, NO_YAW, NO_OV,
-            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, *HEIGHT_SCREEN, DG_HEIGHT, DT_STRONGEST_2880,
-            DG_RELEASED_720, DG_RELEASED_2880, OURS)  # the released stage's rows:
-# the recipe first, then the rows beside it
+            DT_FOCAL_SCALED_LONG, NO_YAW_LONG, DG_SCALED, DG_OV_TRUTH, *GEOMETRY_SCREEN, MAPS_ALL_NO_FOCAL, *HEIGHT_SCREEN,
+            DG_HEIGHT, DT_STRONGEST_2880, DG_RELEASED_720, DG_RELEASED_2880, OURS)  # the released stage's rows: the recipe
+# first, then the rows beside it
 
 ROWS = {r.folder: r for r in (*PAPER_TEXT_ROWS, *RELEASED)}  # --rows name (the run folder) -> row
 ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct", "udga", "UDGA 5%"), AdaptRow("adapter_5pct", "adapter", "Adapter 5%"))}

@@ -1,15 +1,17 @@
-"""Files every layer writes or checks: strict JSON written atomically, a file's SHA-256."""
+"""Files every layer writes or checks: strict JSON written atomically, a file's SHA-256, a lock for a file that
+several processes update."""
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, Iterator
 
-__all__ = ["write_json", "write_text_atomic", "sha256_file"]
+__all__ = ["write_json", "write_text_atomic", "sha256_file", "locked"]
 
 
 def _plain(obj: Any) -> Any:
@@ -58,3 +60,35 @@ def sha256_file(path: str | os.PathLike, chunk: int = 1 << 20) -> str:
         while block := handle.read(chunk):
             digest.update(block)
     return digest.hexdigest()
+
+
+@contextlib.contextmanager
+def locked(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive lock on ``.<name>.lock`` (created beside ``path``) for the ``with`` block, waiting for any
+    other holder: two processes that read, change and write the same file (two stages adding records to one results
+    file) then take turns instead of losing each other's change. The operating system drops the lock when its
+    process ends, so a crash leaves no stale lock."""
+    lock = Path(path).with_name(f".{Path(path).name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "a+b") as handle:
+        if os.name == "nt":
+            import msvcrt
+
+            handle.seek(0)
+            # LK_LOCK retries for 10 s, then raises OSError naming nothing: say which file
+            try:
+                msvcrt.locking(handle.fileno(), msvcrt.LK_LOCK, 1)
+            except OSError as err:
+                raise OSError(f"could not lock {lock}: another process holds it ({err})") from None
+        else:
+            import fcntl
+
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            if os.name == "nt":
+                handle.seek(0)
+                msvcrt.locking(handle.fileno(), msvcrt.LK_UNLCK, 1)
+            else:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_UN)

@@ -21,7 +21,7 @@ def test_a_focal_base_is_refused_by_a_metric_run_and_loads_when_the_keys_agree(t
     base = build_model(base_cfg, torch.device("cpu"), init=False)
     path = save_checkpoint({"model": base.state_dict(), "config": config_to_dict(base_cfg)}, tmp_path / "base.pt")
     with pytest.raises(ConfigError, match=r"model.depth_normalization 'focal' \(this run: 'none'\).*"
-                                          r"model.depth_normalization=focal model.depth_focal_constant=62.0 "
+                                          r"model.depth_normalization=focal model.depth_focal_constant=62 "
                                           r"model.depthnet.camera_frame=augmented"):
         build_model(load_config(CONFIG, [f"train.init_checkpoint={path}"]), torch.device("cpu"))
     model = build_model(load_config(CONFIG, [f"train.init_checkpoint={path}", *FOCAL]), torch.device("cpu"))

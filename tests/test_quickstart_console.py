@@ -14,7 +14,7 @@ import pytest
 
 from udga.experiments import console as console_module
 from udga.experiments.console import Console, ConsoleSteps, compact_table, setup_console
-from udga.experiments.quickstart import DG_CHOICE, SOURCE_VAL_DG, base_model_overrides, quick_rows
+from udga.experiments.quickstart import DG_RELEASED, SOURCE_VAL_DG, UDGA_BASE, base_model_overrides, quick_rows
 from udga.experiments.steps import Steps, StepError
 from udga.results.store import read_results_file
 from udga.utils import setup_logging
@@ -99,18 +99,41 @@ def test_compact_table_columns_and_row_order() -> None:
 def test_the_quickstart_dg_is_the_source_val_choice_of_the_committed_files(task: str) -> None:
     results = ROOT / "results" / "synthetic"
     adapted = {r["row"] for r in json.loads((results / f"released_{task}.json").read_text())["rows"]}
-    assert f"UDGA 5% on {DG_CHOICE}" in adapted  # the released stage adapted the released recipe: the source val's choice
+    assert f"UDGA 5% on {DG_RELEASED}" in adapted  # the full stage adapted the released recipe: its source val's choice
     sel = json.loads((results / f"relselect_{task}.json").read_text())["rows"]
     best = max(sel, key=lambda r: r["source"]["nds_star"])  # chosen on the source columns
     lam = next(a for a in best["argv"] if a.startswith("loss.overlap_weight="))
-    row = next(r for r in quick_rows(task) if r.row == DG_CHOICE)
+    row = next(r for r in quick_rows(task) if r.row == DG_RELEASED)
     assert row.overrides == (lam,) == SOURCE_VAL_DG[task] and row.config == "dg_official"
+
+
+@pytest.mark.parametrize("task", sorted(UDGA_BASE))
+def test_udga_adapts_the_best_dg_of_the_source_val_and_ours_config_is_its_recipe(task: str) -> None:
+    """UDGA_BASE names the row that the claims' best_dg reads from the committed five-seed released file (source
+    val only), and configs/synthetic/<task>_dg_ours.yaml resolves to the config that every seed of ours trained."""
+    from udga.engine.schema import load_config
+    from udga.results.claims import best_dg
+    from udga.results.rows import OURS
+
+    rows = read_results_file(ROOT / "results" / "synthetic" / f"released_{task}_avx512.json")["rows"]
+    assert UDGA_BASE[task] == "DG (ours)" and best_dg(rows) == OURS
+    row = next(r for r in quick_rows(task) if r.row == UDGA_BASE[task])
+    mine = load_config(f"configs/synthetic/{task}_{row.config}.yaml", [])
+    runs = [r for r in rows if r["row"] == OURS.label]
+    assert len(runs) == 5
+    for rec in runs:
+        argv = rec["argv"]
+        over = argv[argv.index(f"train.seed={rec['seed']}") + 1:-1]
+        trained = load_config(argv[1], [*over, f"train.seed={rec['seed']}"])
+        assert trained.model == mine.model and trained.loss == mine.loss and trained.data == mine.data, rec["seed"]
 
 
 def test_the_adaptation_takes_the_released_bases_model_keys() -> None:
     assert base_model_overrides("lyft2nusc", "dg_official") == [
         "model.depth_normalization=focal", "model.depth_focal_constant=62", "model.depthnet.camera_frame=augmented"]
     assert base_model_overrides("lyft2nusc", "dg") == []
+    assert base_model_overrides("nusc2nusc_height", "dg_ours")[3:] == [
+        "model.depthnet.camera_norm=scaled", "model.depthnet.geometry_maps=[ground_depth,inverse_focal,plucker]"]
 
 
 def test_on_a_terminal_a_stage_draws_a_bar_and_prints_no_progress_lines(screen, capsys) -> None:

@@ -276,6 +276,32 @@ def test_ship_releases_the_median_source_seed_of_the_chosen_recipe(tmp_path, dg_
         assert verify_release(release)["step"] == 7
 
 
+@pytest.mark.parametrize("ours_source, shipped", [((0.45, 0.43, 0.44), True), ((0.37, 0.36, 0.38), False)])
+def test_ship_releases_ours_when_the_source_val_chose_it(tmp_path, ours_source, shipped) -> None:
+    """ship: lyft2nusc_dg_ours, the quickstart's UDGA base, is released when ours has the best mean source-val NDS*
+    of the DG rows (0.44 against the released recipe's 0.393), from its median seed (0.43, 0.44, 0.45: seed 2); behind
+    the released recipe on the source (0.37), it is not."""
+    from udga.experiments.reproduce import ship_stage
+    from udga.results.release import read_manifest, verify_release
+    from udga.results.rows import OURS
+    from udga.results.store import write_results_file
+
+    plan = Plan(Steps(ROOT, tmp_path), seeds=[0, 1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs", out=tmp_path / "out")
+    source = {"DG (released recipe)": (0.41, 0.38, 0.39), OURS.label: ours_source}
+    rows = [{"row": label, "seed": seed, "source": {"nds_star": v}} for label, vs in source.items() for seed, v in enumerate(vs)]
+    write_results_file(plan.out / "released_lyft2nusc.json", {"rows": rows})
+    for seed in range(3):
+        _finished_run(plan.work_of("lyft2nusc", seed) / OURS.folder, seed)
+    ship_stage(plan)
+    release = plan.out / "checkpoints" / "lyft2nusc_dg_ours.pt"
+    assert release.is_file() == shipped
+    if shipped:
+        entry = verify_release(release)
+        assert entry["run"] == str(plan.work_of("lyft2nusc", 2) / OURS.folder) and entry["seed"] == 2
+        assert "configs/synthetic/lyft2nusc_dg_ours.yaml train.seed=2" in entry["command"]
+        assert list(read_manifest(plan.out / "checkpoints")["files"]) == ["lyft2nusc_dg_ours"]
+
+
 def test_median_source_seed_needs_every_seed_and_takes_the_lower_middle(tmp_path) -> None:
     """Four seeds (0.30, 0.40, 0.35, 0.35): sorted 0 (0.30), 2 and 3 (0.35, by seed), 1: the lower middle is seed 2;
     a seed without a row gives None."""
@@ -334,12 +360,12 @@ def test_the_adaptation_base_is_the_best_dg_row_on_the_source_val(tmp_path) -> N
     out.mkdir()
     plan = Plan(Steps(ROOT, tmp_path), seeds=[1, 2], works=tmp_path / "w", qs_work=tmp_path / "qs", out=out)
     with pytest.raises(StepError, match="no DG row"):
-        best_base(plan, "lyft2nusc", 1.0)
+        best_base(plan, "lyft2nusc")
     rows = [{"row": row.label, "seed": seed, "source": {"nds_star": nds}, "target": {"nds_star": 1.0 - nds}}
             for row, nds, seeds in ((DG_RELEASED, 0.30, (1, 2)), (DG_SCALED, 0.31, (1, 2)), (DG_OV_TRUTH, 0.50, (1,)))
             for seed in seeds]
     write_results_file(out / "released_lyft2nusc.json", {"table": "released_lyft2nusc", "rows": rows})
-    assert best_base(plan, "lyft2nusc", 1.0) == DG_SCALED
+    assert best_base(plan, "lyft2nusc") == DG_SCALED
     focal = _focal_overrides("lyft2nusc")
     assert _base_model(plan, "lyft2nusc", DG_SCALED, focal, 1.0) == [
         *focal, "model.depthnet.camera_frame=augmented", "model.depthnet.camera_norm=scaled"]

@@ -61,3 +61,17 @@ def test_a_claim_on_a_row_no_stage_defines_is_an_error() -> None:
     with pytest.raises(ValueError, match="differs from the released stage's row"):
         claims._check_rows([Row("dt", "Direct Transfer", "dt", ("train.epochs=3",))])
     claims._check_rows(list(RELEASED))
+
+
+def test_every_adaptation_row_has_a_batch_its_split_fills() -> None:
+    """The synthetic target's train split has 144 frames: 5 % is 7 frames, 1 % one frame. A row whose batch is larger
+    than its split's frames would stop at its first step ("smaller than one step"), so UDGA 1 % trains with a batch
+    of 1, as the main table's UDGA 1 % does."""
+    from udga.data.splits import _draw, parse_fraction
+    from udga.engine.schema import load_config
+    from udga.results.rows import ADAPT_ROWS, BEST_ADAPT_ROWS
+
+    frames = [f"frame{i}" for i in range(144)]
+    for a in (*ADAPT_ROWS.values(), *BEST_ADAPT_ROWS.values()):
+        batch = load_config(f"configs/synthetic/lyft2nusc_{a.method}.yaml", list(a.overrides)).data.batch_size
+        assert len(_draw(frames, parse_fraction(a.split), 0)) >= batch, a.name

@@ -25,7 +25,7 @@ from udga.utils import get_logger
 logger = get_logger(__name__)
 
 __all__ = ["check_consistency", "check_data_roots", "build_model", "check_base", "split_file", "few_label_active",
-           "train_dataset", "planned_steps"]
+           "train_dataset", "planned_steps", "BASE_MODEL_KEYS", "base_model_diff", "model_overrides", "check_base_model"]
 
 
 def check_consistency(cfg: Any, training: bool = True) -> None:
@@ -148,9 +148,27 @@ def _dotted(tree: Any, key: str, default: Any) -> Any:
     return tree
 
 
+def base_model_diff(base_model: Any, model_cfg: Any) -> dict[str, Any]:
+    """``{key: the base's value}`` of each of :data:`BASE_MODEL_KEYS` where the run's ``model_cfg`` differs from the
+    base's model (a stored config mapping, or a model config; a key a stored config lacks reads as its default).
+    The focal constant is not compared when neither uses focal normalisation."""
+    default = type(model_cfg)()
+    diff = {key: _dotted(base_model, key, _dotted(default, key, None)) for key in BASE_MODEL_KEYS}
+    diff = {key: have for key, have in diff.items() if _canonical(have) != _canonical(_dotted(model_cfg, key, None))}
+    if diff.get("depth_normalization", model_cfg.depth_normalization) == "none" == model_cfg.depth_normalization:
+        diff.pop("depth_focal_constant", None)  # unused without focal normalisation
+    return diff
+
+
+def model_overrides(values: Mapping[str, Any]) -> list[str]:
+    """``model.<key>=<value>`` overrides of ``values`` (a list as ``[a,b]``, a float in its shortest form)."""
+    fmt = lambda v: f"[{','.join(v)}]" if isinstance(v, (list, tuple)) else f"{v:g}" if isinstance(v, float) else f"{v}"  # noqa: E731
+    return [f"model.{key}={fmt(value)}" for key, value in values.items()]
+
+
 def check_base_model(model_cfg: Any, base_config: Optional[Mapping[str, Any]], path: str | Path) -> None:
-    """The run's ``model`` agrees with the base checkpoint's on :data:`BASE_MODEL_KEYS` (a key the base's stored
-    config lacks reads as its default; a base without a stored config is not checked).
+    """The run's ``model`` agrees with the base checkpoint's on :data:`BASE_MODEL_KEYS` (:func:`base_model_diff`; a
+    base without a stored config is not checked).
 
     Raises:
         ConfigError: a key differs (the weights would load and silently mean something else): it names each key,
@@ -159,17 +177,12 @@ def check_base_model(model_cfg: Any, base_config: Optional[Mapping[str, Any]], p
     base_model = (base_config or {}).get("model")
     if not isinstance(base_model, Mapping):
         return
-    default = type(model_cfg)()
-    diff = {key: _dotted(base_model, key, _dotted(default, key, None)) for key in BASE_MODEL_KEYS}
-    diff = {key: have for key, have in diff.items() if _canonical(have) != _canonical(_dotted(model_cfg, key, None))}
-    if diff.get("depth_normalization", model_cfg.depth_normalization) == "none" == model_cfg.depth_normalization:
-        diff.pop("depth_focal_constant", None)  # unused without focal normalisation
+    diff = base_model_diff(base_model, model_cfg)
     if diff:
         told = ", ".join(f"model.{k} {v!r} (this run: {_dotted(model_cfg, k, None)!r})" for k, v in diff.items())
-        fix = " ".join(f"model.{k}=[{','.join(v)}]" if isinstance(v, (list, tuple)) else f"model.{k}={v}"
-                       for k, v in diff.items())
         raise ConfigError(f"the base checkpoint {path} was trained with {told}: its weights would load and mean "
-                          f"something else; adapt it with the base's values ({fix}) or another base")
+                          f"something else; adapt it with the base's values ({' '.join(model_overrides(diff))}) or "
+                          "another base")
 
 
 def check_base(path: str | Path, config: Optional[str]) -> Path:

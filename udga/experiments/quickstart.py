@@ -1,15 +1,16 @@
 """The whole method on a CPU (``bash scripts/quickstart.sh``, ``python tools/reproduce.py quickstart``):
-Direct Transfer (BEVDepth + L_d), Oracle (trained on the target), DG in the recipe the source val split chose (the
-authors' released recipe: ``results/synthetic/relselect_<task>.json``, ``released_<task>.json``, docs/results.md "The
-released recipe") and DG in the paper text's recipe, UDGA 5 % (LEDA adapters on the frozen chosen DG, 5 % of the
-target labels), every model evaluated on source val and target val, and the table with Closed Gap. Then "your own
+Direct Transfer (BEVDepth + L_d), Oracle (trained on the target), DG in three recipes (the authors' released one at
+the λ_ov the source val split chose, ``results/synthetic/relselect_<task>.json``; the paper text's; and ours, the
+released one + the scaled camera vector + geometry maps, which the source val chose among all DG rows:
+``released_<task>_avx512.json``, docs/results.md "The claims"), UDGA 5 % (LEDA adapters on the frozen chosen DG, 5 % of
+the target labels), every model evaluated on source val and target val, and the table with Closed Gap. Then "your own
 rig" in miniature: one target val scene converted to the rig-and-log format (``tools/convert.py``), and
 ``tools/infer.py`` over it with an adapter bank holding the UDGA 5 % adapter just trained, which draws the pictures
 and the video of the drive (README, "Your own rig").
 
-By default the four DT / Oracle / DG rows are the shipped checkpoints (``results/synthetic/checkpoints``, SHA-256
+By default the five DT / Oracle / DG rows are the shipped checkpoints (``results/synthetic/checkpoints``, SHA-256
 checked) and only UDGA is trained here; ``scratch`` trains them too, every row at :data:`SCRATCH_STEPS` steps (the
-shipped ones: 720, the released recipe 1440) so that the four fit about 20 minutes on 2 cores. Every finished stage
+shipped ones: 720, the released recipe and ours 1440) so that the five fit about 20 minutes on 2 cores. Every finished stage
 of an earlier call is reused, and says so. The console (:mod:`udga.experiments.console`): one line per stage, bars
 or periodic progress; every tool's output in ``<work>/quickstart.log``.
 """
@@ -25,6 +26,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
+from udga.engine.build import base_model_diff, model_overrides
 from udga.engine.schema import load_config
 from udga.experiments.console import Console, ConsoleSteps, compact_table, wide_table
 from udga.experiments.steps import RIGS_OF, Steps, finished, wall, world_ready
@@ -33,16 +35,20 @@ from udga.results.release import read_manifest, unpack_release
 from udga.results.store import read_results_file
 from udga.utils.files import sha256_file
 
-__all__ = ["DG_CHOICE", "DG_PAPER", "SCRATCH_STEPS", "SOURCE_VAL_DG", "QuickRow", "QuickstartPlan", "quick_rows",
-           "quickstart", "quickstart_work", "four_runs", "shipped_available", "base_model_overrides", "infer_own_rig", "report"]
+__all__ = ["DG_RELEASED", "DG_PAPER", "DG_OURS", "UDGA_BASE", "SCRATCH_STEPS", "SOURCE_VAL_DG", "QuickRow",
+           "QuickstartPlan", "quick_rows", "quickstart", "quickstart_work", "four_runs", "shipped_available",
+           "base_model_overrides", "infer_own_rig", "report"]
 
 RUNS = ("dt", "oracle", "dg")  # four_runs: the main stage's paper-text runs, then the adaptation udga_5pct
-DG_CHOICE, DG_PAPER, UDGA = "DG (released recipe)", "DG (paper text)", "UDGA 5%"
+DG_RELEASED, DG_PAPER, DG_OURS, UDGA = "DG (released recipe)", "DG (paper text)", "DG (ours)", "UDGA 5%"
 # The source val split's choice of DG recipe and of its λ_ov (relselect_<task>.json: λ 1 on lyft2nusc, 5 on
 # nusc2nusc_height; released_<task>.json: "UDGA 5% on DG (released recipe)"); tests/test_quickstart_plan.py reads both.
 SOURCE_VAL_DG = {"lyft2nusc": ("loss.overlap_weight=1",), "nusc2nusc_height": ("loss.overlap_weight=5",)}
-SCRATCH_STEPS = 360  # --from-scratch: steps of every trained row, its schedule scaled to them (the four: about 17 min on 2 cores)
-BASE_MODEL_KEYS = ("depth_normalization", "depth_focal_constant", "depthnet.camera_frame")  # a DG base's model keys the adaptation takes
+# The DG that UDGA adapts: the best DG row on the source val among the released stage's DG rows of five seeds
+# (udga.results.claims.best_dg of released_<task>_avx512.json): ours (configs/synthetic/<task>_dg_ours.yaml).
+# tests/test_quickstart_console.py reads that choice, and that ours' config is the row's recipe.
+UDGA_BASE = {"lyft2nusc": DG_OURS, "nusc2nusc_height": DG_OURS}
+SCRATCH_STEPS = 360  # --from-scratch: steps of every trained row, its schedule scaled to them (the five: about 21 min on 2 cores)
 
 
 @dataclass(frozen=True)
@@ -57,9 +63,11 @@ class QuickRow:
 
 
 def quick_rows(task: str) -> tuple[QuickRow, ...]:
-    """DT, Oracle, the source val's DG (UDGA's base) and the paper text's DG, in the table's order."""
+    """DT, Oracle, the released recipe's DG, the paper text's and ours (the source val's choice, UDGA's base:
+    :data:`UDGA_BASE`), in the table's order."""
     return (QuickRow("Direct Transfer", "dt", "dt"), QuickRow("Oracle", "oracle", "oracle"),
-            QuickRow(DG_CHOICE, "dg_official", "dg_official", SOURCE_VAL_DG[task]), QuickRow(DG_PAPER, "dg", "dg"))
+            QuickRow(DG_RELEASED, "dg_official", "dg_official", SOURCE_VAL_DG[task]), QuickRow(DG_PAPER, "dg", "dg"),
+            QuickRow(DG_OURS, "dg_ours", "dg_ours"))
 
 
 @dataclass(frozen=True)
@@ -93,17 +101,11 @@ def quickstart_work(task: str, work: str | os.PathLike | None, releases: str | o
 
 
 def base_model_overrides(task: str, config: str) -> list[str]:
-    """The model keys of DG config ``<task>_<config>`` (:data:`BASE_MODEL_KEYS`) that differ from the UDGA config's,
-    as overrides: the adaptation builds the base's model (the released recipe's focal depth and camera frame)."""
+    """The model keys of DG config ``<task>_<config>`` (:data:`udga.engine.build.BASE_MODEL_KEYS`: focal depth,
+    camera frame and vector, geometry maps) that differ from the UDGA config's, as overrides: the adaptation builds
+    the base's model."""
     dg, udga = (load_config(f"configs/synthetic/{task}_{c}.yaml", []).model for c in (config, "udga"))
-    out = []
-    for key in BASE_MODEL_KEYS:
-        a, b = dg, udga
-        for part in key.split("."):
-            a, b = getattr(a, part), getattr(b, part)
-        if a != b:
-            out.append(f"model.{key}={a:g}" if isinstance(a, float) else f"model.{key}={a}")
-    return out
+    return model_overrides(base_model_diff(dg, udga))
 
 
 def _nds(run: Path, domains: tuple[str, ...] = ("source", "target")) -> str:
@@ -199,7 +201,7 @@ def _worlds(steps: Steps, console: Console, task: str, fresh: bool) -> None:
 def quickstart(steps: Steps, task: str = "lyft2nusc", work: str | os.PathLike | None = None,
                releases: str | os.PathLike = "results/synthetic/checkpoints", scratch: bool = False,
                fresh: bool = False, console: Optional[Console] = None) -> QuickstartPlan:
-    """The quickstart of ``task`` in ``work`` (:func:`quickstart_work`): worlds, the four rows of
+    """The quickstart of ``task`` in ``work`` (:func:`quickstart_work`): worlds, the five rows of
     :func:`quick_rows`, UDGA 5 % on the source val's DG, the table ``table_<task>.json`` and step 6. Without every
     shipped checkpoint of ``task`` it trains from scratch (and says so). ``fresh``: delete ``work`` and regenerate
     the worlds first. ``console``: where the stage lines go (default: a new :class:`Console`)."""
@@ -226,10 +228,10 @@ def quickstart(steps: Steps, task: str = "lyft2nusc", work: str | os.PathLike | 
             _trained_run(steps, console, work, row, task, f"train.max_iters={SCRATCH_STEPS}")
         else:
             _shipped_run(steps, console, work, row, task, releases)
-    chosen = next(r for r in rows if r.row == DG_CHOICE)
+    chosen = next(r for r in rows if r.row == UDGA_BASE[task])
     base = work / chosen.run / "latest.pt" if scratch else releases / f"{task}_{chosen.run}.pt"
     model = base_model_overrides(task, chosen.config)
-    _adapt(steps, console, task, work, base, model, of=DG_CHOICE)
+    _adapt(steps, console, task, work, base, model, of=chosen.row)
     table = _table(steps, task, work, rows, mode)
     outputs = infer_own_rig(steps, console, task, work, base, model)
     return QuickstartPlan(work=work, scratch=scratch, mode=mode, table=table, outputs=outputs, log=work / "quickstart.log")
@@ -328,18 +330,21 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
     src, tgt = RIGS_OF[task]
     noad = next((r.get("source_no_adapters") for r in data["rows"] if r["row"] == UDGA), None)
     tgt_nds = {r["row"]: r["target"]["nds_star"] for r in data["rows"]}
+    base = UDGA_BASE[task]
     lines = [f"quickstart: done ({plan.mode}; stages reused from an earlier call said so above).",
              f"Synthetic {src} -> {tgt}, val splits, {_seeds(data, order, plan.scratch)}, every number from {plan.work}:", "",
              *(wide_table if wide else compact_table)(data, order), "",
              "[lo, hi]: 95 % scene-bootstrap intervals over the val scenes (Closed Gap: paired, between DT's and "
              "Oracle's target NDS*); AbsRel: expected depth against LiDAR" + ("" if wide else "; --wide: every column") + ".",
-             f"{DG_CHOICE} is the DG recipe that the source val split chose (results/synthetic/relselect_{task}.json "
-             f"for its λ_ov, released_{task}.json; docs/results.md, \"The released recipe\"); {UDGA} adapts it.",
-             f"{DG_PAPER} is the paper text's recipe, which that choice rejected. Here, on one seed, {DG_CHOICE} minus DT "
-             f"on the target: {tgt_nds[DG_CHOICE] - tgt_nds['Direct Transfer']:+.3f} ({DG_PAPER}: "
-             f"{tgt_nds[DG_PAPER] - tgt_nds['Direct Transfer']:+.3f}); the study's seeds: docs/results.md.",
+             f"{base} is the DG that the source val split chose among the released stage's DG rows (docs/results.md, "
+             f"\"The claims\": the best DG); {UDGA} adapts it. {DG_OURS}: the released recipe + the scaled camera vector "
+             f"+ three geometry maps (configs/synthetic/{task}_dg_ours.yaml).",
+             f"{DG_RELEASED} is the authors' released recipe at the λ_ov the source val chose (relselect_{task}.json); "
+             f"{DG_PAPER} is the paper text's. Here, on one seed, each minus DT on the target: "
+             + ", ".join(f"{row} {tgt_nds[row] - tgt_nds['Direct Transfer']:+.3f}" for row in (DG_OURS, DG_RELEASED, DG_PAPER))
+             + "; the study's seeds: docs/results.md.",
              f"{UDGA}'s source column is measured with its adapters" + (
-                 f"; removed (the frozen {DG_CHOICE}): source NDS* {noad['nds_star']:.3f}." if noad else "."),
+                 f"; removed (the frozen {base}): source NDS* {noad['nds_star']:.3f}." if noad else "."),
              "",
              f"table: {plan.table}; logs: {plan.log or plan.work / 'quickstart.log'} (every tool's output) and "
              f"{plan.work}/*/log.jsonl; wall time of this call: {elapsed:.0f} s"]

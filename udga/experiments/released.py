@@ -44,7 +44,7 @@ def _candidate(folder: str, weight: float) -> Row:
     return next(r for r in (DG_PAPER, DG_ROBUST, DG_RELEASED) if r.run_folder(weight) == folder)
 
 
-def best_base(plan: Plan, task: str, weight: float) -> Row:
+def best_base(plan: Plan, task: str) -> Row:
     """The DG row that the few-label adaptation on the best base adapts: :func:`udga.results.claims.best_dg` of
     ``released_<task>[_<tag>].json`` (the claims read the same choice; the target val is never read).
 
@@ -257,7 +257,7 @@ def _wanted_rows(plan: Plan) -> None:
                 base = _candidate(committed_choice(plan, task, weight), weight)
                 _adapt_rows(plan, task, file, focal, weight, base, (ADAPT_ROWS[name],), table)
             elif name in BEST_ADAPT_ROWS:
-                _adapt_rows(plan, task, file, focal, weight, best_base(plan, task, weight), (BEST_ADAPT_ROWS[name],), table)
+                _adapt_rows(plan, task, file, focal, weight, best_base(plan, task), (BEST_ADAPT_ROWS[name],), table)
             else:
                 _train_rows(plan, task, file, [ROWS[name]], focal, weight, table)
 
@@ -315,6 +315,6 @@ def _adapt_rows(plan: Plan, task: str, file: Path, focal: Sequence[str], weight:
         for a in methods:
             run = work / f"{a.method}_{a.split}_on_{folder}"
             noad = s.adapt_unless_finished(run, f"configs/synthetic/{task}_{a.method}.yaml", a.split, work / folder / "latest.pt",
-                                           *s.roots(task), *s.extra, *model, f"train.seed={seed}",
+                                           *s.roots(task), *s.extra, *model, *a.overrides, f"train.seed={seed}",
                                            say=f"released {task} seed {seed}: {a.label(base.label)}")
             _add(file, a.label(base.label), run, table, no_adapters=noad)

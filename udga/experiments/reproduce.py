@@ -21,12 +21,12 @@ from typing import Callable, Sequence
 
 from udga.experiments.plan import CMD, Plan
 from udga.experiments.quickstart import four_runs
-from udga.experiments.released import chosen_weight, median_source_seed, recorded_choice
+from udga.experiments.released import best_base, chosen_weight, median_source_seed, recorded_choice
 from udga.experiments.rigmatrix import rigmatrix_stage
-from udga.experiments.steps import RIGS_OF, finished, wall
+from udga.experiments.steps import RIGS_OF, StepError, finished, wall
 from udga.experiments.studies import STUDIES
 from udga.results.files import add_pending, add_run, render_results
-from udga.results.rows import DG_RELEASED
+from udga.results.rows import DG_RELEASED, OURS
 from udga.engine.checkpoint import CheckpointError
 from udga.engine.workdir import read_status
 from udga.results.release import export_release, read_manifest, verify_release
@@ -191,6 +191,26 @@ def ship_stage(plan: Plan) -> None:
               f"python tools/train.py configs/synthetic/{task}_dg_official.yaml train.seed={seed} "
               f"loss.overlap_weight={weight:g} (via SEEDS={' '.join(map(str, plan.seeds))} TASKS={task} "
               f"STAGES=released {CMD}; the median source-val NDS* of seeds {plan.seeds})")
+    _ship_ours(plan, task)
+
+
+def _ship_ours(plan: Plan, task: str) -> None:
+    """Release ours (``<task>_dg_ours``, the quickstart's UDGA base) of the seed with the median source-val NDS*,
+    when the source val chose it as the best DG among the released stage's DG rows (:func:`best_dg`)."""
+    try:
+        best = best_base(plan, task)
+    except StepError as err:
+        best = None
+        plan.steps.say(str(err))
+    seed = median_source_seed(plan, task, OURS.label)
+    if best != OURS or seed is None:
+        plan.steps.say(f"ship: the source val's best DG is {best.label if best else 'not known'}, not ours of seeds "
+                       f"{plan.seeds}; {task}_dg_ours not shipped")
+        return
+    _ship(plan, plan.work_of(task, seed) / OURS.folder, f"{task}_dg_ours",
+          f"python tools/train.py configs/synthetic/{task}_dg_ours.yaml train.seed={seed} (the released stage's row "
+          f"dg_ours, via SEEDS={' '.join(map(str, plan.seeds))} TASKS={task} STAGES=released {CMD}; the median "
+          f"source-val NDS* of seeds {plan.seeds})")
 
 
 def _ship(plan: Plan, run: Path, name: str, command: str) -> None:

@@ -61,6 +61,7 @@ class AdaptRow:
     method: str  # configs/synthetic/<task>_<method>.yaml; run folder ``<method>_<split>_on_<base folder>``
     prefix: str  # label prefix: ``<prefix> on <base label>``
     split: str = "5pct"  # the target's few-label split (tools/adapt.py --split)
+    overrides: tuple[str, ...] = ()  # config overrides after the base's model (a batch that the split's frames fill)
 
     def label(self, base: str) -> str:
         """The row's label on the DG base labelled ``base``."""
@@ -159,7 +160,8 @@ ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct", "udga", "UDGA 5%"), Adap
 # the same on the DG base the source val chooses among DG_CANDIDATES (udga.experiments.released.best_base), and UDGA 1 %
 BEST_ADAPT_ROWS = {a.name: a for a in (AdaptRow("udga_5pct_best", "udga", "UDGA 5%"),
                                        AdaptRow("adapter_5pct_best", "adapter", "Adapter 5%"),
-                                       AdaptRow("udga_1pct_best", "udga", "UDGA 1%", "1pct"))}
+                                       # 1 % of the 144 train frames is 1 frame: a batch of 1, as the main table's
+                                       AdaptRow("udga_1pct_best", "udga", "UDGA 1%", "1pct", ("data.batch_size=1",)))}
 LABELS = {r.label: r for r in ROWS.values()}  # label -> row
 if len(LABELS) != len(ROWS):
     raise ValueError("released rows: two rows share a label")

@@ -1,5 +1,5 @@
 """End to end: scripts/quickstart.sh at the `tiny` preset (2 iterations per run) prints the full
-table (DT, Oracle, DG (released recipe), DG (paper text), UDGA 5 % on the released recipe) with finite
+table (DT, Oracle, DG (released recipe), DG (paper text), DG (ours), UDGA 5 % on ours) with finite
 numbers after one console line per stage (the tools' output in quickstart.log), a rerun reuses every
 stage, and the runs released with `make_results.py ship` give the same DT / Oracle / DG numbers in the
 default (shipped-checkpoint) mode, which refuses a corrupted file."""
@@ -19,8 +19,8 @@ from udga.experiments.quickstart import SCRATCH_STEPS
 from udga.results.store import read_results_file
 
 ROOT = Path(__file__).resolve().parents[1]
-ROWS = ("Direct Transfer", "Oracle", "DG (released recipe)", "DG (paper text)", "UDGA 5%")
-RUNS = ("dt", "oracle", "dg_official", "dg")
+ROWS = ("Direct Transfer", "Oracle", "DG (released recipe)", "DG (paper text)", "DG (ours)", "UDGA 5%")
+RUNS = ("dt", "oracle", "dg_official", "dg", "dg_ours")
 
 
 def _run(tmp_path: Path, *args: str, work: str = "work", releases: str = "releases") -> subprocess.CompletedProcess:
@@ -63,7 +63,8 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
     # adapters train a fraction of the model; pre-training trains all of it
     assert by_row["UDGA 5%"]["params"]["trainable"] < by_row["DG (released recipe)"]["params"]["trainable"]
     udga = json.loads((tmp_path / "work" / "udga_5pct" / "env.json").read_text())["argv"]  # on the source val's choice
-    assert str(tmp_path / "work" / "dg_official" / "latest.pt") in udga and "model.depth_normalization=focal" in udga
+    assert str(tmp_path / "work" / "dg_ours" / "latest.pt") in udga and "model.depth_normalization=focal" in udga
+    assert "model.depthnet.geometry_maps=[ground_depth,inverse_focal,plucker]" in udga
     lines = proc.stdout.splitlines()
     start = next(i for i, line in enumerate(lines) if line.startswith("Method"))
     for name in ROWS:
@@ -72,7 +73,7 @@ def test_quickstart_tiny_prints_every_row(scratch) -> None:
     rerun = _run(tmp_path, "--wide")
     assert rerun.returncode == 0, rerun.stderr[-3000:]
     assert "Target mAP" in rerun.stdout and "adapters removed" in rerun.stdout  # --wide: every column
-    assert rerun.stderr.count("reusing") >= 8  # 2 worlds, 4 trainings, the adaptation (and its evaluation), the inference
+    assert rerun.stderr.count("reusing") >= 9  # 2 worlds, 5 trainings, the adaptation (and its evaluation), the inference
     assert "trained (python tools/train.py" not in rerun.stderr and "6/6 reusing the inference" in rerun.stderr
 
 
@@ -83,8 +84,9 @@ def _assert_a_readable_console(work: Path, proc: subprocess.CompletedProcess) ->
     assert not [line for line in lines if "step 1/" in line or "retired" in line or "map to no class" in line]
     assert len(set(lines)) == len(lines)
     trained = [line for line in lines if "3/6" in line and "trained (python tools/train.py" in line]
-    assert len(trained) == 4 and all(f"train.max_iters={SCRATCH_STEPS}" in line and "target NDS*" in line for line in trained)
+    assert len(trained) == 5 and all(f"train.max_iters={SCRATCH_STEPS}" in line and "target NDS*" in line for line in trained)
     assert any("lyft2nusc_dg_official.yaml loss.overlap_weight=1" in line for line in trained)
+    assert any("lyft2nusc_dg_ours.yaml train.max_iters" in line for line in trained)
     log = (work / "quickstart.log").read_text()
     assert "step 2/2" in log and "$ " in log and "tools/adapt.py" in log  # the tools' lines, in the log
     table = proc.stdout.splitlines()
@@ -121,11 +123,11 @@ def test_shipped_checkpoints_give_the_same_rows_and_are_verified(scratch) -> Non
         _ship(tmp_path, name)
     shipped = _run(tmp_path, work="work_shipped")
     assert shipped.returncode == 0, shipped.stdout[-3000:] + shipped.stderr[-3000:]
-    assert "the shipped lyft2nusc_dg_official.pt" in shipped.stderr and "trained (python" not in shipped.stderr
+    assert "the shipped lyft2nusc_dg_ours.pt" in shipped.stderr and "trained (python" not in shipped.stderr
     assert "shipped DT / Oracle / DG checkpoints" in shipped.stdout
     again = read_results_file(tmp_path / "work_shipped" / "table_lyft2nusc.json")
     again_rows = {r["row"]: r for r in again["rows"]}
-    for name in ROWS[:4]:  # the same weights on the same frames: the same numbers
+    for name in ROWS[:5]:  # the same weights on the same frames: the same numbers
         assert again_rows[name]["target"] == by_row[name]["target"], name
         assert again_rows[name]["commit"] == by_row[name]["commit"]
     assert math.isfinite(again_rows["UDGA 5%"]["target"]["nds_star"])

@@ -17,7 +17,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 RELEASES = ROOT / "results" / "synthetic" / "checkpoints"
 GOLDEN = Path(__file__).parent / "golden" / "shipped_metrics.json"
-NAMES = ("lyft2nusc_dt", "lyft2nusc_oracle", "lyft2nusc_dg", "lyft2nusc_dg_official")
+NAMES = ("lyft2nusc_dt", "lyft2nusc_oracle", "lyft2nusc_dg", "lyft2nusc_dg_official", "lyft2nusc_dg_ours")
 KEYS = ("nds_star", "mAP", "mATE", "mASE", "mAOE", "depth_abs_rel", "depth_rmse", "depth_entropy")
 
 

@@ -26,7 +26,7 @@ sys.path.insert(0, str(ROOT))
 from udga.engine.cli import run_cli  # noqa: E402
 from udga.experiments.plan import Plan  # noqa: E402
 from udga.experiments.console import Console, setup_console  # noqa: E402
-from udga.experiments.quickstart import quickstart, quickstart_work, report  # noqa: E402
+from udga.experiments.quickstart import UDGA_BASE, quick_rows, quickstart, quickstart_work, report  # noqa: E402
 from udga.experiments.reproduce import ALL_STAGES, DEFAULT_STAGES, run_stages  # noqa: E402
 from udga.experiments.steps import RIGS_OF, Steps, StepError  # noqa: E402
 from udga.utils import get_logger, setup_logging  # noqa: E402
@@ -78,7 +78,8 @@ def run_quickstart(args: argparse.Namespace, steps: Steps, work: Path | None, re
     console = Console(t0=steps.t0)
     src, tgt = RIGS_OF[args.task]
     how = "trained here from scratch" if scratch else "shipped checkpoints, evaluated here"
-    console.line(f"synthetic {src} -> {tgt}: DT, Oracle, DG (released recipe), DG (paper text) {how}; UDGA 5 % adapted "
+    rows = ", ".join("DT" if r.row == "Direct Transfer" else r.row for r in quick_rows(args.task))
+    console.line(f"synthetic {src} -> {tgt}: {rows} {how}; UDGA 5 % adapted on {UDGA_BASE[args.task]} "
                  f"here. Every tool's output: {work / 'quickstart.log'}" + ("" if args.verbose else " (--verbose: here too)"))
     plan = quickstart(steps, args.task, work, releases, args.from_scratch, args.fresh, console)
     print("\n" + report(plan, args.task, steps.elapsed(), wide=args.wide))

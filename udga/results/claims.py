@@ -45,7 +45,7 @@ class Claim:
 
 
 RECIPES = (  # column, the recipe's DG row
-    ("paper text", DG_PAPER), ("released code", DG_RELEASED), ("ours (truth-minimal L_ov)", DG_ROBUST))
+    ("paper text", DG_PAPER), ("released code", DG_RELEASED), ("paper text + truth-minimal L_ov", DG_ROBUST))
 RELEASED_ONLY = ("released code",)
 CLAIMS = (
     Claim("DG beats DT at equal steps (target NDS*)", (DT, DT_LONG)),
@@ -316,7 +316,7 @@ def claims_markdown(tables: Sequence[Mapping[str, Any]]) -> str:
     released = [t for t in tables if t["table"].startswith("released_")]
     if not released:
         return ""
-    parts = ["## The paper's claims in three recipes: paper text, released code, ours\n", PROTOCOL]
+    parts = ["## The paper's claims in three recipes: paper text, released code, paper text + truth-minimal L_ov\n", PROTOCOL]
     for t in released:
         parts += _task_section(t)
     return "\n".join(parts) + "\n"

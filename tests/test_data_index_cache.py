@@ -85,9 +85,10 @@ def test_a_changed_table_invalidates_the_cache(root, tmp_path, caplog):
     def move(rows):
         rows[0]["translation"] = [rows[0]["translation"][0] + 7.0, *rows[0]["translation"][1:]]
     _edit(root, "sample_annotation", move)
-    with caplog.at_level(logging.WARNING, logger=LOGGER):
+    with caplog.at_level(logging.INFO, logger=LOGGER):
         after = NuScenesSchemaReader(root, "v1.0-trainval", index_cache=cache).frames()
-    assert any("stale" in r.getMessage() and "sample_annotation.json" in r.getMessage() for r in caplog.records)
+    stale = [r for r in caplog.records if "stale" in r.getMessage() and "sample_annotation.json" in r.getMessage()]
+    assert stale and all(r.levelno == logging.INFO for r in stale)  # a changed dataset is expected: no warning
     assert_same_frames(NuScenesSchemaReader(root, "v1.0-trainval", index_cache="off").frames(), after)
     moved = [np.abs(a.boxes - b.boxes).max() for a, b in zip(before, after) if a.num_boxes]
     assert max(moved) > 1.0  # the edit is visible, not the cached index

@@ -4,8 +4,9 @@ Dataset folders are often read-only, so the cache lives in its own folder (``dat
 default ``$UDGA_INDEX_CACHE``, else ``$XDG_CACHE_HOME/udga/index``, else ``~/.cache/udga/index``). An
 entry is named after the table folder's absolute path and holds its *key*: that path, the index format
 and the size and modification time (ns) of every table file. An entry is used only when its key equals
-the tables' key now; a stale one (a table changed, added or removed, or an older index format) or a
-corrupt one (truncated, a bad zip CRC, a missing field) is rebuilt with a warning, never trusted.
+the tables' key now; a stale one (a table changed, added or removed, or an older index format: what a regenerated or
+updated dataset gives, so it is said at info level) or a corrupt one (truncated, a bad zip CRC, a missing field: a
+warning) is rebuilt, never trusted.
 Entries are written to a temporary file beside them and renamed, so no reader ever sees half a file, and
 two processes writing the same entry at once leave one whole file. A cache folder that cannot be written
 logs a warning and the index is still built.
@@ -79,7 +80,7 @@ def _changed(old: Any, new: Mapping[str, Any]) -> str:
 
 def load_entry(folder: Optional[Path], table_dir: Path, key: Mapping[str, Any]) -> Optional[dict[str, np.ndarray]]:
     """The arrays of ``table_dir``'s cache entry when its key equals ``key``; None when there is none (or no
-    cache), and None with a warning when it is stale or corrupt (the caller rebuilds it)."""
+    cache), and None with an info line when it is stale or a warning when it is corrupt (the caller rebuilds it)."""
     if folder is None:
         return None
     path = entry_path(folder, table_dir)
@@ -90,7 +91,7 @@ def load_entry(folder: Optional[Path], table_dir: Path, key: Mapping[str, Any]) 
         with np.load(path, allow_pickle=False) as z:
             stored = orjson_module().loads(z[_KEY].tobytes())
             if stored != dict(key):
-                _LOG.warning("frame index cache %s is stale (%s): rebuilding it", path, _changed(stored, key))
+                _LOG.info("frame index cache %s is stale (%s): rebuilding it", path, _changed(stored, key))
                 return None
             return {name: z[name] for name in z.files if name != _KEY}
     except _CORRUPT as err:

@@ -10,7 +10,7 @@ and the video of the drive (README, "Your own rig").
 
 By default the five DT / Oracle / DG rows are the shipped checkpoints (``results/synthetic/checkpoints``, SHA-256
 checked) and only UDGA is trained here; ``scratch`` trains them too, every row at :data:`SCRATCH_STEPS` steps (the
-shipped ones: 720, the released recipe and ours 1440) so that the five fit about 20 minutes on 2 cores. Every finished stage
+shipped ones: 720, the released recipe and ours 1440) so that the five fit about 21 minutes on 2 cores. Every finished stage
 of an earlier call is reused, and says so. The console (:mod:`udga.experiments.console`): one line per stage, bars
 or periodic progress; every tool's output in ``<work>/quickstart.log``.
 """
@@ -330,7 +330,8 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
     src, tgt = RIGS_OF[task]
     noad = next((r.get("source_no_adapters") for r in data["rows"] if r["row"] == UDGA), None)
     tgt_nds = {r["row"]: r["target"]["nds_star"] for r in data["rows"]}
-    base = UDGA_BASE[task]
+    base, dt = UDGA_BASE[task], tgt_nds["Direct Transfer"]
+    gains = ", ".join(f"{row} {tgt_nds[row] - dt:+.3f}" for row in (DG_OURS, DG_RELEASED, DG_PAPER))
     lines = [f"quickstart: done ({plan.mode}; stages reused from an earlier call said so above).",
              f"Synthetic {src} -> {tgt}, val splits, {_seeds(data, order, plan.scratch)}, every number from {plan.work}:", "",
              *(wide_table if wide else compact_table)(data, order), "",
@@ -340,9 +341,8 @@ def report(plan: QuickstartPlan, task: str, elapsed: float, wide: bool = False) 
              f"\"The claims\": the best DG); {UDGA} adapts it. {DG_OURS}: the released recipe + the scaled camera vector "
              f"+ three geometry maps (configs/synthetic/{task}_dg_ours.yaml).",
              f"{DG_RELEASED} is the authors' released recipe at the λ_ov the source val chose (relselect_{task}.json); "
-             f"{DG_PAPER} is the paper text's. Here, on one seed, each minus DT on the target: "
-             + ", ".join(f"{row} {tgt_nds[row] - tgt_nds['Direct Transfer']:+.3f}" for row in (DG_OURS, DG_RELEASED, DG_PAPER))
-             + "; the study's seeds: docs/results.md.",
+             f"{DG_PAPER} is the paper text's. Here, on one seed, each minus DT on the target: {gains}; the study's "
+             "seeds: docs/results.md.",
              f"{UDGA}'s source column is measured with its adapters" + (
                  f"; removed (the frozen {base}): source NDS* {noad['nds_star']:.3f}." if noad else "."),
              "",

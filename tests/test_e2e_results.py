@@ -12,7 +12,8 @@ import pytest
 
 import numpy as np
 
-from udga.results.report import add_record, aggregate, closed_gap_intervals, closed_gaps, format_text_table, read_metrics
+from udga.results.store import add_record
+from udga.results.report import aggregate, closed_gap_intervals, closed_gaps, format_text_table, read_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -36,7 +36,7 @@ def test_a_plain_list_file_reads_and_the_next_write_packs_it(tmp_path):
 
 
 def _add_many(path: str, writer: int, count: int, start) -> None:
-    from udga.results.report import add_record
+    from udga.results.store import add_record
 
     start.wait(60)
     for i in range(count):

@@ -16,7 +16,8 @@ from pathlib import Path
 from udga.experiments.plan import Plan
 from udga.experiments.released import chosen_weight
 from udga.experiments.steps import RIGS_OF, finished
-from udga.results.report import add_record, run_record
+from udga.results.report import run_record
+from udga.results.store import add_record
 from udga.results.rows import DG_HEIGHT, DG_RELEASED, DT, DT_FOCAL_SCALED_LONG, HEIGHT_AUG, OURS, Row
 
 __all__ = ["MATRIX_RIGS", "MATRIX_MODELS", "rigmatrix_stage"]

@@ -23,7 +23,8 @@ from typing import Sequence
 
 from udga.config import ConfigError
 from udga.config.overrides import expand_sweeps, parse_override, quote, sweep_keys
-from udga.results.report import add_record, format_text_table, results_markdown, run_record
+from udga.results.report import format_text_table, results_markdown, run_record
+from udga.results.store import add_record
 from udga.engine.run import train
 from udga.engine.schema import load_config
 from udga.engine.workdir import resolve_work_dir

@@ -14,7 +14,8 @@ from typing import Any, Optional, Sequence
 from udga.results.claims import claims_markdown
 from udga.results.figures import write_plots
 from udga.results.release import read_manifest
-from udga.results.report import add_record, load_tables, releases_markdown, render_markdown, run_record
+from udga.results.report import load_tables, releases_markdown, render_markdown, run_record
+from udga.results.store import add_record
 from udga.results.rigmatrix import rigmatrix_markdown
 from udga.results.store import read_results_file, write_results_file
 from udga.results.truth import truth_markdown

@@ -28,7 +28,6 @@ from udga.evaluation.metrics import closed_gap
 from udga.engine.workdir import read_status as _read_status
 from udga.results.store import read_results_file, write_results_file
 from udga.utils import get_logger
-from udga.utils.files import locked
 from udga.utils.markdown import markdown_table
 
 logger = get_logger(__name__)
@@ -117,22 +116,6 @@ def run_record(row: str, run_dir: str | os.PathLike, metrics_dir: Optional[str] 
     if no_adapters_dir:
         rec["source_no_adapters"] = read_metrics(no_adapters_dir, "source")
     return rec
-
-
-def add_record(path: str | os.PathLike, record: Mapping[str, Any], table: Optional[Mapping[str, Any]] = None) -> dict:
-    """Insert ``record`` into the results file ``path`` (replacing the same row and seed);
-    ``table`` gives ``kind``, ``task``, ``title`` when the file is new."""
-    path = Path(path)
-    # two stages may add to one file at once (the rig matrix of two tasks): the read and the write take turns
-    with locked(path):
-        data = read_results_file(path) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
-        for key, value in (table or {}).items():
-            data[key] = value
-        data["rows"] = [r for r in data["rows"] if (r["row"], r.get("seed")) != (record["row"], record.get("seed"))]
-        data["rows"].append(dict(record))
-        data["pending"] = [p for p in data.get("pending", []) if p["row"] not in {r["row"] for r in data["rows"]}]
-        write_results_file(path, data)
-    return data
 
 
 def load_tables(folder: str | os.PathLike) -> list[dict]:

@@ -15,13 +15,13 @@ import json
 import os
 import zlib
 from pathlib import Path
-from typing import Any, Optional, Sequence
+from typing import Any, Mapping, Optional, Sequence
 
 import numpy as np
 
-from udga.utils.files import write_text_atomic
+from udga.utils.files import locked, write_text_atomic
 
-__all__ = ["pack_draws", "unpack_draws", "read_results_file", "write_results_file"]
+__all__ = ["pack_draws", "unpack_draws", "read_results_file", "write_results_file", "add_record"]
 
 PREFIX = "i4z:"
 _MISSING = np.iinfo(np.int32).min
@@ -67,3 +67,19 @@ def write_results_file(path: str | os.PathLike, data: dict[str, Any]) -> None:
     """Write ``data`` (draws as lists or packed) with its draws packed, sorted keys, one space of indent, atomically."""
     packed = _map_draws(data, lambda d: pack_draws(unpack_draws(d)))
     write_text_atomic(path, json.dumps(packed, indent=1, sort_keys=True) + "\n")
+
+
+def add_record(path: str | os.PathLike, record: Mapping[str, Any], table: Optional[Mapping[str, Any]] = None) -> dict:
+    """Insert ``record`` into the results file ``path`` (replacing the same row and seed);
+    ``table`` gives ``kind``, ``task``, ``title`` when the file is new."""
+    path = Path(path)
+    # two stages may add to one file at once (the rig matrix of two tasks): the read and the write take turns
+    with locked(path):
+        data = read_results_file(path) if path.is_file() else {"table": path.stem, "rows": [], "pending": []}
+        for key, value in (table or {}).items():
+            data[key] = value
+        data["rows"] = [r for r in data["rows"] if (r["row"], r.get("seed")) != (record["row"], record.get("seed"))]
+        data["rows"].append(dict(record))
+        data["pending"] = [p for p in data.get("pending", []) if p["row"] not in {r["row"] for r in data["rows"]}]
+        write_results_file(path, data)
+    return data
